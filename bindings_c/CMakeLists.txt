@@ -1,0 +1,11 @@
+# libdenoise.so: the only place with extern "C" definitions. Everything else is linked in statically
+# and hidden; only DN_API symbols are exported.
+add_library(denoise SHARED status.cpp env.cpp)
+target_include_directories(denoise PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(denoise PRIVATE DN_BUILDING_LIBRARY)
+target_link_libraries(denoise PUBLIC denoise_headers PRIVATE dn_envs)
+target_link_options(denoise PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
+set_target_properties(denoise PROPERTIES
+  VERSION ${PROJECT_VERSION}
+  SOVERSION ${PROJECT_VERSION_MAJOR}
+  OUTPUT_NAME denoise)

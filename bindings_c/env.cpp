@@ -1,0 +1,84 @@
+// C handles over dn::envs::Environment.
+#include "denoise/env.h"
+
+#include "bindings_c/guard.h"
+#include "envs/registry.h"
+
+struct dn_env {
+  std::unique_ptr<dn::envs::Environment> impl;
+};
+
+using dn::capi::check_struct_size;
+using dn::capi::guard;
+using dn::capi::require;
+
+extern "C" {
+
+DN_API size_t dn_env_count(void) {
+  size_t n = 0;
+  guard(__func__, [&] { n = dn::envs::registered_envs().size(); });
+  return n;
+}
+
+DN_API const char* dn_env_id(size_t i) {
+  const char* id = nullptr;
+  guard(__func__, [&] {
+    const auto& envs = dn::envs::registered_envs();
+    if (i < envs.size()) id = envs[i].id.c_str();
+  });
+  return id;
+}
+
+DN_API dn_status dn_env_create(dn_env** out, const char* env_id, uint64_t seed) {
+  return guard(__func__, [&] {
+    require(out, "out");
+    *out = nullptr;
+    require(env_id, "env_id");
+    auto env = std::make_unique<dn_env>();
+    env->impl = dn::envs::make_env(env_id, seed);
+    *out = env.release();
+  });
+}
+
+DN_API void dn_env_destroy(dn_env* env) {
+  guard(__func__, [&] { delete env; });
+}
+
+DN_API dn_status dn_env_get_info(const dn_env* env, dn_env_info* out) {
+  return guard(__func__, [&] {
+    require(env, "env");
+    require(out, "out");
+    check_struct_size(out->struct_size, sizeof(dn_env_info), "dn_env_info");
+    const auto i = env->impl->info();
+    *out = dn_env_info{sizeof(dn_env_info), i.action_dim, i.obs_height, i.obs_width, i.obs_channels,
+                       i.state_dim, i.max_episode_steps, i.action_repeat, i.control_timestep, i.physics_timestep};
+  });
+}
+
+DN_API dn_status dn_env_reset(dn_env* env, uint8_t* obs, size_t obs_size) {
+  return guard(__func__, [&] {
+    require(env, "env");
+    env->impl->reset(obs, obs_size);
+  });
+}
+
+DN_API dn_status dn_env_step(dn_env* env, const float* action, size_t action_dim, uint8_t* obs,
+                             size_t obs_size, dn_step_result* out) {
+  return guard(__func__, [&] {
+    require(env, "env");
+    require(out, "out");
+    check_struct_size(out->struct_size, sizeof(dn_step_result), "dn_step_result");
+    const auto r = env->impl->step(action, action_dim, obs, obs_size);
+    *out = dn_step_result{sizeof(dn_step_result), static_cast<float>(r.reward), r.terminated ? 1 : 0,
+                          r.truncated ? 1 : 0, r.episode_step};
+  });
+}
+
+DN_API dn_status dn_env_get_state(const dn_env* env, double* out, size_t n) {
+  return guard(__func__, [&] {
+    require(env, "env");
+    env->impl->state(out, n);
+  });
+}
+
+}  // extern "C"

@@ -1,0 +1,54 @@
+// The exception-to-status guard that wraps every exported function, and the thread-local error slot.
+#pragma once
+
+#include <new>
+#include <string>
+
+#include "core/error.h"
+#include "denoise/status.h"
+
+namespace dn::capi {
+
+// Record the message of a failing call for dn_last_error() on this thread.
+void set_last_error(const std::string& message) noexcept;
+
+// Run body (returning dn_status, or void meaning DN_OK) and turn any exception into a status plus a
+// message. Nothing thrown inside the library can cross the C ABI.
+template <typename Body>
+dn_status guard(const char* function, Body&& body) noexcept {
+  try {
+    if constexpr (std::is_void_v<decltype(body())>) {
+      body();
+      return DN_OK;
+    } else {
+      return body();
+    }
+  } catch (const dn::Error& e) {
+    set_last_error(std::string(function) + ": " + e.what());
+    return e.status();
+  } catch (const std::bad_alloc&) {
+    set_last_error(std::string(function) + ": out of memory");
+    return DN_ENOMEM;
+  } catch (const std::exception& e) {
+    set_last_error(std::string(function) + ": internal error: " + e.what());
+    return DN_EINTERNAL;
+  } catch (...) {
+    set_last_error(std::string(function) + ": internal error: unknown exception");
+    return DN_EINTERNAL;
+  }
+}
+
+// Throw DN_EINVAL naming the argument when a required pointer is NULL.
+inline void require(const void* pointer, const char* name) {
+  if (!pointer) fail(DN_EINVAL, std::string(name) + " is NULL");
+}
+
+// Check a caller-set struct_size. Version 1 of every struct is its only size so far; when fields are
+// appended, older sizes will be accepted here and the missing fields defaulted.
+inline void check_struct_size(uint32_t given, size_t known, const char* type) {
+  if (given != known)
+    fail(DN_EVERSION, std::string(type) + ".struct_size is " + std::to_string(given) + ", this library knows " +
+                          std::to_string(known) + " (set it to sizeof(" + type + "))");
+}
+
+}  // namespace dn::capi

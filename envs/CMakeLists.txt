@@ -1,0 +1,13 @@
+# envs/: physics (ODE), offscreen rendering (OSMesa), tasks, distractors and the env registry.
+# It knows nothing of learning; it depends on lib/core, ODE, OSMesa and OpenCV only.
+
+add_subdirectory(render)
+
+add_library(dn_envs STATIC
+  physics/ode_world.cpp
+  reacher/reacher.cpp
+  rewards.cpp
+  environment.cpp
+  registry.cpp)
+target_include_directories(dn_envs PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dn_envs PUBLIC dn_core dn_render PRIVATE PkgConfig::ODE)

@@ -1,0 +1,96 @@
+#include "envs/environment.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/error.h"
+
+namespace dn::envs {
+
+Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, uint64_t seed)
+    : task_(std::move(task)),
+      config_(config),
+      init_rng_(derive_seed(seed, static_cast<uint64_t>(EnvStream::InitialState))),
+      renderer_(config.width, config.height, config.supersample),
+      clipped_action_(task_->action_dim()) {
+  if (config.action_repeat < 1 || config.max_control_steps < config.action_repeat)
+    fail(DN_EINVAL, "env config: action_repeat must be >= 1 and <= max_control_steps");
+}
+
+EnvInfo Environment::info() const {
+  const double physics_dt = task_->physics_timestep();
+  return EnvInfo{task_->action_dim(),
+                 config_.height,
+                 config_.width,
+                 3,
+                 task_->state_dim(),
+                 config_.max_control_steps / config_.action_repeat,
+                 config_.action_repeat,
+                 physics_dt * task_->physics_steps_per_control_step(),
+                 physics_dt};
+}
+
+size_t Environment::observation_size() const {
+  return static_cast<size_t>(config_.height) * config_.width * 3;
+}
+
+void Environment::check_obs_buffer(const uint8_t* obs, size_t obs_size) const {
+  if (!obs) {
+    if (obs_size != 0) fail(DN_EINVAL, "obs is NULL but obs_size is " + std::to_string(obs_size));
+    return;
+  }
+  if (obs_size < observation_size())
+    fail(DN_EBUFSIZE, "observation buffer of " + std::to_string(obs_size) + " bytes is too small: " +
+                          std::to_string(observation_size()) + " needed (" + std::to_string(config_.height) +
+                          "x" + std::to_string(config_.width) + "x3 uint8)");
+}
+
+void Environment::render(uint8_t* obs) {
+  task_->describe_scene(scene_, camera_);
+  renderer_.render(scene_, camera_, obs);
+}
+
+void Environment::reset(uint8_t* obs, size_t obs_size) {
+  check_obs_buffer(obs, obs_size);
+  task_->initialize_episode(init_rng_);
+  control_steps_ = 0;
+  episode_running_ = true;
+  has_reset_ = true;
+  if (obs) render(obs);
+}
+
+StepOutcome Environment::step(const float* action, size_t action_dim, uint8_t* obs, size_t obs_size) {
+  if (!has_reset_) fail(DN_ESTATE, "step before reset: call dn_env_reset first");
+  if (!episode_running_) fail(DN_ESTATE, "the episode has ended (truncated at the time limit): call dn_env_reset");
+  if (!action) fail(DN_EINVAL, "action is NULL");
+  const size_t expected = clipped_action_.size();
+  if (action_dim != expected)
+    fail(DN_EINVAL, "action has " + std::to_string(action_dim) + " values, the env expects " + std::to_string(expected));
+  for (size_t i = 0; i < expected; ++i)
+    if (!std::isfinite(action[i]))
+      fail(DN_EINVAL, "action[" + std::to_string(i) + "] is " + (std::isnan(action[i]) ? "NaN" : "infinite"));
+  check_obs_buffer(obs, obs_size);
+
+  for (size_t i = 0; i < expected; ++i) clipped_action_[i] = std::clamp(static_cast<double>(action[i]), -1.0, 1.0);
+  StepOutcome out;
+  for (int r = 0; r < config_.action_repeat; ++r) {
+    task_->control_step(clipped_action_.data());
+    out.reward += task_->reward();
+    ++control_steps_;
+  }
+  out.episode_step = control_steps_ / config_.action_repeat;
+  out.truncated = control_steps_ >= config_.max_control_steps;
+  episode_running_ = !out.truncated;
+  if (obs) render(obs);
+  return out;
+}
+
+void Environment::state(double* out, size_t n) const {
+  if (!out) fail(DN_EINVAL, "state buffer is NULL");
+  const size_t dim = static_cast<size_t>(task_->state_dim());
+  if (n < dim) fail(DN_EBUFSIZE, "state buffer of " + std::to_string(n) + " doubles is too small: " + std::to_string(dim) + " needed");
+  if (!has_reset_) fail(DN_ESTATE, "no state before the first reset: call dn_env_reset first");
+  task_->state(out);
+}
+
+}  // namespace dn::envs

@@ -1,0 +1,71 @@
+// Environment: episode logic around a Task, as dm_control's control.Environment plus Denoised MDP's
+// wrapper: seeding, action clipping, action repeat (rewards summed), the time limit, and pixels.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/rng.h"
+#include "envs/render/renderer.h"
+#include "envs/task.h"
+
+namespace dn::envs {
+
+struct EnvConfig {
+  int action_repeat = 2;         // control steps per agent step
+  int max_control_steps = 1000;  // episode length in control steps
+  int width = 64;
+  int height = 64;
+  int supersample = 4;           // rendered at (width, height) x supersample, then box-filtered
+};
+
+struct EnvInfo {
+  int action_dim, obs_height, obs_width, obs_channels, state_dim, max_episode_steps, action_repeat;
+  double control_timestep, physics_timestep;
+};
+
+struct StepOutcome {
+  double reward = 0;
+  bool terminated = false;
+  bool truncated = false;
+  int episode_step = 0;  // agent steps so far in this episode
+};
+
+// Fixed ids of the env's child random streams (see architecture.md, "Randomness").
+enum class EnvStream : uint64_t { InitialState = 1 };
+
+class Environment {
+ public:
+  Environment(std::unique_ptr<Task> task, const EnvConfig& config, uint64_t seed);
+
+  EnvInfo info() const;
+  size_t observation_size() const;
+
+  // Both write the observation into obs when obs is non-null (obs_size checked first; nothing changes
+  // on an error). A null obs with obs_size 0 skips rendering.
+  void reset(uint8_t* obs, size_t obs_size);
+  StepOutcome step(const float* action, size_t action_dim, uint8_t* obs, size_t obs_size);
+  void state(double* out, size_t n) const;
+
+  Task& task() { return *task_; }
+
+ private:
+  void check_obs_buffer(const uint8_t* obs, size_t obs_size) const;
+  void render(uint8_t* obs);
+
+  std::unique_ptr<Task> task_;
+  EnvConfig config_;
+  Rng init_rng_;
+  render::Renderer renderer_;
+  render::Scene scene_;
+  render::Camera camera_;
+  std::vector<double> clipped_action_;
+  bool episode_running_ = false;
+  bool has_reset_ = false;
+  int control_steps_ = 0;
+};
+
+}  // namespace dn::envs

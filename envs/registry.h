@@ -1,0 +1,25 @@
+// The env registry: ids (the Denoised MDP spellings, plus aliases) and how to build each env.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "envs/environment.h"
+
+namespace dn::envs {
+
+struct RegisteredEnv {
+  std::string id;
+  std::string canonical_id;  // equal to id unless this is an alias
+  std::string description;
+};
+
+// All ids in registration order (canonical ids and aliases). Thread-safe (built once).
+const std::vector<RegisteredEnv>& registered_envs();
+
+// Build an env by id; throws dn::Error(DN_ENOTFOUND) naming the valid ids for an unknown one.
+std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed);
+
+}  // namespace dn::envs

@@ -1,0 +1,604 @@
+#include "envs/render/renderer.h"
+
+#define GL_GLEXT_PROTOTYPES  // buffer objects are exported by libOSMesa itself
+#include <GL/osmesa.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <numbers>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "lib/core/error.h"
+
+namespace dn::render {
+namespace {
+
+// Tessellation: coarser than MuJoCo's default (28 slices, 16 stacks) because llvmpipe pays per
+// triangle and a 64x64 frame cannot show the difference.
+constexpr int kSlices = 20;
+constexpr int kStacks = 10;
+constexpr int kCylinderRings = 4;  // rings along a cylinder: per-vertex spot lighting needs them
+constexpr int kBoxQuads = 4;
+// Lighting is per vertex, so a plane is a grid fine enough for a spot light's falloff to show.
+constexpr double kPlaneCell = 0.1;
+constexpr int kMaxPlaneGrid = 200;  // MuJoCo's mjMAXPLANEGRID
+constexpr int kCheckerTexels = 300;  // MuJoCo's DMC grid texture is 300x300 for a 2x2-square tile
+constexpr int kSkyTexels = 512;      // per cube face
+constexpr int kMaxSceneLights = 7;   // GL guarantees 8 lights; GL_LIGHT0 is the headlight
+
+uint64_t splitmix64(uint64_t& state) {
+  uint64_t z = (state += 0x9e3779b97f4a7c15ull);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  return z ^ (z >> 31);
+}
+
+double uniform01(uint64_t& state) { return static_cast<double>(splitmix64(state) >> 11) * 0x1.0p-53; }
+
+// MuJoCo stores texels as uint8(255 * c); the epsilon keeps 0.4f * 255 = 101.99999 from becoming 101.
+uint8_t to_byte(double c) { return static_cast<uint8_t>(std::clamp(255.0 * c + 1e-4, 0.0, 255.0)); }
+
+// MuJoCo's builtin gradient skybox colour for a direction (envs.md §1.4).
+std::array<uint8_t, 3> sky_colour(const Skybox& sky, double x, double y, double z) {
+  const double elevation = std::asin(z / std::sqrt(x * x + y * y + z * z));
+  const double p = elevation / (std::numbers::pi / 2);
+  const double alpha = std::clamp(0.5 * (1 + std::numbers::sqrt2 * p / std::sqrt(1 + p * p)), 0.0, 1.0);
+  std::array<uint8_t, 3> rgb;
+  for (int k = 0; k < 3; ++k) rgb[k] = to_byte(alpha * sky.rgb1[k] + (1 - alpha) * sky.rgb2[k]);
+  return rgb;
+}
+
+// World direction of the centre of texel (s, t) in [-1, 1]^2 of cube face `face`: the inverse of the
+// GL cube-map face selection (GL spec table "cube map face selection").
+std::array<double, 3> cube_face_direction(int face, double sc, double tc) {
+  switch (face) {
+    case 0: return {1, -tc, -sc};   // +X
+    case 1: return {-1, -tc, sc};   // -X
+    case 2: return {sc, 1, tc};     // +Y
+    case 3: return {sc, -1, -tc};   // -Y
+    case 4: return {sc, -tc, 1};    // +Z
+    default: return {-sc, -tc, -1};  // -Z
+  }
+}
+
+// Column-major GL matrix of the rigid transform x -> rot * x + pos.
+std::array<double, 16> model_matrix(const Mat3& rot, const Vec3& pos) {
+  std::array<double, 16> m{};
+  for (int row = 0; row < 3; ++row) {
+    for (int col = 0; col < 3; ++col) m[col * 4 + row] = rot[row * 3 + col];
+    m[12 + row] = pos[row];
+  }
+  m[15] = 1;
+  return m;
+}
+
+// Column-major GL view matrix: world -> camera, the inverse of the camera's rigid transform.
+std::array<double, 16> view_matrix(const Camera& camera, bool with_translation) {
+  std::array<double, 16> m{};
+  for (int row = 0; row < 3; ++row) {
+    for (int col = 0; col < 3; ++col) m[col * 4 + row] = camera.rot[col * 3 + row];
+    if (with_translation) {
+      double t = 0;
+      for (int k = 0; k < 3; ++k) t -= camera.rot[k * 3 + row] * camera.pos[k];
+      m[12 + row] = t;
+    }
+  }
+  m[15] = 1;
+  return m;
+}
+
+// Triangle meshes live in buffer objects and are drawn with one indexed call each: llvmpipe's
+// vertex path is far cheaper that way than replaying many strips.
+struct Mesh {
+  GLuint vertex_buffer = 0, index_buffer = 0;
+  GLsizei index_count = 0;
+};
+
+class MeshBuilder {
+ public:
+  GLuint vertex(double x, double y, double z, double nx, double ny, double nz, double u = 0, double v = 0) {
+    for (double c : {x, y, z, nx, ny, nz, u, v}) vertices_.push_back(static_cast<float>(c));
+    return static_cast<GLuint>(vertices_.size() / kFloatsPerVertex - 1);
+  }
+  // Degenerate triangles (at the poles of a sphere grid) are dropped: they still cost setup time.
+  void triangle(GLuint a, GLuint b, GLuint c) {
+    if (same_position(a, b) || same_position(b, c) || same_position(c, a)) return;
+    indices_.insert(indices_.end(), {a, b, c});
+  }
+  // Corners counter-clockwise seen from the front.
+  void quad(GLuint a, GLuint b, GLuint c, GLuint d) {
+    triangle(a, b, c);
+    triangle(a, c, d);
+  }
+  // A (rows+1) x (cols+1) vertex grid from a callback, quads counter-clockwise in (col, row) order.
+  template <class Vertex>
+  void grid(int rows, int cols, Vertex vertex_at) {
+    const GLuint first = static_cast<GLuint>(vertices_.size() / kFloatsPerVertex);
+    for (int r = 0; r <= rows; ++r)
+      for (int c = 0; c <= cols; ++c) vertex_at(r, c);
+    const auto at = [&](int r, int c) { return first + static_cast<GLuint>(r * (cols + 1) + c); };
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c) quad(at(r, c), at(r, c + 1), at(r + 1, c + 1), at(r + 1, c));
+  }
+  Mesh upload() const {
+    Mesh mesh;
+    glGenBuffers(1, &mesh.vertex_buffer);
+    glBindBuffer(GL_ARRAY_BUFFER, mesh.vertex_buffer);
+    glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(vertices_.size() * sizeof(float)), vertices_.data(),
+                 GL_STATIC_DRAW);
+    glGenBuffers(1, &mesh.index_buffer);
+    glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, mesh.index_buffer);
+    glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(indices_.size() * sizeof(GLuint)),
+                 indices_.data(), GL_STATIC_DRAW);
+    mesh.index_count = static_cast<GLsizei>(indices_.size());
+    return mesh;
+  }
+
+  static constexpr int kFloatsPerVertex = 8;  // position, normal, texture coordinate
+
+ private:
+  bool same_position(GLuint a, GLuint b) const {
+    const float* pa = &vertices_[a * kFloatsPerVertex];
+    const float* pb = &vertices_[b * kFloatsPerVertex];
+    return std::abs(pa[0] - pb[0]) < 1e-6f && std::abs(pa[1] - pb[1]) < 1e-6f && std::abs(pa[2] - pb[2]) < 1e-6f;
+  }
+
+  std::vector<float> vertices_;
+  std::vector<GLuint> indices_;
+};
+
+void draw_mesh(const Mesh& mesh) {
+  constexpr GLsizei stride = MeshBuilder::kFloatsPerVertex * sizeof(float);
+  glBindBuffer(GL_ARRAY_BUFFER, mesh.vertex_buffer);
+  glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, mesh.index_buffer);
+  glVertexPointer(3, GL_FLOAT, stride, reinterpret_cast<const void*>(0));
+  glNormalPointer(GL_FLOAT, stride, reinterpret_cast<const void*>(3 * sizeof(float)));
+  glTexCoordPointer(2, GL_FLOAT, stride, reinterpret_cast<const void*>(6 * sizeof(float)));
+  glDrawElements(GL_TRIANGLES, mesh.index_count, GL_UNSIGNED_INT, nullptr);
+}
+
+// Latitudes lat0..lat1 of the unit sphere; rows go north, columns east, so quads face outwards.
+Mesh unit_sphere_band(double lat0, double lat1, int stacks) {
+  MeshBuilder mesh;
+  mesh.grid(stacks, kSlices, [&](int r, int c) {
+    const double lat = lat0 + (lat1 - lat0) * r / stacks, lon = 2 * std::numbers::pi * c / kSlices;
+    const double x = std::cos(lat) * std::cos(lon), y = std::cos(lat) * std::sin(lon), z = std::sin(lat);
+    mesh.vertex(x, y, z, x, y, z);
+  });
+  return mesh.upload();
+}
+
+// Radius 1, z in [-1, 1]; with_caps adds the two end disks.
+Mesh unit_cylinder(bool with_caps) {
+  MeshBuilder mesh;
+  mesh.grid(kCylinderRings, kSlices, [&](int r, int c) {
+    const double lon = 2 * std::numbers::pi * c / kSlices, z = -1 + 2.0 * r / kCylinderRings;
+    mesh.vertex(std::cos(lon), std::sin(lon), z, std::cos(lon), std::sin(lon), 0);
+  });
+  if (with_caps) {
+    for (double side : {1.0, -1.0}) {
+      const GLuint centre = mesh.vertex(0, 0, side, 0, 0, side);
+      GLuint previous = 0;
+      for (int c = 0; c <= kSlices; ++c) {
+        const double lon = 2 * std::numbers::pi * c / kSlices;
+        const GLuint current = mesh.vertex(std::cos(lon), std::sin(lon), side, 0, 0, side);
+        if (c > 0) {
+          // Counter-clockwise seen from outside the cap.
+          if (side > 0) mesh.triangle(centre, previous, current);
+          else mesh.triangle(centre, current, previous);
+        }
+        previous = current;
+      }
+    }
+  }
+  return mesh.upload();
+}
+
+// The cube [-1, 1]^3; each face is a grid so that spot lights can vary across it.
+Mesh unit_box() {
+  MeshBuilder mesh;
+  for (int axis = 0; axis < 3; ++axis) {
+    for (double side : {1.0, -1.0}) {
+      // Outward normal n and in-face axes u, v with u x v = n.
+      double n[3] = {0, 0, 0}, u[3] = {0, 0, 0}, v[3] = {0, 0, 0};
+      n[axis] = side;
+      u[(axis + 1) % 3] = side;
+      v[(axis + 2) % 3] = 1;
+      mesh.grid(kBoxQuads, kBoxQuads, [&](int r, int c) {
+        const double a = -1 + 2.0 * c / kBoxQuads, b = -1 + 2.0 * r / kBoxQuads;
+        mesh.vertex(n[0] + a * u[0] + b * v[0], n[1] + a * u[1] + b * v[1], n[2] + a * u[2] + b * v[2], n[0],
+                    n[1], n[2]);
+      });
+    }
+  }
+  return mesh.upload();
+}
+
+// A grid over [-1, 1]^2 facing +z; texture coordinates are the grid coordinates.
+Mesh unit_plane(int nx, int ny) {
+  MeshBuilder mesh;
+  mesh.grid(ny, nx, [&](int r, int c) {
+    const double x = -1 + 2.0 * c / nx, y = -1 + 2.0 * r / ny;
+    mesh.vertex(x, y, 0, 0, 0, 1, x, y);
+  });
+  return mesh.upload();
+}
+
+void set_light(GLenum id, const std::array<float, 3>& ambient, const std::array<float, 3>& diffuse,
+               const std::array<float, 3>& specular) {
+  const GLfloat a[4] = {ambient[0], ambient[1], ambient[2], 1};
+  const GLfloat d[4] = {diffuse[0], diffuse[1], diffuse[2], 1};
+  const GLfloat s[4] = {specular[0], specular[1], specular[2], 1};
+  glLightfv(id, GL_AMBIENT, a);
+  glLightfv(id, GL_DIFFUSE, d);
+  glLightfv(id, GL_SPECULAR, s);
+}
+
+}  // namespace
+
+struct Renderer::Impl {
+  int width, height, supersample;
+  int fb_width, fb_height;
+  OSMesaContext context = nullptr;
+  std::vector<uint8_t> framebuffer;  // RGBA, bottom row first (OSMesa's default)
+
+  Mesh sphere, hemisphere_top, hemisphere_bottom, tube, cylinder, box;
+  std::map<std::pair<int, int>, Mesh> plane_grids;  // by grid resolution
+  std::vector<std::pair<Checker, GLuint>> checker_textures;
+  GLuint sky_texture = 0;
+  Skybox sky_params;
+
+  Impl(int w, int h, int ss);
+  ~Impl() { OSMesaDestroyContext(context); }
+
+  void make_current();
+  void init_gl_state();
+  const Mesh& plane_grid(double half_x, double half_y);
+  GLuint checker_texture(const Checker& checker);
+  void update_sky_texture(const Skybox& sky);
+  void draw_sky(const Scene& scene, const Camera& camera);
+  void set_lights(const Scene& scene, const Camera& camera);
+  void draw_geom(const Geom& geom, double far_extent);
+  void downsample(uint8_t* out_rgb) const;
+};
+
+Renderer::Impl::Impl(int w, int h, int ss) : width(w), height(h), supersample(ss) {
+  if (w <= 0 || h <= 0 || ss <= 0 || w > 4096 || h > 4096 || ss > 16)
+    fail(DN_EINVAL, "Renderer: bad size " + std::to_string(w) + "x" + std::to_string(h) + " supersample " +
+                        std::to_string(ss));
+  fb_width = w * ss;
+  fb_height = h * ss;
+  framebuffer.resize(static_cast<size_t>(fb_width) * fb_height * 4);
+  context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 0, 0, nullptr);
+  if (!context) fail(DN_EUNSUPPORTED, "Renderer: OSMesaCreateContextExt failed");
+  try {
+    make_current();
+    init_gl_state();
+  } catch (...) {
+    OSMesaDestroyContext(context);
+    throw;
+  }
+}
+
+void Renderer::Impl::make_current() {
+  if (!OSMesaMakeCurrent(context, framebuffer.data(), GL_UNSIGNED_BYTE, fb_width, fb_height))
+    fail(DN_EUNSUPPORTED, "Renderer: OSMesaMakeCurrent failed for " + std::to_string(fb_width) + "x" +
+                              std::to_string(fb_height));
+}
+
+void Renderer::Impl::init_gl_state() {
+  glViewport(0, 0, fb_width, fb_height);
+  glEnable(GL_DEPTH_TEST);
+  glDepthFunc(GL_LEQUAL);
+  glEnable(GL_NORMALIZE);  // geoms are drawn as unit shapes under non-uniform scaling
+  glShadeModel(GL_SMOOTH);
+  // Every mesh is closed or (planes) single-sided, so back faces never need drawing; culling them
+  // halves llvmpipe's per-triangle setup work.
+  glFrontFace(GL_CCW);
+  glCullFace(GL_BACK);
+  glEnable(GL_CULL_FACE);
+  glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
+
+  // Lighting as MuJoCo 2.x sets it up: no global ambient (the headlight carries it), ambient and
+  // diffuse follow glColor, specular added after texturing so textures do not tint highlights.
+  const GLfloat no_ambient[4] = {0, 0, 0, 1};
+  glLightModelfv(GL_LIGHT_MODEL_AMBIENT, no_ambient);
+  glLightModeli(GL_LIGHT_MODEL_LOCAL_VIEWER, GL_TRUE);
+  glLightModeli(GL_LIGHT_MODEL_COLOR_CONTROL, GL_SEPARATE_SPECULAR_COLOR);
+  glColorMaterial(GL_FRONT_AND_BACK, GL_AMBIENT_AND_DIFFUSE);
+  glEnable(GL_COLOR_MATERIAL);
+  glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_MODULATE);
+
+  glEnableClientState(GL_VERTEX_ARRAY);
+  glEnableClientState(GL_NORMAL_ARRAY);
+  glEnableClientState(GL_TEXTURE_COORD_ARRAY);
+  sphere = unit_sphere_band(-std::numbers::pi / 2, std::numbers::pi / 2, kStacks);
+  hemisphere_top = unit_sphere_band(0, std::numbers::pi / 2, kStacks / 2);
+  hemisphere_bottom = unit_sphere_band(-std::numbers::pi / 2, 0, kStacks / 2);
+  tube = unit_cylinder(false);
+  cylinder = unit_cylinder(true);
+  box = unit_box();
+}
+
+const Mesh& Renderer::Impl::plane_grid(double half_x, double half_y) {
+  const auto cells = [](double half) {
+    return static_cast<int>(std::clamp(std::ceil(2 * half / kPlaneCell), 1.0, double{kMaxPlaneGrid}));
+  };
+  const std::pair<int, int> key{cells(half_x), cells(half_y)};
+  auto it = plane_grids.find(key);
+  if (it == plane_grids.end())
+    it = plane_grids.emplace(key, unit_plane(key.first, key.second)).first;
+  return it->second;
+}
+
+GLuint Renderer::Impl::checker_texture(const Checker& checker) {
+  for (const auto& [params, texture] : checker_textures)
+    if (params == checker) return texture;
+
+  // One texture tile = 2x2 squares spanning local [-square, square)^2 (texture coordinate
+  // u = (x / square + 1) / 2), so square (i, j) = (floor(x / square), floor(y / square)) has the
+  // colour of texel quadrant (i mod 2, j mod 2), and the tile borders fall on odd multiples of square.
+  constexpr int n = kCheckerTexels;
+  std::vector<uint8_t> texels(n * n * 3);
+  const auto to_bytes = [](const std::array<float, 3>& c) {
+    return std::array<uint8_t, 3>{to_byte(c[0]), to_byte(c[1]), to_byte(c[2])};
+  };
+  const auto rgb1 = to_bytes(checker.rgb1), rgb2 = to_bytes(checker.rgb2), mark = to_bytes(checker.mark_rgb);
+  for (int row = 0; row < n; ++row) {
+    for (int col = 0; col < n; ++col) {
+      const bool odd_i = col < n / 2, odd_j = row < n / 2;  // u < 1/2 <=> i = -1
+      const bool edge = row == 0 || col == 0 || row == n - 1 || col == n - 1;
+      const auto& rgb = edge ? mark : (odd_i == odd_j ? rgb2 : rgb1);
+      std::copy(rgb.begin(), rgb.end(), texels.begin() + (row * n + col) * 3);
+    }
+  }
+  GLuint texture = 0;
+  glGenTextures(1, &texture);
+  glBindTexture(GL_TEXTURE_2D, texture);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_REPEAT);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_REPEAT);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_GENERATE_MIPMAP, GL_TRUE);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, n, n, 0, GL_RGB, GL_UNSIGNED_BYTE, texels.data());
+  checker_textures.emplace_back(checker, texture);
+  return texture;
+}
+
+void Renderer::Impl::update_sky_texture(const Skybox& sky) {
+  if (sky_texture != 0 && sky == sky_params) return;
+  if (sky_texture == 0) glGenTextures(1, &sky_texture);
+  sky_params = sky;
+  glBindTexture(GL_TEXTURE_CUBE_MAP, sky_texture);
+  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+
+  constexpr int n = kSkyTexels;
+  std::vector<uint8_t> texels(n * n * 3);
+  uint64_t rng = sky.mark_seed;
+  for (int face = 0; face < 6; ++face) {
+    for (int row = 0; row < n; ++row) {
+      for (int col = 0; col < n; ++col) {
+        const auto d = cube_face_direction(face, 2.0 * (col + 0.5) / n - 1, 2.0 * (row + 0.5) / n - 1);
+        auto rgb = sky_colour(sky, d[0], d[1], d[2]);
+        if (uniform01(rng) < sky.mark_probability) rgb = {to_byte(sky.mark_rgb[0]), to_byte(sky.mark_rgb[1]),
+                                                          to_byte(sky.mark_rgb[2])};
+        std::copy(rgb.begin(), rgb.end(), texels.begin() + (row * n + col) * 3);
+      }
+    }
+    glTexImage2D(GL_TEXTURE_CUBE_MAP_POSITIVE_X + face, 0, GL_RGB8, n, n, 0, GL_RGB, GL_UNSIGNED_BYTE,
+                 texels.data());
+  }
+}
+
+void Renderer::Impl::draw_sky(const Scene& scene, const Camera& camera) {
+  update_sky_texture(scene.skybox);
+  // A world-aligned cube centred on the camera, between the near and far planes; the cube-map
+  // coordinate of a corner is its direction, so each pixel gets the sky colour of its view ray.
+  // It is drawn after the opaque geoms at depth 1, so only pixels they left uncovered are shaded.
+  const double half = 0.5 * (camera.znear + camera.zfar) / std::numbers::sqrt3;
+  const auto view = view_matrix(camera, false);
+  glMatrixMode(GL_MODELVIEW);
+  glLoadMatrixd(view.data());
+  glDisable(GL_LIGHTING);
+  glDisable(GL_CULL_FACE);  // the cube is seen from inside
+  glDepthRange(1, 1);
+  glDepthMask(GL_FALSE);
+  glEnable(GL_TEXTURE_CUBE_MAP);
+  glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_REPLACE);
+  glBegin(GL_QUADS);
+  for (int axis = 0; axis < 3; ++axis) {
+    for (double side : {1.0, -1.0}) {
+      for (const auto& c : {std::array{-1.0, -1.0}, {1.0, -1.0}, {1.0, 1.0}, {-1.0, 1.0}}) {
+        double p[3];
+        p[axis] = side;
+        p[(axis + 1) % 3] = c[0];
+        p[(axis + 2) % 3] = c[1];
+        glTexCoord3dv(p);
+        glVertex3d(half * p[0], half * p[1], half * p[2]);
+      }
+    }
+  }
+  glEnd();
+  glDisable(GL_TEXTURE_CUBE_MAP);
+  glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_MODULATE);
+  glDepthMask(GL_TRUE);
+  glDepthRange(0, 1);
+  glEnable(GL_CULL_FACE);
+  glEnable(GL_LIGHTING);
+}
+
+void Renderer::Impl::set_lights(const Scene& scene, const Camera& camera) {
+  glEnable(GL_LIGHTING);
+  // The headlight is fixed in eye space: directional, shining along the view direction (-z).
+  glMatrixMode(GL_MODELVIEW);
+  glLoadIdentity();
+  const GLfloat towards_viewer[4] = {0, 0, 1, 0};
+  glLightfv(GL_LIGHT0, GL_POSITION, towards_viewer);
+  set_light(GL_LIGHT0, scene.headlight_ambient, scene.headlight_diffuse, scene.headlight_specular);
+  glEnable(GL_LIGHT0);
+
+  // Scene lights are given in world coordinates, so they are placed under the view matrix.
+  const auto view = view_matrix(camera, true);
+  glLoadMatrixd(view.data());
+  const int count = std::min<int>(static_cast<int>(scene.lights.size()), kMaxSceneLights);
+  for (int i = 0; i < kMaxSceneLights; ++i) {
+    const GLenum id = GL_LIGHT1 + i;
+    if (i >= count) {
+      glDisable(id);
+      continue;
+    }
+    const Light& light = scene.lights[i];
+    set_light(id, light.ambient, light.diffuse, light.specular);
+    const GLfloat dir[3] = {static_cast<GLfloat>(light.dir[0]), static_cast<GLfloat>(light.dir[1]),
+                            static_cast<GLfloat>(light.dir[2])};
+    if (light.directional) {
+      const GLfloat towards_light[4] = {-dir[0], -dir[1], -dir[2], 0};
+      glLightfv(id, GL_POSITION, towards_light);
+      glLightf(id, GL_SPOT_CUTOFF, 180);
+    } else {
+      const GLfloat pos[4] = {static_cast<GLfloat>(light.pos[0]), static_cast<GLfloat>(light.pos[1]),
+                              static_cast<GLfloat>(light.pos[2]), 1};
+      glLightfv(id, GL_POSITION, pos);
+      glLightfv(id, GL_SPOT_DIRECTION, dir);
+      // GL accepts cutoffs in [0, 90] or exactly 180 (no spot).
+      const float cutoff = light.spot_cutoff_deg >= 90 ? 180.0f : std::max(light.spot_cutoff_deg, 0.0f);
+      glLightf(id, GL_SPOT_CUTOFF, cutoff);
+      glLightf(id, GL_SPOT_EXPONENT, std::clamp(light.spot_exponent, 0.0f, 128.0f));
+    }
+    glEnable(id);
+  }
+}
+
+void Renderer::Impl::draw_geom(const Geom& geom, double far_extent) {
+  const Material& mat = geom.material;
+  glColor4fv(mat.rgba.data());
+  const GLfloat specular[4] = {mat.specular, mat.specular, mat.specular, 1};
+  glMaterialfv(GL_FRONT_AND_BACK, GL_SPECULAR, specular);
+  glMaterialf(GL_FRONT_AND_BACK, GL_SHININESS, std::clamp(128 * mat.shininess, 0.0f, 128.0f));
+
+  const auto model = model_matrix(geom.rot, geom.pos);
+  glPushMatrix();
+  glMultMatrixd(model.data());
+  const double r = geom.size[0], half_length = geom.size[1];
+  switch (geom.shape) {
+    case Shape::Plane: {
+      // MuJoCo treats a zero plane size as infinite; far_extent reaches the far clipping plane.
+      const double hx = geom.size[0] > 0 ? geom.size[0] : far_extent;
+      const double hy = geom.size[1] > 0 ? geom.size[1] : far_extent;
+      if (mat.textured) {
+        glBindTexture(GL_TEXTURE_2D, checker_texture(mat.checker));
+        glEnable(GL_TEXTURE_2D);
+        glMatrixMode(GL_TEXTURE);
+        glLoadIdentity();
+        glTranslated(0.5, 0.5, 0);
+        glScaled(hx / (2 * mat.checker.square), hy / (2 * mat.checker.square), 1);
+        glMatrixMode(GL_MODELVIEW);
+      }
+      glScaled(hx, hy, 1);
+      draw_mesh(plane_grid(hx, hy));
+      glDisable(GL_TEXTURE_2D);
+      break;
+    }
+    case Shape::Sphere:
+      glScaled(r, r, r);
+      draw_mesh(sphere);
+      break;
+    case Shape::Capsule:
+      glPushMatrix();
+      glScaled(r, r, half_length);
+      draw_mesh(tube);
+      glPopMatrix();
+      glPushMatrix();
+      glTranslated(0, 0, half_length);
+      glScaled(r, r, r);
+      draw_mesh(hemisphere_top);
+      glPopMatrix();
+      glTranslated(0, 0, -half_length);
+      glScaled(r, r, r);
+      draw_mesh(hemisphere_bottom);
+      break;
+    case Shape::Cylinder:
+      glScaled(r, r, half_length);
+      draw_mesh(cylinder);
+      break;
+    case Shape::Box:
+      glScaled(geom.size[0], geom.size[1], geom.size[2]);
+      draw_mesh(box);
+      break;
+  }
+  glPopMatrix();
+}
+
+void Renderer::Impl::downsample(uint8_t* out_rgb) const {
+  const int n = supersample * supersample;
+  const size_t stride = static_cast<size_t>(fb_width) * 4;
+  for (int y = 0; y < height; ++y) {
+    // Output row 0 is the top; the framebuffer's first row is the bottom.
+    const uint8_t* block_row = framebuffer.data() + static_cast<size_t>(height - 1 - y) * supersample * stride;
+    for (int x = 0; x < width; ++x) {
+      unsigned sum[3] = {0, 0, 0};
+      for (int sy = 0; sy < supersample; ++sy) {
+        const uint8_t* p = block_row + sy * stride + static_cast<size_t>(x) * supersample * 4;
+        for (int sx = 0; sx < supersample; ++sx, p += 4) {
+          sum[0] += p[0];
+          sum[1] += p[1];
+          sum[2] += p[2];
+        }
+      }
+      for (int k = 0; k < 3; ++k) *out_rgb++ = static_cast<uint8_t>((sum[k] + n / 2) / n);
+    }
+  }
+}
+
+Renderer::Renderer(int width, int height, int supersample)
+    : impl_(std::make_unique<Impl>(width, height, supersample)) {}
+
+Renderer::~Renderer() = default;
+
+int Renderer::width() const { return impl_->width; }
+int Renderer::height() const { return impl_->height; }
+
+void Renderer::render(const Scene& scene, const Camera& camera, uint8_t* out_rgb) {
+  if (!out_rgb) fail(DN_EINVAL, "Renderer::render: out_rgb is null");
+  if (!(camera.znear > 0 && camera.zfar > camera.znear && camera.fovy_deg > 0 && camera.fovy_deg < 180))
+    fail(DN_EINVAL, "Renderer::render: bad camera (need 0 < znear < zfar, 0 < fovy < 180)");
+  Impl& r = *impl_;
+  r.make_current();  // another Renderer may have been current on this thread
+
+  glClearColor(0, 0, 0, 1);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  glMatrixMode(GL_PROJECTION);
+  glLoadIdentity();
+  const double top = camera.znear * std::tan(camera.fovy_deg * std::numbers::pi / 360);
+  const double right = top * r.fb_width / r.fb_height;
+  glFrustum(-right, right, -top, top, camera.znear, camera.zfar);
+
+  r.set_lights(scene, camera);
+  const auto view = view_matrix(camera, true);
+  glMatrixMode(GL_MODELVIEW);
+  glLoadMatrixd(view.data());
+  for (const Geom& geom : scene.geoms)
+    if (geom.material.rgba[3] >= 1) r.draw_geom(geom, camera.zfar);
+  r.draw_sky(scene, camera);
+  // Translucent geoms last, blended over everything without hiding each other.
+  glLoadMatrixd(view.data());
+  glEnable(GL_BLEND);
+  glDepthMask(GL_FALSE);
+  for (const Geom& geom : scene.geoms)
+    if (geom.material.rgba[3] < 1) r.draw_geom(geom, camera.zfar);
+  glDepthMask(GL_TRUE);
+  glDisable(GL_BLEND);
+
+  glFinish();
+  r.downsample(out_rgb);
+}
+
+}  // namespace dn::render

@@ -1,0 +1,32 @@
+// A Task is one simulated system with its reward, in dm_control's sense: it owns the physics, draws the
+// initial state of an episode, advances one control step, and describes what the camera sees. Episode
+// logic (time limit, action repeat, seeding, pixels) lives in Environment, not here.
+#pragma once
+
+#include "core/rng.h"
+#include "envs/render/scene.h"
+
+namespace dn::envs {
+
+class Task {
+ public:
+  virtual ~Task() = default;
+
+  virtual int action_dim() const = 0;
+  virtual int state_dim() const = 0;
+  virtual double physics_timestep() const = 0;
+  virtual int physics_steps_per_control_step() const = 0;
+
+  // Reset the physics to a random initial state drawn from rng.
+  virtual void initialize_episode(Rng& rng) = 0;
+  // Hold `action` (action_dim values, already clipped to [-1, 1]) for one control step.
+  virtual void control_step(const double* action) = 0;
+  // Reward of the state reached by the last control step.
+  virtual double reward() const = 0;
+  // The true low-dimensional state (state_dim values).
+  virtual void state(double* out) const = 0;
+  // The current scene and the pixel camera.
+  virtual void describe_scene(render::Scene& scene, render::Camera& camera) const = 0;
+};
+
+}  // namespace dn::envs

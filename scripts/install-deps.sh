@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Install every Debian package that building and testing denoise need. Idempotent: when all packages
+# are present it only checks and exits (no apt-get update, no network). Run as root (or with sudo).
+set -euo pipefail
+
+packages=(
+  build-essential cmake ninja-build pkg-config ccache
+  libode-dev          # physics
+  libeigen3-dev       # tensors and linear algebra
+  libopencv-dev       # image and video I/O
+  libosmesa6-dev      # offscreen OpenGL rendering
+  libcli11-dev        # command-line parsing
+  doctest-dev         # unit tests
+  opencv-doc          # examples/data/*.avi: the built-in natural videos for distractors
+  python3             # the ctypes example
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages already installed"
+  exit 0
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+echo "install-deps: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"

@@ -1,0 +1,12 @@
+# The C API as a C99 program sees it: strict flags, public headers only, linked to libdenoise.so.
+add_executable(c_api_test c_api_test.c)
+target_link_libraries(c_api_test PRIVATE denoise)
+set_target_properties(c_api_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(c_api_test PRIVATE -Wall -Wextra -pedantic -Werror -O2)
+add_test(NAME c_api_test COMMAND c_api_test)
+
+# The same headers compile as C++ too.
+add_executable(cxx_header_test cxx_header_test.cpp)
+target_link_libraries(cxx_header_test PRIVATE denoise)
+target_compile_options(cxx_header_test PRIVATE -Wall -Wextra -pedantic -Werror)
+add_test(NAME cxx_header_test COMMAND cxx_header_test)

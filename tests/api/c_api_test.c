@@ -1,0 +1,139 @@
+/* The C API from C99: create, reset, step, state, and every documented error path. */
+#include <denoise/denoise.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static int passed = 0, failed = 0;
+
+#define EXPECT(cond)                                                       \
+  do {                                                                     \
+    if (cond) {                                                            \
+      ++passed;                                                            \
+    } else {                                                               \
+      ++failed;                                                            \
+      fprintf(stderr, "%s:%d: FAILED: %s (last error: %s)\n", __FILE__, __LINE__, #cond, dn_last_error()); \
+    }                                                                      \
+  } while (0)
+
+static int contains(const char* text, const char* part) { return text && strstr(text, part) != NULL; }
+
+int main(void) {
+  dn_env* env = NULL;
+  dn_env* unknown = (dn_env*)&passed; /* overwritten with NULL on failure */
+  dn_env_info info = DN_ENV_INFO_INIT;
+  dn_step_result result = DN_STEP_RESULT_INIT;
+  size_t obs_size, i, found = 0;
+  uint8_t* obs;
+  float action[2] = {0.25f, -0.5f};
+  double state[8], state_after[8];
+  int distinct = 0;
+
+  /* Status strings and versions. */
+  EXPECT(contains(dn_status_string(DN_EINVAL), "DN_EINVAL"));
+  EXPECT(contains(dn_status_string(12345), "unknown"));
+  EXPECT(dn_last_error() != NULL);
+  EXPECT(strcmp(dn_version_string(), DN_VERSION_STRING) == 0);
+
+  /* Registry. */
+  EXPECT(dn_env_count() >= 2);
+  for (i = 0; i < dn_env_count(); ++i)
+    if (strcmp(dn_env_id(i), "reacher_easy") == 0 || strcmp(dn_env_id(i), "reacher_easy_noiseless") == 0) ++found;
+  EXPECT(found == 2);
+  EXPECT(dn_env_id(dn_env_count()) == NULL);
+
+  /* Creation errors. */
+  EXPECT(dn_env_create(NULL, "reacher_easy", 0) == DN_EINVAL);
+  EXPECT(dn_env_create(&unknown, NULL, 0) == DN_EINVAL);
+  EXPECT(dn_env_create(&unknown, "no_such_env", 0) == DN_ENOTFOUND);
+  EXPECT(unknown == NULL);
+  EXPECT(contains(dn_last_error(), "no_such_env") && contains(dn_last_error(), "reacher_easy_noiseless"));
+  dn_env_destroy(NULL); /* a no-op */
+
+  EXPECT(dn_env_create(&env, "reacher_easy", 123) == DN_OK);
+  if (!env) {
+    printf("%d passed, %d failed\n", passed, failed + 1);
+    return 1;
+  }
+
+  /* Info and struct_size versioning. */
+  EXPECT(dn_env_get_info(env, &info) == DN_OK);
+  EXPECT(info.action_dim == 2 && info.obs_height == 64 && info.obs_width == 64 && info.obs_channels == 3);
+  EXPECT(info.state_dim == 8 && info.max_episode_steps == 500 && info.action_repeat == 2);
+  EXPECT(fabs(info.control_timestep - 0.02) < 1e-12 && fabs(info.physics_timestep - 0.02) < 1e-12);
+  {
+    dn_env_info bad = DN_ENV_INFO_INIT;
+    bad.struct_size += 4;
+    EXPECT(dn_env_get_info(env, &bad) == DN_EVERSION);
+    EXPECT(contains(dn_last_error(), "struct_size"));
+    EXPECT(dn_env_get_info(NULL, &info) == DN_EINVAL);
+    EXPECT(dn_env_get_info(env, NULL) == DN_EINVAL);
+  }
+  obs_size = (size_t)info.obs_height * (size_t)info.obs_width * (size_t)info.obs_channels;
+  obs = (uint8_t*)malloc(obs_size);
+
+  /* Order: no step and no state before reset. */
+  EXPECT(dn_env_step(env, action, 2, obs, obs_size, &result) == DN_ESTATE);
+  EXPECT(contains(dn_last_error(), "reset"));
+  EXPECT(dn_env_get_state(env, state, 8) == DN_ESTATE);
+
+  /* Buffers. */
+  EXPECT(dn_env_reset(env, obs, obs_size - 1) == DN_EBUFSIZE);
+  EXPECT(contains(dn_last_error(), "12288"));
+  EXPECT(dn_env_reset(NULL, obs, obs_size) == DN_EINVAL);
+  EXPECT(dn_env_reset(env, obs, obs_size) == DN_OK);
+  for (i = 3; i < obs_size; i += 3)
+    if (memcmp(obs, obs + i, 3) != 0) ++distinct;
+  EXPECT(distinct > 100); /* not one colour */
+  EXPECT(dn_env_get_state(env, state, 7) == DN_EBUFSIZE);
+  EXPECT(dn_env_get_state(env, NULL, 8) == DN_EINVAL);
+  EXPECT(dn_env_get_state(env, state, 8) == DN_OK);
+
+  /* Bad actions leave the env unchanged. */
+  {
+    float nan_action[2];
+    nan_action[0] = 0.0f;
+    nan_action[1] = (float)NAN;
+    EXPECT(dn_env_step(env, nan_action, 2, obs, obs_size, &result) == DN_EINVAL);
+    EXPECT(contains(dn_last_error(), "NaN"));
+    nan_action[1] = (float)INFINITY;
+    EXPECT(dn_env_step(env, nan_action, 2, obs, obs_size, &result) == DN_EINVAL);
+    EXPECT(dn_env_step(env, action, 1, obs, obs_size, &result) == DN_EINVAL);
+    EXPECT(dn_env_step(env, NULL, 2, obs, obs_size, &result) == DN_EINVAL);
+    EXPECT(dn_env_step(env, action, 2, obs, 100, &result) == DN_EBUFSIZE);
+    EXPECT(dn_env_step(env, action, 2, NULL, 5, &result) == DN_EINVAL);
+    EXPECT(dn_env_step(env, action, 2, obs, obs_size, NULL) == DN_EINVAL);
+    {
+      dn_step_result bad = DN_STEP_RESULT_INIT;
+      bad.struct_size = 3;
+      EXPECT(dn_env_step(env, action, 2, obs, obs_size, &bad) == DN_EVERSION);
+    }
+    EXPECT(dn_env_get_state(env, state_after, 8) == DN_OK);
+    EXPECT(memcmp(state, state_after, sizeof state) == 0);
+  }
+
+  /* A whole episode: reward in [0, 2] per agent step, truncation at 500. */
+  {
+    int steps = 0, bad_reward = 0;
+    do {
+      EXPECT(dn_env_step(env, action, 2, obs, obs_size, &result) == DN_OK);
+      if (result.reward < 0.0f || result.reward > 2.0f) ++bad_reward;
+      ++steps;
+    } while (!result.truncated && !result.terminated && steps < 1000);
+    EXPECT(steps == 500 && result.episode_step == 500 && result.truncated == 1 && result.terminated == 0);
+    EXPECT(bad_reward == 0);
+    EXPECT(dn_env_step(env, action, 2, obs, obs_size, &result) == DN_ESTATE);
+    EXPECT(dn_env_get_state(env, state_after, 8) == DN_OK);
+    EXPECT(memcmp(state, state_after, sizeof state) != 0); /* the arm moved */
+  }
+  /* Physics only: NULL observation. */
+  EXPECT(dn_env_reset(env, NULL, 0) == DN_OK);
+  EXPECT(dn_env_step(env, action, 2, NULL, 0, &result) == DN_OK);
+
+  free(obs);
+  dn_env_destroy(env);
+  printf("%d passed, %d failed\n", passed, failed);
+  return failed == 0 ? 0 : 1;
+}
