@@ -2,6 +2,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <vector>
 
 #include "cli/commands.h"
@@ -18,6 +19,7 @@ struct RolloutOptions {
   uint64_t seed = 0;
   std::string out;
   int scale = 4;
+  bool no_video = false;
 };
 
 void run_rollout(const RolloutOptions& o) {
@@ -40,29 +42,36 @@ void run_rollout(const RolloutOptions& o) {
     char name[64];
     std::snprintf(name, sizeof name, "episode-%03d", episode);
     const double fps = 1.0 / (info.control_timestep * info.action_repeat);
-    VideoFile video((fs::path(o.out) / (std::string(name) + ".mp4")).string(), info.obs_width, info.obs_height,
-                    fps, o.scale);
-    check(dn_env_reset(env.get(), obs.data(), obs.size()));
-    write_png((fs::path(o.out) / (std::string(name) + ".png")).string(), obs.data(), info.obs_width,
-              info.obs_height, o.scale);
-    video.write(obs.data());
+    std::unique_ptr<VideoFile> video;
+    if (!o.no_video)
+      video = std::make_unique<VideoFile>((fs::path(o.out) / (std::string(name) + ".mp4")).string(), info.obs_width,
+                                          info.obs_height, fps, o.scale);
+    // Without video the env skips rendering entirely (physics only).
+    uint8_t* obs_ptr = video ? obs.data() : nullptr;
+    const size_t obs_size = video ? obs.size() : 0;
+    check(dn_env_reset(env.get(), obs_ptr, obs_size));
+    if (video) {
+      write_png((fs::path(o.out) / (std::string(name) + ".png")).string(), obs.data(), info.obs_width,
+                info.obs_height, o.scale);
+      video->write(obs.data());
+    }
 
     double episode_return = 0.0;
     dn_step_result result = DN_STEP_RESULT_INIT;
     do {
       if (o.policy == "random") random_actions.fill(action);
-      check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &result));
+      check(dn_env_step(env.get(), action.data(), action.size(), obs_ptr, obs_size, &result));
       episode_return += result.reward;
-      video.write(obs.data());
+      if (video) video->write(obs.data());
     } while (!result.terminated && !result.truncated);
 
     returns << "{\"episode\": " << episode << ", \"seed\": " << seed << ", \"return\": " << episode_return
             << ", \"length\": " << result.episode_step << ", \"env\": \"" << json_escape(o.env_id)
             << "\", \"policy\": \"" << o.policy << "\"}\n";
     returns.flush();
-    std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f over %d steps -> %s/%s.mp4 [%s]\n", episode + 1,
+    std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f over %d steps%s%s/%s.mp4 [%s]\n", episode + 1,
                  o.episodes, static_cast<unsigned long long>(seed), episode_return, result.episode_step,
-                 o.out.c_str(), name, video.codec().c_str());
+                 video ? " -> " : "", video ? o.out.c_str() : "", video ? name : "", video ? video->codec().c_str() : "no video");
   }
   if (!returns) throw CliError("writing returns.jsonl failed");
 }
@@ -82,6 +91,7 @@ void add_rollout_command(CLI::App& app) {
   cmd->add_option("--scale", opts->scale, "Integer upscaling of video and PNG frames (1 = raw observation)")
       ->check(CLI::Range(1, 16))
       ->capture_default_str();
+  cmd->add_flag("--no-video", opts->no_video, "Write only returns.jsonl and skip rendering (physics only)");
   cmd->callback([opts] { run_rollout(*opts); });
 }
 

@@ -296,3 +296,29 @@ TEST_CASE("registry: unknown ids name the valid ones") {
   }
   CHECK(registered_envs().size() >= 2);
 }
+
+TEST_CASE("reacher fidelity: mean random-action return over seeds 0..29 lies in the MuJoCo band") {
+  // envs_reference.md: MuJoCo mean 56 (std 100) for uniform random actions; band for a 30-seed mean: 15..150.
+  double total = 0;
+  for (uint64_t seed = 0; seed < 30; ++seed) {
+    auto env = make_env("reacher_easy", seed);
+    dn::Rng actions(seed);
+    env->reset(nullptr, 0);
+    StepOutcome r;
+    do {
+      const float a[2] = {static_cast<float>(actions.uniform(-1, 1)), static_cast<float>(actions.uniform(-1, 1))};
+      r = env->step(a, 2, nullptr, 0);
+      total += r.reward;
+    } while (!r.truncated);
+  }
+  const double mean = total / 30;
+  MESSAGE("reacher_easy random-action mean return over 30 seeds: " << mean);
+  CHECK(mean >= 15);
+  CHECK(mean <= 150);
+}
+
+TEST_CASE("ODE failures throw dn::Error instead of aborting the process") {
+  ensure_ode_ready();
+  // ODE's argument checks call its debug handler, which by default aborts; ours throws.
+  CHECK_THROWS_AS(dBodyCreate(nullptr), dn::Error);
+}
