@@ -29,15 +29,32 @@ DN_API const char* dn_env_id(size_t i) {
   return id;
 }
 
-DN_API dn_status dn_env_create(dn_env** out, const char* env_id, uint64_t seed) {
+DN_API void dn_env_params_init(dn_env_params* params) {
+  if (params) *params = dn_env_params{sizeof(dn_env_params), nullptr, 1000, 0};
+}
+
+DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uint64_t seed,
+                                           const dn_env_params* params) {
   return guard(__func__, [&] {
     require(out, "out");
     *out = nullptr;
     require(env_id, "env_id");
+    dn::envs::EnvParams p;
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_env_params), "dn_env_params");
+      if (params->video_dir) p.video_dir = params->video_dir;
+      if (params->video_frames < 1) dn::fail(DN_EINVAL, "dn_env_params.video_frames must be >= 1");
+      p.video_frames = params->video_frames;
+      p.video_restart_each_episode = params->video_restart_each_episode != 0;
+    }
     auto env = std::make_unique<dn_env>();
-    env->impl = dn::envs::make_env(env_id, seed);
+    env->impl = dn::envs::make_env(env_id, seed, p);
     *out = env.release();
   });
+}
+
+DN_API dn_status dn_env_create(dn_env** out, const char* env_id, uint64_t seed) {
+  return dn_env_create_with_params(out, env_id, seed, nullptr);
 }
 
 DN_API void dn_env_destroy(dn_env* env) {
@@ -50,8 +67,9 @@ DN_API dn_status dn_env_get_info(const dn_env* env, dn_env_info* out) {
     require(out, "out");
     check_struct_size(out->struct_size, sizeof(dn_env_info), "dn_env_info");
     const auto i = env->impl->info();
-    *out = dn_env_info{sizeof(dn_env_info), i.action_dim, i.obs_height, i.obs_width, i.obs_channels,
-                       i.state_dim, i.max_episode_steps, i.action_repeat, i.control_timestep, i.physics_timestep};
+    *out = dn_env_info{sizeof(dn_env_info), i.action_dim,       i.obs_height,    i.obs_width,
+                       i.obs_channels,      i.state_dim,        i.noise_state_dim, i.max_episode_steps,
+                       i.action_repeat,     i.control_timestep, i.physics_timestep};
   });
 }
 
@@ -79,6 +97,23 @@ DN_API dn_status dn_env_get_state(const dn_env* env, double* out, size_t n) {
     require(env, "env");
     env->impl->state(out, n);
   });
+}
+
+DN_API dn_status dn_env_get_noise_state(const dn_env* env, double* out, size_t n) {
+  return guard(__func__, [&] {
+    require(env, "env");
+    env->impl->noise_state(out, n);
+  });
+}
+
+DN_API const char* dn_env_noise_state_name(const dn_env* env, size_t i) {
+  const char* name = nullptr;
+  guard(__func__, [&] {
+    require(env, "env");
+    const auto& names = env->impl->noise_state_names();
+    if (i < names.size()) name = names[i].c_str();
+  });
+  return name;
 }
 
 }  // extern "C"

@@ -5,9 +5,12 @@ add_subdirectory(render)
 
 add_library(dn_envs STATIC
   physics/ode_world.cpp
+  distractors/video_source.cpp
+  distractors/video_background.cpp
+  distractors/camera_jitter.cpp
   reacher/reacher.cpp
   rewards.cpp
   environment.cpp
   registry.cpp)
 target_include_directories(dn_envs PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(dn_envs PUBLIC dn_core dn_render PRIVATE PkgConfig::ODE)
+target_link_libraries(dn_envs PUBLIC dn_core dn_render PRIVATE PkgConfig::ODE opencv_core opencv_imgproc opencv_videoio)

@@ -4,10 +4,13 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "envs/distractors/camera_jitter.h"
+#include "envs/distractors/video_background.h"
 
 namespace dn::envs {
 
-Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, uint64_t seed)
+Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, uint64_t seed,
+                         const DistractorConfig& distractors)
     : task_(std::move(task)),
       config_(config),
       init_rng_(derive_seed(seed, static_cast<uint64_t>(EnvStream::InitialState))),
@@ -15,6 +18,32 @@ Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, ui
       clipped_action_(task_->action_dim()) {
   if (config.action_repeat < 1 || config.max_control_steps < config.action_repeat)
     fail(DN_EINVAL, "env config: action_repeat must be >= 1 and <= max_control_steps");
+  if (distractors.noisy_sensor && !distractors.video_background)
+    fail(DN_EINVAL, "the noisy sensor reads the video background, which is off");
+  if (distractors.video_background) {
+    VideoSourceConfig video = distractors.video;
+    video.width = config.width;
+    video.height = config.height;
+    auto background = std::make_unique<VideoBackground>(
+        video, task_->background_mask(), distractors.video_restart_each_episode,
+        Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::VideoBackground))));
+    if (distractors.noisy_sensor) {
+      const double scale = task_->sensor_offset(1.0);
+      auto sensor = std::make_unique<NoisySensor>(*background, scale);
+      layers_.push_back(std::move(background));
+      layers_.push_back(std::move(sensor));
+    } else {
+      layers_.push_back(std::move(background));
+    }
+  }
+  if (distractors.camera_jitter)
+    layers_.push_back(std::make_unique<CameraJitter>(
+        SmoothRandomWalkConfig{}, Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::CameraJitter)))));
+  for (const auto& layer : layers_) {
+    auto names = layer->noise_state_names();
+    layer_noise_dims_.push_back(names.size());
+    noise_names_.insert(noise_names_.end(), names.begin(), names.end());
+  }
 }
 
 EnvInfo Environment::info() const {
@@ -24,6 +53,7 @@ EnvInfo Environment::info() const {
                  config_.width,
                  3,
                  task_->state_dim(),
+                 static_cast<int>(noise_names_.size()),
                  config_.max_control_steps / config_.action_repeat,
                  config_.action_repeat,
                  physics_dt * task_->physics_steps_per_control_step(),
@@ -48,11 +78,13 @@ void Environment::check_obs_buffer(const uint8_t* obs, size_t obs_size) const {
 void Environment::render(uint8_t* obs) {
   task_->describe_scene(scene_, camera_);
   renderer_.render(scene_, camera_, obs);
+  for (const auto& layer : layers_) layer->apply(obs, config_.width, config_.height);
 }
 
 void Environment::reset(uint8_t* obs, size_t obs_size) {
   check_obs_buffer(obs, obs_size);
   task_->initialize_episode(init_rng_);
+  for (const auto& layer : layers_) layer->reset();
   control_steps_ = 0;
   episode_running_ = true;
   has_reset_ = true;
@@ -74,12 +106,17 @@ StepOutcome Environment::step(const float* action, size_t action_dim, uint8_t* o
   for (size_t i = 0; i < expected; ++i) clipped_action_[i] = std::clamp(static_cast<double>(action[i]), -1.0, 1.0);
   StepOutcome out;
   for (int r = 0; r < config_.action_repeat; ++r) {
+    double sensor_noise = 0.0;
+    for (const auto& layer : layers_) sensor_noise += layer->sensor_noise();
     task_->control_step(clipped_action_.data());
-    out.reward += task_->reward();
+    out.reward += task_->reward(sensor_noise);
     ++control_steps_;
+    out.truncated = control_steps_ >= config_.max_control_steps;
+    // As in Denoised MDP, the noise processes do not advance on the control step that ends the episode.
+    if (!out.truncated)
+      for (const auto& layer : layers_) layer->advance();
   }
   out.episode_step = control_steps_ / config_.action_repeat;
-  out.truncated = control_steps_ >= config_.max_control_steps;
   episode_running_ = !out.truncated;
   if (obs) render(obs);
   return out;
@@ -91,6 +128,18 @@ void Environment::state(double* out, size_t n) const {
   if (n < dim) fail(DN_EBUFSIZE, "state buffer of " + std::to_string(n) + " doubles is too small: " + std::to_string(dim) + " needed");
   if (!has_reset_) fail(DN_ESTATE, "no state before the first reset: call dn_env_reset first");
   task_->state(out);
+}
+
+void Environment::noise_state(double* out, size_t n) const {
+  if (!out && !noise_names_.empty()) fail(DN_EINVAL, "noise state buffer is NULL");
+  if (n < noise_names_.size())
+    fail(DN_EBUFSIZE, "noise state buffer of " + std::to_string(n) + " doubles is too small: " +
+                          std::to_string(noise_names_.size()) + " needed");
+  if (!has_reset_) fail(DN_ESTATE, "no noise state before the first reset: call dn_env_reset first");
+  for (size_t i = 0; i < layers_.size(); ++i) {
+    layers_[i]->noise_state(out);
+    out += layer_noise_dims_[i];
+  }
 }
 
 }  // namespace dn::envs

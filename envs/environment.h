@@ -9,6 +9,8 @@
 #include <vector>
 
 #include "core/rng.h"
+#include "envs/distractors/distractor.h"
+#include "envs/distractors/video_source.h"
 #include "envs/render/renderer.h"
 #include "envs/task.h"
 
@@ -22,8 +24,18 @@ struct EnvConfig {
   int supersample = 4;           // rendered at (width, height) x supersample, then box-filtered
 };
 
+// Which Denoised MDP distractors wrap the task (the DMC variants of algorithm.md §5.1), in the order
+// render -> video background -> camera jitter; the noisy sensor reads the background.
+struct DistractorConfig {
+  bool video_background = false;
+  bool noisy_sensor = false;   // requires video_background
+  bool camera_jitter = false;
+  VideoSourceConfig video;
+  bool video_restart_each_episode = false;  // Denoised MDP never restarts the video at a reset
+};
+
 struct EnvInfo {
-  int action_dim, obs_height, obs_width, obs_channels, state_dim, max_episode_steps, action_repeat;
+  int action_dim, obs_height, obs_width, obs_channels, state_dim, noise_state_dim, max_episode_steps, action_repeat;
   double control_timestep, physics_timestep;
 };
 
@@ -35,11 +47,12 @@ struct StepOutcome {
 };
 
 // Fixed ids of the env's child random streams (see architecture.md, "Randomness").
-enum class EnvStream : uint64_t { InitialState = 1 };
+enum class EnvStream : uint64_t { InitialState = 1, VideoBackground = 2, CameraJitter = 3 };
 
 class Environment {
  public:
-  Environment(std::unique_ptr<Task> task, const EnvConfig& config, uint64_t seed);
+  Environment(std::unique_ptr<Task> task, const EnvConfig& config, uint64_t seed,
+              const DistractorConfig& distractors = {});
 
   EnvInfo info() const;
   size_t observation_size() const;
@@ -49,6 +62,9 @@ class Environment {
   void reset(uint8_t* obs, size_t obs_size);
   StepOutcome step(const float* action, size_t action_dim, uint8_t* obs, size_t obs_size);
   void state(double* out, size_t n) const;
+  // The true state of every distractor (names from noise_state_names()); empty for noiseless envs.
+  void noise_state(double* out, size_t n) const;
+  const std::vector<std::string>& noise_state_names() const { return noise_names_; }
 
   Task& task() { return *task_; }
 
@@ -62,6 +78,9 @@ class Environment {
   render::Renderer renderer_;
   render::Scene scene_;
   render::Camera camera_;
+  std::vector<std::unique_ptr<Distractor>> layers_;  // in application order
+  std::vector<std::string> noise_names_;
+  std::vector<size_t> layer_noise_dims_;
   std::vector<double> clipped_action_;
   bool episode_running_ = false;
   bool has_reset_ = false;

@@ -8,19 +8,50 @@
 namespace dn::envs {
 namespace {
 
+struct TaskEntry {
+  std::string name;  // "reacher_easy"
+  std::string description;
+  std::function<std::unique_ptr<Task>()> make;
+};
+
+// The four Denoised MDP DMC variants (algorithm.md §5.1).
+struct Variant {
+  const char* suffix;
+  const char* description;
+  bool video_background, noisy_sensor, camera_jitter;
+};
+constexpr Variant kVariants[] = {
+    {"noiseless", "no distractor", false, false, false},
+    {"video_background", "natural video behind the scene", true, false, false},
+    {"video_background_noisy_sensor", "video background; the reward reads a sensor perturbed by the video", true, true, false},
+    {"video_background_camera_jitter", "video background; the camera shakes in a smooth random walk", true, false, true},
+};
+
+const std::vector<TaskEntry>& tasks() {
+  static const std::vector<TaskEntry> table = {
+      {"reacher_easy", "DMC reacher-easy: 2-link arm, reward 1 within 6 cm of the target",
+       [] { return std::make_unique<ReacherEasy>(); }},
+  };
+  return table;
+}
+
 struct Entry {
   RegisteredEnv info;
-  std::function<std::unique_ptr<Task>()> make_task;
-  EnvConfig config;
+  const TaskEntry* task;
+  const Variant* variant;
 };
 
 const std::vector<Entry>& entries() {
   static const std::vector<Entry> table = [] {
     std::vector<Entry> t;
-    auto reacher = [] { return std::make_unique<ReacherEasy>(); };
-    const std::string reacher_text = "DMC reacher-easy: 2-link arm, sparse reward within 6 cm of the target";
-    t.push_back({{"reacher_easy_noiseless", "reacher_easy_noiseless", reacher_text}, reacher, EnvConfig{}});
-    t.push_back({{"reacher_easy", "reacher_easy_noiseless", reacher_text + " (alias)"}, reacher, EnvConfig{}});
+    for (const auto& task : tasks()) {
+      for (const auto& v : kVariants) {
+        const std::string id = task.name + "_" + v.suffix;
+        t.push_back({{id, id, task.description + "; " + v.description}, &task, &v});
+      }
+      // The bare task name is the noiseless variant.
+      t.push_back({{task.name, task.name + "_noiseless", "alias of " + task.name + "_noiseless"}, &task, &kVariants[0]});
+    }
     return t;
   }();
   return table;
@@ -37,9 +68,18 @@ const std::vector<RegisteredEnv>& registered_envs() {
   return list;
 }
 
-std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed) {
-  for (const auto& e : entries())
-    if (e.info.id == id) return std::make_unique<Environment>(e.make_task(), e.config, seed);
+std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed, const EnvParams& params) {
+  for (const auto& e : entries()) {
+    if (e.info.id != id) continue;
+    DistractorConfig d;
+    d.video_background = e.variant->video_background;
+    d.noisy_sensor = e.variant->noisy_sensor;
+    d.camera_jitter = e.variant->camera_jitter;
+    d.video.directory = params.video_dir;
+    d.video.total_frames = params.video_frames;
+    d.video_restart_each_episode = params.video_restart_each_episode;
+    return std::make_unique<Environment>(e.task->make(), EnvConfig{}, seed, d);
+  }
   std::string valid;
   for (const auto& e : entries()) valid += (valid.empty() ? "" : ", ") + e.info.id;
   fail(DN_ENOTFOUND, "unknown env id '" + id + "'; valid ids: " + valid);

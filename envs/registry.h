@@ -16,10 +16,17 @@ struct RegisteredEnv {
   std::string description;
 };
 
+// Options a user may set when creating an env (the C API's dn_env_params).
+struct EnvParams {
+  std::string video_dir;            // empty: $DENOISE_VIDEO_DIR, else the built-in opencv-doc videos
+  int video_frames = 1000;          // frames kept from the shuffled video list
+  bool video_restart_each_episode = false;
+};
+
 // All ids in registration order (canonical ids and aliases). Thread-safe (built once).
 const std::vector<RegisteredEnv>& registered_envs();
 
 // Build an env by id; throws dn::Error(DN_ENOTFOUND) naming the valid ids for an unknown one.
-std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed);
+std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed, const EnvParams& params = {});
 
 }  // namespace dn::envs

@@ -8,6 +8,12 @@
 
 namespace dn::envs {
 
+// Which rendered pixels a video background replaces (Denoised MDP, algorithm.md §5.1).
+enum class BackgroundMask {
+  BlueStrictlyGreatest,  // 'dbc' rule, B > R and B > G: cheetah, reacher
+  BlueAmongGreatest,     // 'argmax' rule, B >= R and B >= G: walker (its grey floor is replaced too)
+};
+
 class Task {
  public:
   virtual ~Task() = default;
@@ -21,8 +27,14 @@ class Task {
   virtual void initialize_episode(Rng& rng) = 0;
   // Hold `action` (action_dim values, already clipped to [-1, 1]) for one control step.
   virtual void control_step(const double* action) = 0;
-  // Reward of the state reached by the last control step.
-  virtual double reward() const = 0;
+  // Reward of the state reached by the last control step. `sensor_noise` (in [-0.5, 0.5]; 0 when the
+  // noisy-sensor distractor is off) perturbs the task's reward-relevant reading before the reward is
+  // computed, each task by its own scale (cheetah speed += 10 n, walker height += 1.2 n, reacher
+  // distance += 0.06 n).
+  virtual double reward(double sensor_noise) const = 0;
+  // The task's sensor perturbation for a given noise value, in the reading's units (for the noise state).
+  virtual double sensor_offset(double sensor_noise) const = 0;
+  virtual BackgroundMask background_mask() const { return BackgroundMask::BlueStrictlyGreatest; }
   // The true low-dimensional state (state_dim values).
   virtual void state(double* out) const = 0;
   // The current scene and the pixel camera.

@@ -3,7 +3,7 @@ add_library(dn_core INTERFACE)
 target_include_directories(dn_core INTERFACE ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(dn_core INTERFACE denoise_headers)
 
-# lib/nn: tensors, autodiff, layers, Adam, safetensors (added when present).
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/nn/CMakeLists.txt)
+# lib/nn: tensors, autodiff, layers, Adam, safetensors.
+if(DENOISE_BUILD_NN AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/nn/CMakeLists.txt)
   add_subdirectory(nn)
 endif()

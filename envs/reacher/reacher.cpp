@@ -140,8 +140,9 @@ void ReacherEasy::initialize_episode(Rng& rng) {
 
 void ReacherEasy::control_step(const double* action) { physics_.step(action[0], action[1]); }
 
-double ReacherEasy::reward() const {
-  return reacher_reward(physics_.finger_to_target_distance(), kTargetRadius, kFingerRadius);
+double ReacherEasy::reward(double sensor_noise) const {
+  return reacher_reward(physics_.finger_to_target_distance() + sensor_offset(sensor_noise), kTargetRadius,
+                        kFingerRadius);
 }
 
 void ReacherEasy::state(double* out) const {

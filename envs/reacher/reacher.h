@@ -58,7 +58,8 @@ class ReacherEasy final : public Task {
   int physics_steps_per_control_step() const override { return 1; }
   void initialize_episode(Rng& rng) override;
   void control_step(const double* action) override;
-  double reward() const override;
+  double reward(double sensor_noise) const override;
+  double sensor_offset(double sensor_noise) const override { return sensor_noise * (kTargetRadius + kFingerRadius); }
   // shoulder, wrist, finger_to_target x, y, shoulder velocity, wrist velocity, target x, y.
   void state(double* out) const override;
   void describe_scene(render::Scene& scene, render::Camera& camera) const override;

@@ -16,10 +16,9 @@
 namespace dn::render {
 namespace {
 
-// Tessellation: coarser than MuJoCo's default (28 slices, 16 stacks) because llvmpipe pays per
-// triangle and a 64x64 frame cannot show the difference.
-constexpr int kSlices = 20;
-constexpr int kStacks = 10;
+// Round shapes come in levels of detail because llvmpipe pays per triangle: a geom a few pixels
+// wide gets 8 slices, a close one up to MuJoCo's default 28. Stacks (pole to pole) = slices / 2.
+constexpr std::array<int, 4> kSlicesPerLevel = {8, 12, 20, 28};
 constexpr int kCylinderRings = 4;  // rings along a cylinder: per-vertex spot lighting needs them
 constexpr int kBoxQuads = 4;
 // Lighting is per vertex, so a plane is a grid fine enough for a spot light's falloff to show.
@@ -51,8 +50,8 @@ std::array<uint8_t, 3> sky_colour(const Skybox& sky, double x, double y, double 
   return rgb;
 }
 
-// World direction of the centre of texel (s, t) in [-1, 1]^2 of cube face `face`: the inverse of the
-// GL cube-map face selection (GL spec table "cube map face selection").
+// World direction of point (sc, tc) in [-1, 1]^2 of cube face `face`, as in GL's cube-map face
+// selection table; texture coordinate (s, t) of a face is ((sc + 1) / 2, (tc + 1) / 2).
 std::array<double, 3> cube_face_direction(int face, double sc, double tc) {
   switch (face) {
     case 0: return {1, -tc, -sc};   // +X
@@ -161,10 +160,10 @@ void draw_mesh(const Mesh& mesh) {
 }
 
 // Latitudes lat0..lat1 of the unit sphere; rows go north, columns east, so quads face outwards.
-Mesh unit_sphere_band(double lat0, double lat1, int stacks) {
+Mesh unit_sphere_band(double lat0, double lat1, int stacks, int slices) {
   MeshBuilder mesh;
-  mesh.grid(stacks, kSlices, [&](int r, int c) {
-    const double lat = lat0 + (lat1 - lat0) * r / stacks, lon = 2 * std::numbers::pi * c / kSlices;
+  mesh.grid(stacks, slices, [&](int r, int c) {
+    const double lat = lat0 + (lat1 - lat0) * r / stacks, lon = 2 * std::numbers::pi * c / slices;
     const double x = std::cos(lat) * std::cos(lon), y = std::cos(lat) * std::sin(lon), z = std::sin(lat);
     mesh.vertex(x, y, z, x, y, z);
   });
@@ -172,18 +171,18 @@ Mesh unit_sphere_band(double lat0, double lat1, int stacks) {
 }
 
 // Radius 1, z in [-1, 1]; with_caps adds the two end disks.
-Mesh unit_cylinder(bool with_caps) {
+Mesh unit_cylinder(bool with_caps, int slices) {
   MeshBuilder mesh;
-  mesh.grid(kCylinderRings, kSlices, [&](int r, int c) {
-    const double lon = 2 * std::numbers::pi * c / kSlices, z = -1 + 2.0 * r / kCylinderRings;
+  mesh.grid(kCylinderRings, slices, [&](int r, int c) {
+    const double lon = 2 * std::numbers::pi * c / slices, z = -1 + 2.0 * r / kCylinderRings;
     mesh.vertex(std::cos(lon), std::sin(lon), z, std::cos(lon), std::sin(lon), 0);
   });
   if (with_caps) {
     for (double side : {1.0, -1.0}) {
       const GLuint centre = mesh.vertex(0, 0, side, 0, 0, side);
       GLuint previous = 0;
-      for (int c = 0; c <= kSlices; ++c) {
-        const double lon = 2 * std::numbers::pi * c / kSlices;
+      for (int c = 0; c <= slices; ++c) {
+        const double lon = 2 * std::numbers::pi * c / slices;
         const GLuint current = mesh.vertex(std::cos(lon), std::sin(lon), side, 0, 0, side);
         if (c > 0) {
           // Counter-clockwise seen from outside the cap.
@@ -245,10 +244,14 @@ struct Renderer::Impl {
   OSMesaContext context = nullptr;
   std::vector<uint8_t> framebuffer;  // RGBA, bottom row first (OSMesa's default)
 
-  Mesh sphere, hemisphere_top, hemisphere_bottom, tube, cylinder, box;
+  struct RoundMeshes {
+    Mesh sphere, hemisphere_top, hemisphere_bottom, tube, cylinder;  // tube = cylinder without caps
+  };
+  std::array<RoundMeshes, kSlicesPerLevel.size()> round_meshes;  // by level of detail
+  Mesh box;
   std::map<std::pair<int, int>, Mesh> plane_grids;  // by grid resolution
   std::vector<std::pair<Checker, GLuint>> checker_textures;
-  GLuint sky_texture = 0;
+  std::array<GLuint, 6> sky_textures{};  // cube faces in GL order +x, -x, +y, -y, +z, -z
   Skybox sky_params;
 
   Impl(int w, int h, int ss);
@@ -258,10 +261,12 @@ struct Renderer::Impl {
   void init_gl_state();
   const Mesh& plane_grid(double half_x, double half_y);
   GLuint checker_texture(const Checker& checker);
-  void update_sky_texture(const Skybox& sky);
+  void update_sky_textures(const Skybox& sky);
   void draw_sky(const Scene& scene, const Camera& camera);
   void set_lights(const Scene& scene, const Camera& camera);
-  void draw_geom(const Geom& geom, double far_extent);
+  size_t detail_level(const Camera& camera, const Vec3& centre, double radius) const;
+  void draw_geom(const Scene& scene, const Camera& camera, const Geom& geom);
+  void draw_plane(const Scene& scene, const Camera& camera, const Geom& geom);
   void downsample(uint8_t* out_rgb) const;
 };
 
@@ -303,23 +308,24 @@ void Renderer::Impl::init_gl_state() {
   glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
 
   // Lighting as MuJoCo 2.x sets it up: no global ambient (the headlight carries it), ambient and
-  // diffuse follow glColor, specular added after texturing so textures do not tint highlights.
+  // diffuse follow glColor. Specular is not kept apart from the texture: the reference floors show
+  // no untinted highlight.
   const GLfloat no_ambient[4] = {0, 0, 0, 1};
   glLightModelfv(GL_LIGHT_MODEL_AMBIENT, no_ambient);
   glLightModeli(GL_LIGHT_MODEL_LOCAL_VIEWER, GL_TRUE);
-  glLightModeli(GL_LIGHT_MODEL_COLOR_CONTROL, GL_SEPARATE_SPECULAR_COLOR);
   glColorMaterial(GL_FRONT_AND_BACK, GL_AMBIENT_AND_DIFFUSE);
   glEnable(GL_COLOR_MATERIAL);
-  glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_MODULATE);
 
   glEnableClientState(GL_VERTEX_ARRAY);
   glEnableClientState(GL_NORMAL_ARRAY);
   glEnableClientState(GL_TEXTURE_COORD_ARRAY);
-  sphere = unit_sphere_band(-std::numbers::pi / 2, std::numbers::pi / 2, kStacks);
-  hemisphere_top = unit_sphere_band(0, std::numbers::pi / 2, kStacks / 2);
-  hemisphere_bottom = unit_sphere_band(-std::numbers::pi / 2, 0, kStacks / 2);
-  tube = unit_cylinder(false);
-  cylinder = unit_cylinder(true);
+  for (size_t level = 0; level < kSlicesPerLevel.size(); ++level) {
+    const int slices = kSlicesPerLevel[level], stacks = slices / 2;
+    constexpr double pole = std::numbers::pi / 2;
+    round_meshes[level] = {unit_sphere_band(-pole, pole, stacks, slices), unit_sphere_band(0, pole, stacks / 2, slices),
+                           unit_sphere_band(-pole, 0, stacks / 2, slices), unit_cylinder(false, slices),
+                           unit_cylinder(true, slices)};
+  }
   box = unit_box();
 }
 
@@ -360,26 +366,20 @@ GLuint Renderer::Impl::checker_texture(const Checker& checker) {
   glBindTexture(GL_TEXTURE_2D, texture);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_REPEAT);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_REPEAT);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
-  glTexParameteri(GL_TEXTURE_2D, GL_GENERATE_MIPMAP, GL_TRUE);
+  // Nearest sampling is exact here (square borders fall on texel borders) and far cheaper in
+  // llvmpipe than (mip-mapped) linear filtering; supersampling smooths the minified far field.
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
   glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, n, n, 0, GL_RGB, GL_UNSIGNED_BYTE, texels.data());
   checker_textures.emplace_back(checker, texture);
   return texture;
 }
 
-void Renderer::Impl::update_sky_texture(const Skybox& sky) {
-  if (sky_texture != 0 && sky == sky_params) return;
-  if (sky_texture == 0) glGenTextures(1, &sky_texture);
+void Renderer::Impl::update_sky_textures(const Skybox& sky) {
+  if (sky_textures[0] != 0 && sky == sky_params) return;
+  if (sky_textures[0] == 0) glGenTextures(6, sky_textures.data());
   sky_params = sky;
-  glBindTexture(GL_TEXTURE_CUBE_MAP, sky_texture);
-  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  glTexParameteri(GL_TEXTURE_CUBE_MAP, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-
   constexpr int n = kSkyTexels;
   std::vector<uint8_t> texels(n * n * 3);
   uint64_t rng = sky.mark_seed;
@@ -388,21 +388,27 @@ void Renderer::Impl::update_sky_texture(const Skybox& sky) {
       for (int col = 0; col < n; ++col) {
         const auto d = cube_face_direction(face, 2.0 * (col + 0.5) / n - 1, 2.0 * (row + 0.5) / n - 1);
         auto rgb = sky_colour(sky, d[0], d[1], d[2]);
-        if (uniform01(rng) < sky.mark_probability) rgb = {to_byte(sky.mark_rgb[0]), to_byte(sky.mark_rgb[1]),
-                                                          to_byte(sky.mark_rgb[2])};
+        if (uniform01(rng) < sky.mark_probability)
+          rgb = {to_byte(sky.mark_rgb[0]), to_byte(sky.mark_rgb[1]), to_byte(sky.mark_rgb[2])};
         std::copy(rgb.begin(), rgb.end(), texels.begin() + (row * n + col) * 3);
       }
     }
-    glTexImage2D(GL_TEXTURE_CUBE_MAP_POSITIVE_X + face, 0, GL_RGB8, n, n, 0, GL_RGB, GL_UNSIGNED_BYTE,
-                 texels.data());
+    glBindTexture(GL_TEXTURE_2D, sky_textures[face]);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    // The gradient changes by under half a level per texel, so nearest sampling loses nothing.
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, n, n, 0, GL_RGB, GL_UNSIGNED_BYTE, texels.data());
   }
 }
 
 void Renderer::Impl::draw_sky(const Scene& scene, const Camera& camera) {
-  update_sky_texture(scene.skybox);
-  // A world-aligned cube centred on the camera, between the near and far planes; the cube-map
-  // coordinate of a corner is its direction, so each pixel gets the sky colour of its view ray.
-  // It is drawn after the opaque geoms at depth 1, so only pixels they left uncovered are shaded.
+  update_sky_textures(scene.skybox);
+  // A world-aligned cube centred on the camera, between the near and far planes, one 2-D texture
+  // per face (a cube-map lookup costs llvmpipe twice as much per pixel). It is drawn after the
+  // opaque geoms at depth 1, so only pixels they left uncovered are shaded.
   const double half = 0.5 * (camera.znear + camera.zfar) / std::numbers::sqrt3;
   const auto view = view_matrix(camera, false);
   glMatrixMode(GL_MODELVIEW);
@@ -411,24 +417,19 @@ void Renderer::Impl::draw_sky(const Scene& scene, const Camera& camera) {
   glDisable(GL_CULL_FACE);  // the cube is seen from inside
   glDepthRange(1, 1);
   glDepthMask(GL_FALSE);
-  glEnable(GL_TEXTURE_CUBE_MAP);
+  glEnable(GL_TEXTURE_2D);
   glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_REPLACE);
-  glBegin(GL_QUADS);
-  for (int axis = 0; axis < 3; ++axis) {
-    for (double side : {1.0, -1.0}) {
-      for (const auto& c : {std::array{-1.0, -1.0}, {1.0, -1.0}, {1.0, 1.0}, {-1.0, 1.0}}) {
-        double p[3];
-        p[axis] = side;
-        p[(axis + 1) % 3] = c[0];
-        p[(axis + 2) % 3] = c[1];
-        glTexCoord3dv(p);
-        glVertex3d(half * p[0], half * p[1], half * p[2]);
-      }
+  for (int face = 0; face < 6; ++face) {
+    glBindTexture(GL_TEXTURE_2D, sky_textures[face]);
+    glBegin(GL_QUADS);
+    for (const auto& [s, t] : {std::pair{0, 0}, {1, 0}, {1, 1}, {0, 1}}) {
+      const auto d = cube_face_direction(face, 2.0 * s - 1, 2.0 * t - 1);
+      glTexCoord2d(s, t);
+      glVertex3d(half * d[0], half * d[1], half * d[2]);
     }
+    glEnd();
   }
-  glEnd();
-  glDisable(GL_TEXTURE_CUBE_MAP);
-  glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_MODULATE);
+  glDisable(GL_TEXTURE_2D);
   glDepthMask(GL_TRUE);
   glDepthRange(0, 1);
   glEnable(GL_CULL_FACE);
@@ -477,57 +478,56 @@ void Renderer::Impl::set_lights(const Scene& scene, const Camera& camera) {
   }
 }
 
-void Renderer::Impl::draw_geom(const Geom& geom, double far_extent) {
+// The coarsest level whose polygonal silhouette stays within about half a framebuffer pixel of the
+// true circle: a circle of radius R pixels drawn as an n-gon is off by R (1 - cos(pi / n)) ~ R pi^2 / 2n^2.
+size_t Renderer::Impl::detail_level(const Camera& camera, const Vec3& centre, double radius) const {
+  const double distance = std::max(std::hypot(centre[0] - camera.pos[0], centre[1] - camera.pos[1],
+                                              centre[2] - camera.pos[2]) - radius, camera.znear);
+  const double pixels_per_unit = fb_height / (2 * std::tan(camera.fovy_deg * std::numbers::pi / 360));
+  const double radius_pixels = radius / distance * pixels_per_unit;
+  const double slices_needed = std::numbers::pi * std::sqrt(radius_pixels);
+  for (size_t level = 0; level + 1 < kSlicesPerLevel.size(); ++level)
+    if (kSlicesPerLevel[level] >= slices_needed) return level;
+  return kSlicesPerLevel.size() - 1;
+}
+
+void Renderer::Impl::draw_geom(const Scene& scene, const Camera& camera, const Geom& geom) {
   const Material& mat = geom.material;
-  glColor4fv(mat.rgba.data());
   const GLfloat specular[4] = {mat.specular, mat.specular, mat.specular, 1};
   glMaterialfv(GL_FRONT_AND_BACK, GL_SPECULAR, specular);
   glMaterialf(GL_FRONT_AND_BACK, GL_SHININESS, std::clamp(128 * mat.shininess, 0.0f, 128.0f));
+  glColor4fv(mat.rgba.data());
 
   const auto model = model_matrix(geom.rot, geom.pos);
   glPushMatrix();
   glMultMatrixd(model.data());
   const double r = geom.size[0], half_length = geom.size[1];
+  const RoundMeshes& round = round_meshes[detail_level(camera, geom.pos, r)];
   switch (geom.shape) {
-    case Shape::Plane: {
-      // MuJoCo treats a zero plane size as infinite; far_extent reaches the far clipping plane.
-      const double hx = geom.size[0] > 0 ? geom.size[0] : far_extent;
-      const double hy = geom.size[1] > 0 ? geom.size[1] : far_extent;
-      if (mat.textured) {
-        glBindTexture(GL_TEXTURE_2D, checker_texture(mat.checker));
-        glEnable(GL_TEXTURE_2D);
-        glMatrixMode(GL_TEXTURE);
-        glLoadIdentity();
-        glTranslated(0.5, 0.5, 0);
-        glScaled(hx / (2 * mat.checker.square), hy / (2 * mat.checker.square), 1);
-        glMatrixMode(GL_MODELVIEW);
-      }
-      glScaled(hx, hy, 1);
-      draw_mesh(plane_grid(hx, hy));
-      glDisable(GL_TEXTURE_2D);
+    case Shape::Plane:
+      draw_plane(scene, camera, geom);
       break;
-    }
     case Shape::Sphere:
       glScaled(r, r, r);
-      draw_mesh(sphere);
+      draw_mesh(round.sphere);
       break;
     case Shape::Capsule:
       glPushMatrix();
       glScaled(r, r, half_length);
-      draw_mesh(tube);
+      draw_mesh(round.tube);
       glPopMatrix();
       glPushMatrix();
       glTranslated(0, 0, half_length);
       glScaled(r, r, r);
-      draw_mesh(hemisphere_top);
+      draw_mesh(round.hemisphere_top);
       glPopMatrix();
       glTranslated(0, 0, -half_length);
       glScaled(r, r, r);
-      draw_mesh(hemisphere_bottom);
+      draw_mesh(round.hemisphere_bottom);
       break;
     case Shape::Cylinder:
       glScaled(r, r, half_length);
-      draw_mesh(cylinder);
+      draw_mesh(round.cylinder);
       break;
     case Shape::Box:
       glScaled(geom.size[0], geom.size[1], geom.size[2]);
@@ -535,6 +535,60 @@ void Renderer::Impl::draw_geom(const Geom& geom, double far_extent) {
       break;
   }
   glPopMatrix();
+}
+
+// Called with the plane's model matrix loaded and its material set.
+void Renderer::Impl::draw_plane(const Scene& scene, const Camera& camera, const Geom& geom) {
+  const Material& mat = geom.material;
+  // MuJoCo treats a zero plane size as infinite; zfar reaches the far clipping plane.
+  const double hx = geom.size[0] > 0 ? geom.size[0] : camera.zfar;
+  const double hy = geom.size[1] > 0 ? geom.size[1] : camera.zfar;
+  if (!mat.textured) {
+    glScaled(hx, hy, 1);
+    draw_mesh(plane_grid(hx, hy));
+    return;
+  }
+
+  // MuJoCo lights in separate passes (headlight, then each shadow-casting light added on top), each
+  // clamped to 1 before the texture modulates it: a top-down floor shows texel * (1 + spot), not
+  // texel * 1. Reproduced in one pass: the headlight's share is clamped here on the CPU (it is
+  // constant over a plane: directional light, flat normal), the lit colour is computed at half
+  // strength so sums up to 2 survive GL's clamp, and the texture stage doubles it back.
+  const double cos_headlight = std::max(0.0, camera.rot[2] * geom.rot[2] + camera.rot[5] * geom.rot[5] +
+                                                 camera.rot[8] * geom.rot[8]);
+  std::array<float, 3> ambient = scene.headlight_ambient, diffuse = scene.headlight_diffuse;
+  for (int c = 0; c < 3; ++c) {
+    const double intensity = ambient[c] + diffuse[c] * cos_headlight;
+    if (intensity > 1) {
+      ambient[c] = static_cast<float>(ambient[c] / intensity);
+      diffuse[c] = static_cast<float>(diffuse[c] / intensity);
+    }
+  }
+  set_light(GL_LIGHT0, ambient, diffuse, scene.headlight_specular);
+  glColor4f(0.5f * mat.rgba[0], 0.5f * mat.rgba[1], 0.5f * mat.rgba[2], mat.rgba[3]);
+  glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_COMBINE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_COMBINE_RGB, GL_MODULATE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE0_RGB, GL_TEXTURE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE1_RGB, GL_PRIMARY_COLOR);
+  glTexEnvf(GL_TEXTURE_ENV, GL_RGB_SCALE, 2);
+  glTexEnvi(GL_TEXTURE_ENV, GL_COMBINE_ALPHA, GL_REPLACE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE0_ALPHA, GL_PRIMARY_COLOR);
+
+  // Texture coordinate u = (x / square + 1) / 2 (see checker_texture), from grid coordinates in [-1, 1].
+  glBindTexture(GL_TEXTURE_2D, checker_texture(mat.checker));
+  glEnable(GL_TEXTURE_2D);
+  glMatrixMode(GL_TEXTURE);
+  glLoadIdentity();
+  glTranslated(0.5, 0.5, 0);
+  glScaled(hx / (2 * mat.checker.square), hy / (2 * mat.checker.square), 1);
+  glMatrixMode(GL_MODELVIEW);
+  glScaled(hx, hy, 1);
+  draw_mesh(plane_grid(hx, hy));
+  glDisable(GL_TEXTURE_2D);
+  glMatrixMode(GL_TEXTURE);
+  glLoadIdentity();
+  glMatrixMode(GL_MODELVIEW);
+  set_light(GL_LIGHT0, scene.headlight_ambient, scene.headlight_diffuse, scene.headlight_specular);
 }
 
 void Renderer::Impl::downsample(uint8_t* out_rgb) const {
@@ -586,14 +640,14 @@ void Renderer::render(const Scene& scene, const Camera& camera, uint8_t* out_rgb
   glMatrixMode(GL_MODELVIEW);
   glLoadMatrixd(view.data());
   for (const Geom& geom : scene.geoms)
-    if (geom.material.rgba[3] >= 1) r.draw_geom(geom, camera.zfar);
+    if (geom.material.rgba[3] >= 1) r.draw_geom(scene, camera, geom);
   r.draw_sky(scene, camera);
   // Translucent geoms last, blended over everything without hiding each other.
   glLoadMatrixd(view.data());
   glEnable(GL_BLEND);
   glDepthMask(GL_FALSE);
   for (const Geom& geom : scene.geoms)
-    if (geom.material.rgba[3] < 1) r.draw_geom(geom, camera.zfar);
+    if (geom.material.rgba[3] < 1) r.draw_geom(scene, camera, geom);
   glDepthMask(GL_TRUE);
   glDisable(GL_BLEND);
 

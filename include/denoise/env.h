@@ -45,6 +45,7 @@ typedef struct dn_env_info {
   int32_t obs_width;          /* observation image width in pixels */
   int32_t obs_channels;       /* 3 (RGB) */
   int32_t state_dim;          /* length of dn_env_get_state's vector */
+  int32_t noise_state_dim;    /* length of dn_env_get_noise_state's vector (0 without distractors) */
   int32_t max_episode_steps;  /* agent steps per episode (control steps / action_repeat) */
   int32_t action_repeat;      /* control steps per agent step */
   double control_timestep;    /* simulated seconds per control step */
@@ -52,7 +53,7 @@ typedef struct dn_env_info {
 } dn_env_info;
 
 /* A dn_env_info with struct_size set and every other field zero (complete, so -Wextra stays quiet). */
-#define DN_ENV_INFO_INIT {sizeof(dn_env_info), 0, 0, 0, 0, 0, 0, 0, 0.0, 0.0}
+#define DN_ENV_INFO_INIT {sizeof(dn_env_info), 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0.0}
 
 /* Result of one agent step. The caller sets struct_size = sizeof(dn_step_result). */
 typedef struct dn_step_result {
@@ -66,6 +67,20 @@ typedef struct dn_step_result {
 /* A dn_step_result with struct_size set and every other field zero. */
 #define DN_STEP_RESULT_INIT {sizeof(dn_step_result), 0.0f, 0, 0, 0}
 
+/* Options for dn_env_create_with_params. Initialise with dn_env_params_init, then change fields. */
+typedef struct dn_env_params {
+  uint32_t struct_size;
+  /* Nullable. Directory of natural videos (.avi, .mp4, .mkv, ...) for the video-background variants.
+   * NULL or "": $DENOISE_VIDEO_DIR if set, else the AVI files of Debian's opencv-doc package
+   * (/usr/share/doc/opencv-doc/examples/data). Borrowed: only read during the create call. */
+  const char* video_dir;
+  int32_t video_frames;               /* frames kept from the shuffled video list; default 1000 */
+  int32_t video_restart_each_episode; /* 1: draw a new start frame at every reset; default 0, as Denoised MDP */
+} dn_env_params;
+
+/* Set params to the defaults (struct_size included). */
+DN_API void dn_env_params_init(dn_env_params* params);
+
 /* Number of registered environment ids (including aliases). Thread-safe. */
 DN_API size_t dn_env_count(void);
 
@@ -77,6 +92,13 @@ DN_API const char* dn_env_id(size_t i);
  * dn_env_destroy. Errors: DN_EINVAL (out or env_id NULL), DN_ENOTFOUND (unknown id; the message lists
  * the valid ids), DN_EUNSUPPORTED (no offscreen OpenGL), DN_ENOMEM. On failure *out is set to NULL. */
 DN_API dn_status dn_env_create(dn_env** out, const char* env_id, uint64_t seed);
+
+/* dn_env_create with options. params may be NULL (defaults). The video-background variants decode their
+ * videos here (once per process, shared between envs): an empty, missing or unreadable video source is
+ * DN_ENOTFOUND or DN_EIO, never a black background. Also DN_EVERSION (unknown params->struct_size),
+ * DN_EINVAL (video_frames < 1). */
+DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uint64_t seed,
+                                           const dn_env_params* params);
 
 /* Destroy an environment. NULL is a no-op. */
 DN_API void dn_env_destroy(dn_env* env);
@@ -103,6 +125,16 @@ DN_API dn_status dn_env_step(dn_env* env, const float* action, size_t action_dim
  * angle (rad), finger-to-target x and y (m), shoulder and wrist velocity (rad/s), target x and y (m).
  * Errors: DN_EINVAL, DN_EBUFSIZE (n < state_dim), DN_ESTATE (no reset yet). */
 DN_API dn_status dn_env_get_state(const dn_env* env, double* out, size_t n);
+
+/* Copy the true state of the env's noise processes (noise_state_dim doubles) into out: for the DMC
+ * variants, "background/frame_index" and "background/patch_mean" (0..255, the patch the noisy sensor
+ * reads), "sensor/offset" (what the next control step adds to the task's reading: reacher distance in m,
+ * cheetah speed in m/s, walker height in m), "jitter/x_px" and "jitter/y_px" (the camera translation).
+ * Errors: DN_EINVAL (out NULL with a non-zero dimension), DN_EBUFSIZE, DN_ESTATE (no reset yet). */
+DN_API dn_status dn_env_get_noise_state(const dn_env* env, double* out, size_t n);
+
+/* Name of noise-state entry i (static for the env's lifetime), or NULL if i >= noise_state_dim. */
+DN_API const char* dn_env_noise_state_name(const dn_env* env, size_t i);
 
 DN_END_DECL
 

@@ -132,8 +132,47 @@ int main(void) {
   EXPECT(dn_env_reset(env, NULL, 0) == DN_OK);
   EXPECT(dn_env_step(env, action, 2, NULL, 0, &result) == DN_OK);
 
+  /* Noise state: none for the noiseless env. */
+  EXPECT(info.noise_state_dim == 0);
+  EXPECT(dn_env_get_noise_state(env, NULL, 0) == DN_OK);
+  EXPECT(dn_env_noise_state_name(env, 0) == NULL);
   free(obs);
   dn_env_destroy(env);
+
+  /* Params and the distractor variants. */
+  {
+    dn_env_params params;
+    dn_env* noisy = NULL;
+    double noise[3];
+    dn_env_params_init(&params);
+    EXPECT(params.struct_size == sizeof params && params.video_dir == NULL && params.video_frames == 1000);
+    params.video_dir = "/nonexistent/videos";
+    EXPECT(dn_env_create_with_params(&noisy, "reacher_easy_video_background", 1, &params) == DN_ENOTFOUND);
+    EXPECT(contains(dn_last_error(), "/nonexistent/videos"));
+    EXPECT(noisy == NULL);
+    params.video_dir = NULL;
+    params.video_frames = 0;
+    EXPECT(dn_env_create_with_params(&noisy, "reacher_easy_video_background", 1, &params) == DN_EINVAL);
+    params.video_frames = 100;
+    params.struct_size = 4;
+    EXPECT(dn_env_create_with_params(&noisy, "reacher_easy_video_background", 1, &params) == DN_EVERSION);
+    params.struct_size = sizeof params;
+    EXPECT(dn_env_create_with_params(&noisy, "reacher_easy_video_background_noisy_sensor", 1, &params) == DN_OK);
+    if (noisy) {
+      dn_env_info noisy_info = DN_ENV_INFO_INIT;
+      EXPECT(dn_env_get_info(noisy, &noisy_info) == DN_OK && noisy_info.noise_state_dim == 3);
+      EXPECT(strcmp(dn_env_noise_state_name(noisy, 0), "background/frame_index") == 0);
+      EXPECT(strcmp(dn_env_noise_state_name(noisy, 2), "sensor/offset") == 0);
+      EXPECT(dn_env_get_noise_state(noisy, noise, 3) == DN_ESTATE);
+      EXPECT(dn_env_reset(noisy, NULL, 0) == DN_OK);
+      EXPECT(dn_env_get_noise_state(noisy, noise, 2) == DN_EBUFSIZE);
+      EXPECT(dn_env_get_noise_state(noisy, NULL, 3) == DN_EINVAL);
+      EXPECT(dn_env_get_noise_state(noisy, noise, 3) == DN_OK);
+      EXPECT(noise[0] >= 0 && noise[0] < 100 && noise[1] >= 0 && noise[1] <= 255);
+      EXPECT(fabs(noise[2] - 0.06 * (noise[1] / 255.0 - 0.5)) < 1e-12);
+    }
+    dn_env_destroy(noisy);
+  }
   printf("%d passed, %d failed\n", passed, failed);
   return failed == 0 ? 0 : 1;
 }

@@ -1,0 +1,56 @@
+// Camera jitter (Denoised MDP envs/utils.py SmoothRandomWalker): the observation is translated by a
+// smooth 2-D random walk, 120 px per unit, with a black border. Reset every episode; stepped once per
+// control step. The official code draws the accelerations from torch's global RNG; here every draw
+// comes from the env's own seeded stream.
+#pragma once
+
+#include <array>
+
+#include "core/rng.h"
+#include "envs/distractors/distractor.h"
+
+namespace dn::envs {
+
+struct SmoothRandomWalkConfig {
+  double pull = 0.1;          // acceleration towards 0 once |p| >= pull_radius
+  double pull_radius = 0.075;
+  double accel_std = 0.005;
+  double velocity_decay = 0.9;
+  double time_scale = 0.5;    // speed_factor
+  double pixels_per_unit = 120.0;
+};
+
+class SmoothRandomWalk {
+ public:
+  SmoothRandomWalk(const SmoothRandomWalkConfig& config, Rng rng) : config_(config), rng_(rng) {}
+  void reset();
+  void step();
+  // Current offset in pixels (x right, y down).
+  std::array<double, 2> offset_pixels() const { return {config_.pixels_per_unit * p_[0], config_.pixels_per_unit * p_[1]}; }
+  const std::array<double, 2>& position() const { return p_; }
+  const std::array<double, 2>& velocity() const { return v_; }
+
+ private:
+  SmoothRandomWalkConfig config_;
+  Rng rng_;
+  std::array<double, 2> p_{0, 0}, v_{0, 0};
+};
+
+// Translate an RGB frame by (dx, dy) pixels with bilinear interpolation and a black border.
+void translate_frame(uint8_t* rgb, int width, int height, double dx, double dy);
+
+class CameraJitter final : public Distractor {
+ public:
+  CameraJitter(const SmoothRandomWalkConfig& config, Rng rng) : walk_(config, rng) {}
+  void reset() override { walk_.reset(); }
+  void advance() override { walk_.step(); }
+  void apply(uint8_t* rgb, int width, int height) override;
+  std::vector<std::string> noise_state_names() const override { return {"jitter/x_px", "jitter/y_px"}; }
+  void noise_state(double* out) const override;
+  const SmoothRandomWalk& walk() const { return walk_; }
+
+ private:
+  SmoothRandomWalk walk_;
+};
+
+}  // namespace dn::envs

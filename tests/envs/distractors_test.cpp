@@ -1,0 +1,282 @@
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/videoio.hpp>
+#include <vector>
+
+#include "core/error.h"
+#include "core/rng.h"
+#include "envs/distractors/camera_jitter.h"
+#include "envs/distractors/video_background.h"
+#include "envs/reacher/reacher.h"
+#include "envs/registry.h"
+
+using namespace dn::envs;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A fresh directory under the system temp dir, removed at scope exit.
+struct TempDir {
+  fs::path path;
+  explicit TempDir(const std::string& name) : path(fs::temp_directory_path() / ("denoise_test_" + name + "_" + std::to_string(::getpid()))) {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
+
+// A lossless video of constant gray frames with the given values, one value per frame.
+void write_constant_video(const fs::path& file, const std::vector<int>& values) {
+  cv::VideoWriter writer(file.string(), cv::CAP_FFMPEG, cv::VideoWriter::fourcc('F', 'F', 'V', '1'), 25, cv::Size(32, 32), true);
+  REQUIRE(writer.isOpened());
+  for (int v : values) writer.write(cv::Mat(32, 32, CV_8UC3, cv::Scalar(v, v, v)));
+}
+
+dn_status status_of_make(const std::string& id, const EnvParams& params) {
+  try {
+    make_env(id, 0, params);
+  } catch (const dn::Error& e) {
+    return e.status();
+  }
+  return DN_OK;
+}
+
+}  // namespace
+
+TEST_CASE("background masks, pixel by pixel, for both rules") {
+  const int levels[] = {0, 100, 101, 255};
+  std::vector<uint8_t> rgb, gray;
+  for (int r : levels)
+    for (int g : levels)
+      for (int b : levels) {
+        rgb.insert(rgb.end(), {static_cast<uint8_t>(r), static_cast<uint8_t>(g), static_cast<uint8_t>(b)});
+        gray.push_back(7);
+      }
+  const int n = static_cast<int>(gray.size());
+  for (BackgroundMask rule : {BackgroundMask::BlueStrictlyGreatest, BackgroundMask::BlueAmongGreatest}) {
+    std::vector<uint8_t> out = rgb;
+    replace_background(out.data(), gray.data(), n, 1, rule);
+    for (int i = 0; i < n; ++i) {
+      const int r = rgb[3 * i], g = rgb[3 * i + 1], b = rgb[3 * i + 2];
+      const bool selected = rule == BackgroundMask::BlueStrictlyGreatest ? (b > r && b > g) : (b >= r && b >= g);
+      CAPTURE(r);
+      CAPTURE(g);
+      CAPTURE(b);
+      if (selected) {
+        CHECK(out[3 * i] == 7);
+        CHECK(out[3 * i + 1] == 7);
+        CHECK(out[3 * i + 2] == 7);
+      } else {
+        CHECK(out[3 * i] == r);
+        CHECK(out[3 * i + 1] == g);
+        CHECK(out[3 * i + 2] == b);
+      }
+    }
+  }
+  // Grey (R = G = B) is background only under the walker's rule.
+  CHECK_FALSE(is_background(52, 52, 52, BackgroundMask::BlueStrictlyGreatest));
+  CHECK(is_background(52, 52, 52, BackgroundMask::BlueAmongGreatest));
+  CHECK(is_background(48, 44, 147, BackgroundMask::BlueStrictlyGreatest));  // the reacher floor
+}
+
+TEST_CASE("sensor patch: rows and columns 8..23 of a 64x64 frame") {
+  std::vector<uint8_t> frame(64 * 64, 0);
+  for (int y = 8; y < 24; ++y)
+    for (int x = 8; x < 24; ++x) frame[y * 64 + x] = 200;
+  CHECK(sensor_patch_mean(frame.data(), 64, 64) == 200.0);
+  frame[7 * 64 + 8] = 255;  // outside the patch
+  frame[24 * 64 + 24] = 255;
+  CHECK(sensor_patch_mean(frame.data(), 64, 64) == 200.0);
+  frame[8 * 64 + 8] = 0;
+  CHECK(sensor_patch_mean(frame.data(), 64, 64) == doctest::Approx(200.0 - 200.0 / 256));
+}
+
+TEST_CASE("video background: replaces the floor, leaves the arm, changes every step") {
+  auto clean = make_env("reacher_easy_noiseless", 21);
+  auto video = make_env("reacher_easy_video_background", 21);
+  std::vector<uint8_t> a(clean->observation_size()), b(video->observation_size()), previous;
+  clean->reset(a.data(), a.size());
+  video->reset(b.data(), b.size());
+  const float action[2] = {0.7f, -0.4f};
+  int replaced_total = 0, kept_total = 0, changed_background = 0;
+  for (int step = 0; step < 20; ++step) {
+    int replaced = 0, kept = 0;
+    for (size_t i = 0; i < a.size(); i += 3) {
+      if (is_background(a[i], a[i + 1], a[i + 2], BackgroundMask::BlueStrictlyGreatest)) {
+        CHECK((b[i] == b[i + 1] && b[i + 1] == b[i + 2]));  // a gray video pixel
+        ++replaced;
+      } else {
+        CHECK((b[i] == a[i] && b[i + 1] == a[i + 1] && b[i + 2] == a[i + 2]));  // agent pixels untouched
+        ++kept;
+      }
+    }
+    replaced_total += replaced;
+    kept_total += kept;
+    if (!previous.empty() && previous != b) ++changed_background;
+    previous = b;
+    clean->step(action, 2, a.data(), a.size());
+    video->step(action, 2, b.data(), b.size());
+  }
+  CHECK(replaced_total > 20 * 64 * 64 * 8 / 10);  // most of the frame is floor
+  CHECK(kept_total > 20 * 20);                     // the arm, walls and target stay
+  CHECK(changed_background >= 18);
+}
+
+TEST_CASE("video background: frame index advances per control step and is not reset between episodes") {
+  auto env = make_env("reacher_easy_video_background", 4);
+  REQUIRE(env->info().noise_state_dim == 2);
+  CHECK(env->noise_state_names()[0] == "background/frame_index");
+  env->reset(nullptr, 0);
+  double s[2];
+  env->noise_state(s, 2);
+  const int start = static_cast<int>(s[0]);
+  const float action[2] = {0, 0};
+  for (int i = 0; i < 499; ++i) env->step(action, 2, nullptr, 0);
+  env->noise_state(s, 2);
+  CHECK(static_cast<int>(s[0]) == (start + 998) % 1000);
+  env->step(action, 2, nullptr, 0);  // the last agent step: only its first control step advances
+  env->noise_state(s, 2);
+  CHECK(static_cast<int>(s[0]) == (start + 999) % 1000);
+  env->reset(nullptr, 0);
+  env->noise_state(s, 2);
+  CHECK(static_cast<int>(s[0]) == (start + 999) % 1000);
+}
+
+TEST_CASE("video background: same seed gives identical bytes, another seed differs") {
+  auto run = [](uint64_t seed) {
+    auto env = make_env("reacher_easy_video_background_camera_jitter", seed);
+    std::vector<uint8_t> obs(env->observation_size()), all;
+    env->reset(obs.data(), obs.size());
+    dn::Rng rng(seed);
+    for (int i = 0; i < 30; ++i) {
+      const float a[2] = {static_cast<float>(rng.uniform(-1, 1)), static_cast<float>(rng.uniform(-1, 1))};
+      env->step(a, 2, obs.data(), obs.size());
+      all.insert(all.end(), obs.begin(), obs.end());
+    }
+    return all;
+  };
+  CHECK(run(8) == run(8));
+  CHECK(run(8) != run(9));
+}
+
+TEST_CASE("noisy sensor: offsets and rewards for known patch values") {
+  TempDir dir("sensor");
+  write_constant_video(dir.path / "bright.avi", std::vector<int>(50, 255));
+  EnvParams params;
+  params.video_dir = dir.path.string();
+  params.video_frames = 50;
+  auto env = make_env("reacher_easy_video_background_noisy_sensor", 0, params);
+  REQUIRE(env->info().noise_state_dim == 3);
+  env->reset(nullptr, 0);
+  double s[3];
+  env->noise_state(s, 3);
+  CHECK(s[1] == doctest::Approx(255).epsilon(0.01));
+  CHECK(s[2] == doctest::Approx(0.06 * (s[1] / 255 - 0.5)));  // +0.03 m
+  auto& reacher = dynamic_cast<ReacherEasy&>(env->task());
+  const double q1 = 0.2, q2 = 0.5;
+  const double fx = 0.12 * std::cos(q1) + 0.12 * std::cos(q1 + q2), fy = 0.12 * std::sin(q1) + 0.12 * std::sin(q1 + q2);
+  const float zero[2] = {0, 0};
+  // True distance 0.045 m is inside 0.06; the bright sensor reads 0.045 + 0.03 = 0.075: no reward.
+  reacher.physics().set_configuration(q1, q2, fx + 0.045, fy);
+  CHECK(env->step(zero, 2, nullptr, 0).reward == 0.0);
+  // True distance 0.025 m reads 0.055: rewarded on both control steps.
+  reacher.physics().set_configuration(q1, q2, fx + 0.025, fy);
+  CHECK(env->step(zero, 2, nullptr, 0).reward == 2.0);
+
+  TempDir dark_dir("sensor_dark");
+  write_constant_video(dark_dir.path / "dark.avi", std::vector<int>(50, 0));
+  params.video_dir = dark_dir.path.string();
+  auto dark = make_env("reacher_easy_video_background_noisy_sensor", 0, params);
+  dark->reset(nullptr, 0);
+  dark->noise_state(s, 3);
+  CHECK(s[2] == doctest::Approx(-0.03).epsilon(0.01));
+  // The dark sensor reads 0.03 m less: a finger 0.08 m away is rewarded.
+  auto& dark_reacher = dynamic_cast<ReacherEasy&>(dark->task());
+  dark_reacher.physics().set_configuration(q1, q2, fx + 0.08, fy);
+  CHECK(dark->step(zero, 2, nullptr, 0).reward == 2.0);
+}
+
+TEST_CASE("camera jitter: bounded, smooth, reproducible per seed") {
+  SmoothRandomWalk walk(SmoothRandomWalkConfig{}, dn::Rng(3)), twin(SmoothRandomWalkConfig{}, dn::Rng(3)),
+      other(SmoothRandomWalkConfig{}, dn::Rng(4));
+  walk.reset();
+  twin.reset();
+  other.reset();
+  double max_offset = 0, max_step = 0, sum_abs = 0;
+  bool differs = false;
+  auto last = walk.offset_pixels();
+  for (int i = 0; i < 20000; ++i) {
+    walk.step();
+    twin.step();
+    other.step();
+    const auto o = walk.offset_pixels();
+    CHECK(o == twin.offset_pixels());
+    differs = differs || o != other.offset_pixels();
+    max_offset = std::max(max_offset, std::hypot(o[0], o[1]));
+    max_step = std::max(max_step, std::hypot(o[0] - last[0], o[1] - last[1]));
+    sum_abs += std::hypot(o[0], o[1]);
+    last = o;
+  }
+  MESSAGE("jitter: max offset " << max_offset << " px, max step " << max_step << " px, mean " << sum_abs / 20000);
+  CHECK(differs);
+  CHECK(max_offset < 25.0);    // the pull keeps |p| near 0.075, i.e. 9 px
+  CHECK(sum_abs / 20000 > 2.0);  // it does move
+  CHECK(max_step < 2.0);       // smooth: well under a pixel per step on average, never a jump
+}
+
+TEST_CASE("camera jitter: translation with a black border") {
+  std::vector<uint8_t> rgb(8 * 8 * 3, 200);
+  translate_frame(rgb.data(), 8, 8, 2.0, 0.0);
+  CHECK(rgb[0] == 0);               // column 0 came from outside
+  CHECK(rgb[(0 * 8 + 1) * 3] == 0);
+  CHECK(rgb[(0 * 8 + 2) * 3] == 200);
+  CHECK(rgb[(7 * 8 + 7) * 3] == 200);
+}
+
+TEST_CASE("video source errors: missing, empty and unreadable sources fail at creation") {
+  EnvParams params;
+  params.video_dir = "/nonexistent/denoise/videos";
+  CHECK(status_of_make("reacher_easy_video_background", params) == DN_ENOTFOUND);
+  try {
+    make_env("reacher_easy_video_background", 0, params);
+  } catch (const dn::Error& e) {
+    CHECK(std::string(e.what()).find("/nonexistent/denoise/videos") != std::string::npos);
+  }
+  TempDir empty("empty");
+  params.video_dir = empty.path.string();
+  CHECK(status_of_make("reacher_easy_video_background", params) == DN_ENOTFOUND);
+  TempDir broken("broken");
+  std::ofstream(broken.path / "garbage.avi") << "this is not a video";
+  params.video_dir = broken.path.string();
+  CHECK(status_of_make("reacher_easy_video_background", params) == DN_EIO);
+  // The noiseless variant never reads videos.
+  CHECK(status_of_make("reacher_easy_noiseless", params) == DN_OK);
+}
+
+TEST_CASE("video source: short videos are cycled in reshuffled order up to the frame count") {
+  TempDir dir("cycle");
+  write_constant_video(dir.path / "a.avi", {10, 20, 30});
+  write_constant_video(dir.path / "b.avi", {200, 210});
+  VideoSourceConfig config;
+  config.directory = dir.path.string();
+  config.total_frames = 12;
+  dn::Rng rng(5);
+  NaturalVideo video(config, rng);
+  REQUIRE(video.size() == 12);
+  std::vector<int> values;
+  for (int i = 0; i < video.size(); ++i) values.push_back(video.frame(i)[0]);
+  // Every pass plays each file from its start: runs of 10,20,30 and 200,210 in some order.
+  int runs_a = 0, runs_b = 0;
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (std::abs(values[i] - 10) <= 2) {
+      ++runs_a;
+      if (i + 1 < values.size()) CHECK(std::abs(values[i + 1] - 20) <= 2);
+    }
+    if (std::abs(values[i] - 200) <= 2) ++runs_b;
+  }
+  CHECK(runs_a >= 2);
+  CHECK(runs_b >= 2);
+}
