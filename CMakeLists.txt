@@ -2,6 +2,8 @@ cmake_minimum_required(VERSION 3.20)
 project(denoise VERSION 0.1.0 LANGUAGES C CXX
         DESCRIPTION "Denoised MDPs: world models that separate signal from noise, with a C ABI")
 
+include(GNUInstallDirs)
+
 # Fast rebuilds: use ccache when it is installed.
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -65,3 +67,22 @@ if(DENOISE_BUILD_TESTS)
   add_subdirectory(tests)
   add_subdirectory(examples)
 endif()
+
+# Installation: headers, libdenoise.so, the CLI, a CMake package (denoise::denoise) and denoise.pc.
+include(CMakePackageConfigHelpers)
+install(DIRECTORY include/denoise DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.h")
+install(FILES ${PROJECT_BINARY_DIR}/include/denoise/version.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/denoise)
+install(TARGETS denoise denoise_headers EXPORT denoiseTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS denoise_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(EXPORT denoiseTargets NAMESPACE denoise:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/denoise)
+configure_package_config_file(cmake/denoiseConfig.cmake.in ${PROJECT_BINARY_DIR}/denoiseConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/denoise)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/denoiseConfigVersion.cmake COMPATIBILITY SameMajorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/denoiseConfig.cmake ${PROJECT_BINARY_DIR}/denoiseConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/denoise)
+configure_file(cmake/denoise.pc.in ${PROJECT_BINARY_DIR}/denoise.pc @ONLY)
+install(FILES ${PROJECT_BINARY_DIR}/denoise.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -4,7 +4,9 @@ add_library(denoise SHARED status.cpp env.cpp)
 target_include_directories(denoise PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(denoise PRIVATE DN_BUILDING_LIBRARY)
 target_link_libraries(denoise PUBLIC denoise_headers PRIVATE dn_envs)
-target_link_options(denoise PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
+target_link_options(denoise PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined
+                    -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/exports.map)
+set_property(TARGET denoise APPEND PROPERTY LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/exports.map)
 set_target_properties(denoise PROPERTIES
   VERSION ${PROJECT_VERSION}
   SOVERSION ${PROJECT_VERSION_MAJOR}
