@@ -7,3 +7,8 @@ target_link_libraries(dn_core INTERFACE denoise_headers)
 if(DENOISE_BUILD_NN AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/nn/CMakeLists.txt)
   add_subdirectory(nn)
 endif()
+
+# lib/train: configuration, replay, the trainer loop and checkpoints.
+pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
+add_library(dn_train STATIC train/config.cpp)
+target_link_libraries(dn_train PUBLIC dn_core PRIVATE PkgConfig::TOMLPP)

@@ -11,6 +11,7 @@ packages=(
   libosmesa6-dev      # offscreen OpenGL rendering
   libcli11-dev        # command-line parsing
   doctest-dev         # unit tests
+  libtomlplusplus-dev # TOML configuration files
   opencv-doc          # examples/data/*.avi: the built-in natural videos for distractors
   python3             # the ctypes example
 )

@@ -1,0 +1,360 @@
+#include "train/config.h"
+
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <sstream>
+#include <toml++/toml.h>
+
+#include "core/error.h"
+
+namespace dn::train {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+struct KeySpec {
+  const char* key;
+  ConfigValue paper;       // the official default (algorithm.md §0)
+  const char* doc;
+  double lo = -kInf, hi = kInf;                // numeric range, inclusive
+  std::vector<std::string> choices = {};       // allowed strings
+};
+
+// Every key, with the Denoised MDP paper defaults. Types come from the default's type.
+const std::vector<KeySpec>& schema() {
+  static const std::vector<KeySpec> keys = {
+      // World model (algorithm.md §1).
+      {"model.x.belief_size", int64_t{120}, "GRU belief width of the signal latent x", 1, 4096},
+      {"model.x.state_size", int64_t{20}, "stochastic state width of x", 1, 1024},
+      {"model.y.belief_size", int64_t{120}, "belief width of the noise latent y (0 disables y)", 0, 4096},
+      {"model.y.state_size", int64_t{20}, "state width of y (0 disables y)", 0, 1024},
+      {"model.z.belief_size", int64_t{0}, "belief width of the latent z (Fig. 2c variant; 0 disables z)", 0, 4096},
+      {"model.z.state_size", int64_t{0}, "state width of z (0 disables z)", 0, 1024},
+      {"model.z.prior_uses_y", true, "the z prior also sees [h^y, s^y]"},
+      {"model.embedding_size", int64_t{1024}, "encoder output width E", 1, 65536},
+      {"model.cnn_depth", int64_t{32}, "channels of the first conv; doubled per layer", 1, 512},
+      {"model.decoder_hidden", int64_t{1024}, "width of the decoder's first Linear", 1, 65536},
+      {"model.reward_hidden", int64_t{400}, "hidden width of the reward heads", 1, 65536},
+      {"model.min_std", 0.1, "std = softplus(raw) + min_std for every latent Gaussian", 0.0, 10.0},
+      {"model.kl.alpha", 1.0, "weight of all KL terms", 0.0, kInf},
+      {"model.kl.beta_x", 1.0, "weight of KL_x", 0.0, 1.0},
+      {"model.kl.beta_y", 0.25, "weight of KL_y (the paper's beta)", 0.0, 1.0},
+      {"model.kl.beta_z", 0.25, "weight of KL_z", 0.0, 1.0},
+      {"model.kl.free_nats_x", 3.0, "free nats of KL_x, per (t, b)", 0.0, kInf},
+      {"model.kl.free_nats_y", 0.0, "free nats of KL_y", 0.0, kInf},
+      {"model.kl.free_nats_z", 0.0, "free nats of KL_z", 0.0, kInf},
+      {"model.kl.beta_free_nats_x", -1.0,
+       "alternative free-nats strategy: the part of beta_x that gets free nats (-1: all of beta_x)", -1.0, 1.0},
+      {"model.lr", 6e-4, "Adam learning rate of the world model", 0.0, 1.0},
+      {"model.grad_clip", 100.0, "global L2 norm clip of the world-model gradients", 0.0, kInf},
+      {"model.adam_eps", 1e-7, "Adam epsilon (all optimisers)", 0.0, 1.0},
+      // Policy learning by backpropagation through the x dynamics (§4a).
+      {"policy.horizon", int64_t{15}, "imagination horizon", 2, 1000},
+      {"policy.discount", 0.99, "discount gamma", 0.0, 1.0},
+      {"policy.lambda", 0.95, "lambda of the lambda-return", 0.0, 1.0},
+      {"policy.actor_lr", 8e-5, "Adam learning rate of the actor", 0.0, 1.0},
+      {"policy.value_lr", 8e-5, "Adam learning rate of the value", 0.0, 1.0},
+      {"policy.grad_clip", 100.0, "global L2 norm clip of actor and value gradients", 0.0, kInf},
+      {"policy.hidden", int64_t{400}, "hidden width of actor and value", 1, 65536},
+      {"policy.actor_layers", int64_t{4}, "hidden layers of the actor", 1, 64},
+      {"policy.value_layers", int64_t{3}, "hidden layers of the value", 1, 64},
+      {"policy.mean_scale", 5.0, "actor mean = mean_scale * tanh(m / mean_scale)", 1e-6, kInf},
+      {"policy.init_std", 5.0, "actor std at a zero raw output", 1e-6, kInf},
+      {"policy.min_std", 1e-4, "actor minimum std", 0.0, kInf},
+      // Schedule, replay and exploration (§3).
+      {"train.batch_size", int64_t{50}, "chunks per batch B", 1, 100000},
+      {"train.chunk_length", int64_t{50}, "steps per chunk L", 2, 100000},
+      {"train.interval", int64_t{1000}, "env steps between training rounds", 1, 1000000000},
+      {"train.iterations", int64_t{100}, "gradient steps per training round", 1, 1000000},
+      {"train.prefill_steps", int64_t{5000}, "env steps of uniform random actions before training", 0, 1000000000},
+      {"train.exploration_noise", 0.3, "std of the Gaussian noise added to training actions", 0.0, 10.0},
+      {"train.seed", int64_t{60912}, "root seed of the run (model init, replay, exploration, envs)", 0, 9.0e18},
+      {"test.interval", int64_t{10000}, "env steps between test rounds", 1, 1000000000},
+      {"test.episodes", int64_t{10}, "episodes per test round (each with its own seed)", 1, 100000},
+      {"test.seed", int64_t{1841}, "root seed of the test envs", 0, 9.0e18},
+      {"checkpoint.interval", int64_t{250000}, "env steps between checkpoints", 1, 1000000000},
+      {"env.id", std::string("reacher_easy"), "environment id"},
+      {"model.kind", std::string("denoised"), "denoised (x and y latents) or dreamer (one latent)", -kInf, kInf,
+       {"denoised", "dreamer"}},
+  };
+  return keys;
+}
+
+const KeySpec& spec_of(const std::string& key) {
+  for (const auto& s : schema())
+    if (key == s.key) return s;
+  std::string near;
+  const std::string prefix = key.substr(0, key.find('.') + 1);
+  for (const auto& s : schema())
+    if (std::string(s.key).rfind(prefix, 0) == 0) near += (near.empty() ? "" : ", ") + std::string(s.key);
+  fail(DN_EINVAL, "unknown config key '" + key + "'" + (near.empty() ? "" : "; keys in that section: " + near));
+}
+
+std::string type_name(const ConfigValue& v) {
+  switch (v.index()) {
+    case 0: return "integer";
+    case 1: return "number";
+    case 2: return "boolean";
+    default: return "string";
+  }
+}
+
+std::string format(const ConfigValue& v) {
+  if (auto i = std::get_if<int64_t>(&v)) return std::to_string(*i);
+  if (auto d = std::get_if<double>(&v)) {
+    std::ostringstream os;
+    os.precision(17);
+    os << *d;
+    std::string s = os.str();
+    if (s.find_first_of(".eEn") == std::string::npos) s += ".0";  // keep TOML floats floats
+    return s;
+  }
+  if (auto b = std::get_if<bool>(&v)) return *b ? "true" : "false";
+  std::string quoted = "\"";
+  for (const char c : std::get<std::string>(v)) {
+    if (c == '"' || c == '\\') quoted += '\\';
+    quoted += c;
+  }
+  return quoted + "\"";
+}
+
+ConfigValue parse_as(const ConfigValue& type, const std::string& key, const std::string& text) {
+  auto bad = [&]() -> ConfigValue {
+    fail(DN_EINVAL, "config key '" + key + "' expects " + type_name(type) + ", got '" + text + "'");
+  };
+  try {
+    size_t used = 0;
+    switch (type.index()) {
+      case 0: {
+        const long long v = std::stoll(text, &used);
+        return used == text.size() ? ConfigValue{int64_t{v}} : bad();
+      }
+      case 1: {
+        const double v = std::stod(text, &used);
+        return used == text.size() ? ConfigValue{v} : bad();
+      }
+      case 2:
+        if (text == "true" || text == "1") return true;
+        if (text == "false" || text == "0") return false;
+        return bad();
+      default: return text;
+    }
+  } catch (const std::logic_error&) {
+    return bad();
+  }
+}
+
+void flatten(const toml::table& table, const std::string& prefix, std::vector<std::pair<std::string, const toml::node*>>& out) {
+  for (const auto& [k, node] : table) {
+    const std::string key = prefix + std::string(k.str());
+    if (const auto* sub = node.as_table())
+      flatten(*sub, key + ".", out);
+    else
+      out.emplace_back(key, &node);
+  }
+}
+
+}  // namespace
+
+std::vector<std::string> Config::preset_names() { return {"paper", "quick", "debug"}; }
+
+Config Config::preset(const std::string& name) {
+  Config c;
+  for (const auto& s : schema()) c.values_[s.key] = s.paper;
+  if (name == "paper") return c;
+  if (name == "quick") {
+    // Learning on reacher in about an hour on 2 cores: fewer, shorter chunks per gradient step and a
+    // shorter prefill; the networks are the paper's. See README "Presets" for the measured costs.
+    c.values_["train.batch_size"] = int64_t{16};
+    c.values_["train.chunk_length"] = int64_t{50};
+    c.values_["train.prefill_steps"] = int64_t{5000};
+    c.values_["train.interval"] = int64_t{1000};
+    c.values_["train.iterations"] = int64_t{100};
+    c.values_["test.interval"] = int64_t{10000};
+    c.values_["test.episodes"] = int64_t{5};
+    c.values_["checkpoint.interval"] = int64_t{10000};
+    return c;
+  }
+  if (name == "debug") {
+    // Tiny networks and a tiny schedule: trains, tests and checkpoints end to end in seconds.
+    c.values_["model.x.belief_size"] = int64_t{16};
+    c.values_["model.x.state_size"] = int64_t{4};
+    c.values_["model.y.belief_size"] = int64_t{16};
+    c.values_["model.y.state_size"] = int64_t{4};
+    c.values_["model.embedding_size"] = int64_t{32};
+    c.values_["model.cnn_depth"] = int64_t{4};
+    c.values_["model.decoder_hidden"] = int64_t{32};
+    c.values_["model.reward_hidden"] = int64_t{32};
+    c.values_["policy.hidden"] = int64_t{32};
+    c.values_["policy.horizon"] = int64_t{5};
+    c.values_["train.batch_size"] = int64_t{4};
+    c.values_["train.chunk_length"] = int64_t{8};
+    c.values_["train.prefill_steps"] = int64_t{1000};
+    c.values_["train.interval"] = int64_t{500};
+    c.values_["train.iterations"] = int64_t{3};
+    c.values_["test.interval"] = int64_t{1000};
+    c.values_["test.episodes"] = int64_t{1};
+    c.values_["checkpoint.interval"] = int64_t{1000};
+    return c;
+  }
+  std::string valid;
+  for (const auto& p : preset_names()) valid += (valid.empty() ? "" : ", ") + p;
+  fail(DN_EINVAL, "unknown preset '" + name + "'; valid presets: " + valid);
+}
+
+void Config::apply_model_variant(const std::string& variant) {
+  if (variant == "denoised") {
+    assign("model.kind", std::string("denoised"), "--model");
+    return;
+  }
+  if (variant == "dreamer") {
+    // Dreamer's RSSM: deter 200, stoch 30, no y or z (algorithm.md §1.11). The debug preset keeps its
+    // small widths, scaled the same way.
+    const bool tiny = get_int("model.x.belief_size") < 100;
+    assign("model.kind", std::string("dreamer"), "--model");
+    assign("model.x.belief_size", int64_t{tiny ? 24 : 200}, "--model");
+    assign("model.x.state_size", int64_t{tiny ? 6 : 30}, "--model");
+    for (const char* k : {"model.y.belief_size", "model.y.state_size", "model.z.belief_size", "model.z.state_size"})
+      assign(k, int64_t{0}, "--model");
+    return;
+  }
+  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer");
+}
+
+void Config::assign(const std::string& key, const ConfigValue& value, const std::string& source) {
+  const KeySpec& s = spec_of(key);
+  ConfigValue v = value;
+  if (v.index() != s.paper.index()) {
+    if (v.index() == 0 && s.paper.index() == 1)
+      v = static_cast<double>(std::get<int64_t>(v));  // an integer where a number is expected is fine
+    else
+      fail(DN_EINVAL, "config key '" + key + "' expects " + type_name(s.paper) + ", got " + type_name(v) + " (" + source + ")");
+  }
+  if (std::holds_alternative<int64_t>(v) || std::holds_alternative<double>(v)) {
+    const double numeric = std::holds_alternative<int64_t>(v) ? static_cast<double>(std::get<int64_t>(v)) : std::get<double>(v);
+    if (!(numeric >= s.lo && numeric <= s.hi))  // NaN fails too
+      fail(DN_EINVAL, "config key '" + key + "' = " + format(v) + " is outside [" + format(ConfigValue{s.lo}) + ", " +
+                          format(ConfigValue{s.hi}) + "] (" + source + ")");
+  }
+  if (!s.choices.empty()) {
+    const auto& text = std::get<std::string>(v);
+    bool ok = false;
+    std::string list;
+    for (const auto& c : s.choices) {
+      ok = ok || c == text;
+      list += (list.empty() ? "" : ", ") + c;
+    }
+    if (!ok) fail(DN_EINVAL, "config key '" + key + "' = '" + text + "' is not one of: " + list + " (" + source + ")");
+  }
+  values_[key] = v;
+}
+
+void Config::set(const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    fail(DN_EINVAL, "setting '" + assignment + "' is not of the form key=value");
+  set(assignment.substr(0, eq), assignment.substr(eq + 1));
+}
+
+void Config::set(const std::string& key, const std::string& value) {
+  assign(key, parse_as(spec_of(key).paper, key, value), "--set " + key);
+}
+
+void Config::merge_toml_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(DN_ENOTFOUND, "cannot open config file " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  merge_toml(text.str(), path);
+}
+
+void Config::merge_toml(const std::string& text, const std::string& source_name) {
+  toml::table table;
+  try {
+    table = toml::parse(text, source_name);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream os;
+    os << source_name << ":" << e.source().begin.line << ":" << e.source().begin.column << ": " << e.description();
+    fail(DN_EFORMAT, "TOML syntax error: " + os.str());
+  }
+  std::vector<std::pair<std::string, const toml::node*>> entries;
+  flatten(table, "", entries);
+  for (const auto& [key, node] : entries) {
+    const std::string where = source_name + ", key " + key;
+    if (auto i = node->value<int64_t>(); i && node->is_integer())
+      assign(key, *i, where);
+    else if (auto d = node->value<double>(); d && node->is_floating_point())
+      assign(key, *d, where);
+    else if (auto b = node->value<bool>())
+      assign(key, *b, where);
+    else if (auto s = node->value<std::string>())
+      assign(key, *s, where);
+    else
+      fail(DN_EINVAL, "config key '" + key + "' in " + source_name + " has an unsupported TOML type (arrays, dates)");
+  }
+}
+
+int64_t Config::get_int(const std::string& key) const {
+  const auto it = values_.find(key);
+  if (it == values_.end() || !std::holds_alternative<int64_t>(it->second)) fail(DN_EINTERNAL, "no integer config key " + key);
+  return std::get<int64_t>(it->second);
+}
+
+double Config::get_float(const std::string& key) const {
+  const auto it = values_.find(key);
+  if (it == values_.end() || !std::holds_alternative<double>(it->second)) fail(DN_EINTERNAL, "no number config key " + key);
+  return std::get<double>(it->second);
+}
+
+bool Config::get_bool(const std::string& key) const {
+  const auto it = values_.find(key);
+  if (it == values_.end() || !std::holds_alternative<bool>(it->second)) fail(DN_EINTERNAL, "no boolean config key " + key);
+  return std::get<bool>(it->second);
+}
+
+const std::string& Config::get_string(const std::string& key) const {
+  const auto it = values_.find(key);
+  if (it == values_.end() || !std::holds_alternative<std::string>(it->second)) fail(DN_EINTERNAL, "no string config key " + key);
+  return std::get<std::string>(it->second);
+}
+
+void Config::validate() const {
+  const double beta_fn = get_float("model.kl.beta_free_nats_x");
+  if (beta_fn >= 0 && beta_fn > get_float("model.kl.beta_x"))
+    fail(DN_EINVAL, "config key 'model.kl.beta_free_nats_x' must be <= 'model.kl.beta_x'");
+  for (const char* part : {"y", "z"}) {
+    const std::string p = std::string("model.") + part;
+    if ((get_int(p + ".belief_size") == 0) != (get_int(p + ".state_size") == 0))
+      fail(DN_EINVAL, "config keys '" + p + ".belief_size' and '" + p + ".state_size' must both be 0 (disabled) or both > 0");
+  }
+  if (get_string("model.kind") == "dreamer" && (get_int("model.y.state_size") != 0 || get_int("model.z.state_size") != 0))
+    fail(DN_EINVAL, "model.kind = dreamer has no y or z latent: set their sizes to 0");
+}
+
+std::string Config::to_toml() const {
+  std::string out = "# Resolved denoise training configuration: every key, one per line.\n";
+  for (const auto& [key, value] : values_) out += key + " = " + format(value) + "\n";
+  return out;
+}
+
+std::vector<std::string> Config::differences(const Config& other) const {
+  std::vector<std::string> diffs;
+  for (const auto& [key, value] : values_) {
+    const auto it = other.values_.find(key);
+    const std::string theirs = it == other.values_.end() ? "(missing)" : format(it->second);
+    if (theirs != format(value)) diffs.push_back(key + ": " + format(value) + " vs " + theirs);
+  }
+  for (const auto& [key, value] : other.values_)
+    if (!values_.count(key)) diffs.push_back(key + ": (missing) vs " + format(value));
+  return diffs;
+}
+
+std::vector<std::vector<std::string>> config_reference() {
+  std::vector<std::vector<std::string>> rows;
+  for (const auto& s : schema()) rows.push_back({s.key, type_name(s.paper), format(s.paper), s.doc});
+  return rows;
+}
+
+}  // namespace dn::train

@@ -1,0 +1,54 @@
+// Training configuration: every hyperparameter is a dotted key ("model.kl.beta_y", "train.batch_size")
+// with a type, a default from a preset, and a check. Resolution order: preset <- model variant <- TOML
+// file <- `key=value` settings. Unknown keys and bad values are errors that name the key.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <variant>
+#include <vector>
+
+namespace dn::train {
+
+using ConfigValue = std::variant<int64_t, double, bool, std::string>;
+
+class Config {
+ public:
+  // Presets: "paper" (the official defaults), "quick" (learning on reacher in about an hour on 2 cores),
+  // "debug" (end to end in seconds). Throws DN_EINVAL naming the valid presets.
+  static Config preset(const std::string& name);
+  static std::vector<std::string> preset_names();
+
+  // Model variants: "denoised" (x, y latents), "dreamer" (one x latent of 200/30, no y or z).
+  void apply_model_variant(const std::string& variant);
+  // A setting "key=value", the value parsed as the key's type. Throws DN_EINVAL naming the key.
+  void set(const std::string& assignment);
+  void set(const std::string& key, const std::string& value);
+  // Merge a TOML file (nested tables or dotted keys). Throws DN_ENOTFOUND, DN_EFORMAT or DN_EINVAL.
+  void merge_toml_file(const std::string& path);
+  void merge_toml(const std::string& text, const std::string& source_name);
+
+  int64_t get_int(const std::string& key) const;
+  double get_float(const std::string& key) const;
+  bool get_bool(const std::string& key) const;
+  const std::string& get_string(const std::string& key) const;
+
+  // Cross-key checks (for example beta_free_nats_x <= beta_x). Throws DN_EINVAL naming the keys.
+  void validate() const;
+
+  // Resolved configuration as TOML, one dotted key per line, sorted: what RUN/config.toml holds.
+  std::string to_toml() const;
+  // Keys whose values differ, with both values, for the "checkpoint config differs" message.
+  std::vector<std::string> differences(const Config& other) const;
+  const std::map<std::string, ConfigValue>& values() const { return values_; }
+
+ private:
+  void assign(const std::string& key, const ConfigValue& value, const std::string& source);
+  std::map<std::string, ConfigValue> values_;
+};
+
+// The documentation of every key (key, type, paper default, meaning), for `denoise train --help-config`.
+std::vector<std::vector<std::string>> config_reference();
+
+}  // namespace dn::train

@@ -1,0 +1,133 @@
+#include <doctest/doctest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "core/error.h"
+#include "train/config.h"
+
+using dn::train::Config;
+
+namespace {
+dn_status status_of(auto&& f) {
+  try {
+    f();
+  } catch (const dn::Error& e) {
+    return e.status();
+  }
+  return DN_OK;
+}
+std::string message_of(auto&& f) {
+  try {
+    f();
+  } catch (const dn::Error& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST_CASE("config: paper preset holds the official defaults") {
+  const Config c = Config::preset("paper");
+  CHECK(c.get_int("model.x.belief_size") == 120);
+  CHECK(c.get_int("model.x.state_size") == 20);
+  CHECK(c.get_int("model.y.belief_size") == 120);
+  CHECK(c.get_int("model.z.state_size") == 0);
+  CHECK(c.get_float("model.kl.beta_y") == 0.25);
+  CHECK(c.get_float("model.kl.free_nats_x") == 3.0);
+  CHECK(c.get_float("model.lr") == 6e-4);
+  CHECK(c.get_float("model.adam_eps") == 1e-7);
+  CHECK(c.get_float("policy.actor_lr") == 8e-5);
+  CHECK(c.get_int("policy.horizon") == 15);
+  CHECK(c.get_int("train.batch_size") == 50);
+  CHECK(c.get_int("train.chunk_length") == 50);
+  CHECK(c.get_int("train.interval") == 1000);
+  CHECK(c.get_int("train.iterations") == 100);
+  CHECK(c.get_int("train.prefill_steps") == 5000);
+  CHECK(c.get_float("train.exploration_noise") == 0.3);
+  CHECK(c.get_string("model.kind") == "denoised");
+  c.validate();
+}
+
+TEST_CASE("config: presets differ where documented, and unknown presets are errors") {
+  CHECK(Config::preset("quick").get_int("train.batch_size") < 50);
+  CHECK(Config::preset("debug").get_int("model.x.belief_size") < 120);
+  Config::preset("debug").validate();
+  Config::preset("quick").validate();
+  CHECK(status_of([] { Config::preset("fast"); }) == DN_EINVAL);
+  CHECK(message_of([] { Config::preset("fast"); }).find("paper, quick, debug") != std::string::npos);
+}
+
+TEST_CASE("config: dreamer variant") {
+  Config c = Config::preset("paper");
+  c.apply_model_variant("dreamer");
+  CHECK(c.get_int("model.x.belief_size") == 200);
+  CHECK(c.get_int("model.x.state_size") == 30);
+  CHECK(c.get_int("model.y.belief_size") == 0);
+  CHECK(c.get_int("model.y.state_size") == 0);
+  c.validate();
+  CHECK(status_of([&] { c.apply_model_variant("tia"); }) == DN_EINVAL);
+}
+
+TEST_CASE("config: key=value settings are typed and checked, errors name the key") {
+  Config c = Config::preset("paper");
+  c.set("model.kl.beta_y=0.125");
+  CHECK(c.get_float("model.kl.beta_y") == 0.125);
+  c.set("train.batch_size", "16");
+  CHECK(c.get_int("train.batch_size") == 16);
+  c.set("model.z.prior_uses_y=false");
+  CHECK_FALSE(c.get_bool("model.z.prior_uses_y"));
+  c.set("model.lr=1");  // an integer literal for a number key
+  CHECK(c.get_float("model.lr") == 1.0);
+  CHECK(message_of([&] { c.set("model.kl.beta_q=1"); }).find("model.kl.beta_q") != std::string::npos);
+  CHECK(message_of([&] { c.set("model.kl.beta_q=1"); }).find("model.kl.beta_y") != std::string::npos);  // lists the section
+  CHECK(message_of([&] { c.set("train.batch_size=ten"); }).find("train.batch_size") != std::string::npos);
+  CHECK(status_of([&] { c.set("train.batch_size=1.5"); }) == DN_EINVAL);
+  CHECK(status_of([&] { c.set("train.batch_size=0"); }) == DN_EINVAL);
+  CHECK(message_of([&] { c.set("model.kl.beta_y=2"); }).find("outside") != std::string::npos);
+  CHECK(status_of([&] { c.set("model.kl.beta_y=nan"); }) == DN_EINVAL);
+  CHECK(status_of([&] { c.set("model.kind=tia"); }) == DN_EINVAL);
+  CHECK(status_of([&] { c.set("no_equals_sign"); }) == DN_EINVAL);
+  CHECK(c.get_int("train.batch_size") == 16);  // failed settings change nothing
+}
+
+TEST_CASE("config: cross-key checks") {
+  Config c = Config::preset("paper");
+  c.set("model.kl.beta_x=0.5");
+  c.set("model.kl.beta_free_nats_x=0.75");
+  CHECK(message_of([&] { c.validate(); }).find("beta_free_nats_x") != std::string::npos);
+  Config d = Config::preset("paper");
+  d.set("model.y.state_size=0");
+  CHECK(status_of([&] { d.validate(); }) == DN_EINVAL);
+}
+
+TEST_CASE("config: TOML files merge with nested tables or dotted keys; errors name file and key") {
+  Config c = Config::preset("paper");
+  c.merge_toml("[model.kl]\nbeta_y = 0.5\n[train]\nbatch_size = 8\n", "a.toml");
+  CHECK(c.get_float("model.kl.beta_y") == 0.5);
+  CHECK(c.get_int("train.batch_size") == 8);
+  c.merge_toml("model.x.belief_size = 64\nenv.id = \"reacher_easy_video_background\"\n", "b.toml");
+  CHECK(c.get_int("model.x.belief_size") == 64);
+  CHECK(c.get_string("env.id") == "reacher_easy_video_background");
+  CHECK(message_of([&] { c.merge_toml("[model]\nbogus = 1\n", "c.toml"); }).find("model.bogus") != std::string::npos);
+  CHECK(message_of([&] { c.merge_toml("train.batch_size = \"big\"\n", "d.toml"); }).find("d.toml") != std::string::npos);
+  CHECK(status_of([&] { c.merge_toml("train.batch_size = = 3\n", "e.toml"); }) == DN_EFORMAT);
+  CHECK(message_of([&] { c.merge_toml("train.batch_size = = 3\n", "e.toml"); }).find("e.toml:1") != std::string::npos);
+  CHECK(status_of([&] { c.merge_toml_file("/nonexistent/config.toml"); }) == DN_ENOTFOUND);
+}
+
+TEST_CASE("config: to_toml round-trips exactly, and differences name the keys") {
+  Config c = Config::preset("quick");
+  c.set("model.kl.beta_y=0.1");
+  c.set("env.id=reacher_easy_video_background");
+  const std::string text = c.to_toml();
+  Config back = Config::preset("debug");  // every key is overwritten by the file
+  back.merge_toml(text, "config.toml");
+  CHECK(back.to_toml() == text);
+  CHECK(back.differences(c).empty());
+  back.set("train.batch_size=3");
+  const auto diffs = back.differences(c);
+  REQUIRE(diffs.size() == 1);
+  CHECK(diffs[0].find("train.batch_size") == 0);
+}
