@@ -10,5 +10,5 @@ endif()
 
 # lib/train: configuration, replay, the trainer loop and checkpoints.
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
-add_library(dn_train STATIC train/config.cpp)
+add_library(dn_train STATIC train/config.cpp train/replay.cpp)
 target_link_libraries(dn_train PUBLIC dn_core PRIVATE PkgConfig::TOMLPP)

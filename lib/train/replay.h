@@ -1,0 +1,61 @@
+// Replay buffer of whole episodes stored as uint8 frames, sampling fixed-length chunks that never cross
+// an episode boundary (algorithm.md §3). Entry 0 of an episode is (action 0, reward 0, first frame);
+// entry t > 0 holds (a_{t-1}, r_t, o_t), the alignment the world model trains on.
+//
+// Sampling: an episode of N entries is chosen with probability proportional to the number of chunk
+// starts it has, N - L + 1, and the start uniformly in [0, N - L]. The official code draws the start in
+// [0, N - L) and weights by N - L, so it never samples an episode's final window: an off-by-one that we
+// fix. Only complete episodes are sampled, as in the official code.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/rng.h"
+
+namespace dn::train {
+
+struct ReplayBatch {
+  int chunk = 0, batch = 0;
+  std::vector<uint8_t> frames;  // [L, B, H, W, C]
+  std::vector<float> actions;   // [L, B, A]
+  std::vector<float> rewards;   // [L, B]
+};
+
+class ReplayBuffer {
+ public:
+  ReplayBuffer(int height, int width, int channels, int action_dim);
+
+  void begin_episode(const uint8_t* first_frame);
+  void add_step(const float* action, float reward, const uint8_t* frame);
+  // Mark the open episode complete (sampleable).
+  void end_episode();
+
+  int frame_bytes() const { return frame_bytes_; }
+  int action_dim() const { return action_dim_; }
+  int64_t complete_episodes() const { return static_cast<int64_t>(episodes_.size()) - (open_ ? 1 : 0); }
+  int64_t total_steps() const { return steps_; }  // agent steps over all episodes
+  // True when some complete episode has a chunk of this length.
+  bool can_sample(int chunk) const;
+  // Throws DN_ESTATE when no complete episode is long enough.
+  void sample(int batch, int chunk, Rng& rng, ReplayBatch& out) const;
+
+  struct Episode {
+    std::vector<uint8_t> frames;
+    std::vector<float> actions;
+    std::vector<float> rewards;
+    int64_t size() const { return static_cast<int64_t>(rewards.size()); }
+  };
+  const std::vector<Episode>& episodes() const { return episodes_; }
+  bool has_open_episode() const { return open_; }
+  // Replace the contents (checkpoint restore): complete episodes only.
+  void restore(std::vector<Episode> episodes);
+
+ private:
+  int height_, width_, channels_, action_dim_, frame_bytes_;
+  std::vector<Episode> episodes_;
+  bool open_ = false;
+  int64_t steps_ = 0;
+};
+
+}  // namespace dn::train
