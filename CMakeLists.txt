@@ -31,7 +31,6 @@ set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib/static)
 
 option(DENOISE_BUILD_TESTS "Build the tests" ON)
-option(DENOISE_BUILD_NN "Build lib/nn (tensors, autodiff, layers)" ON)
 option(DENOISE_NATIVE "Tune for the build machine (-march=native)" ON)
 
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")

@@ -3,10 +3,8 @@ add_library(dn_core INTERFACE)
 target_include_directories(dn_core INTERFACE ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(dn_core INTERFACE denoise_headers)
 
-# lib/nn: tensors, autodiff, layers, Adam, safetensors.
-if(DENOISE_BUILD_NN AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/nn/CMakeLists.txt)
-  add_subdirectory(nn)
-endif()
+# lib/nn: tensors, autodiff, layers, Adam, safetensors on Eigen.
+add_subdirectory(nn)
 
 # lib/train: configuration, replay, the trainer loop and checkpoints.
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)

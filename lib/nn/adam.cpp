@@ -1,0 +1,94 @@
+#include "nn/adam.h"
+
+#include <cmath>
+#include <cstdlib>
+
+#include "core/error.h"
+
+namespace dn::nn {
+
+Adam::Adam(std::vector<Parameter*> params, AdamOptions options) : params_(std::move(params)), options_(options) {
+  for (Parameter* p : params_) {
+    if (!(p->grad.shape() == p->value.shape())) p->grad = Tensor(p->value.shape());
+    exp_avg_.emplace_back(p->value.shape());
+    exp_avg_sq_.emplace_back(p->value.shape());
+  }
+}
+
+void Adam::zero_grad() {
+  for (Parameter* p : params_) p->grad.fill(0.0f);
+}
+
+void Adam::step() {
+  ++steps_;
+  const double b1 = options_.beta1, b2 = options_.beta2;
+  const double correction1 = 1.0 - std::pow(b1, static_cast<double>(steps_));
+  const double correction2_sqrt = std::sqrt(1.0 - std::pow(b2, static_cast<double>(steps_)));
+  const float step_size = static_cast<float>(options_.lr / correction1);
+  const float fb1 = static_cast<float>(b1), fb2 = static_cast<float>(b2);
+  const float inv_c2 = static_cast<float>(1.0 / correction2_sqrt), eps = static_cast<float>(options_.eps);
+  for (size_t k = 0; k < params_.size(); ++k) {
+    float* w = params_[k]->value.data();
+    const float* g = params_[k]->grad.data();
+    float* m = exp_avg_[k].data();
+    float* v = exp_avg_sq_[k].data();
+    const int64_t n = params_[k]->value.numel();
+    for (int64_t i = 0; i < n; ++i) {
+      m[i] = fb1 * m[i] + (1.0f - fb1) * g[i];
+      v[i] = fb2 * v[i] + (1.0f - fb2) * g[i] * g[i];
+      w[i] -= step_size * m[i] / (std::sqrt(v[i]) * inv_c2 + eps);
+    }
+  }
+}
+
+void Adam::export_state(const std::string& prefix, std::vector<std::pair<std::string, const Tensor*>>& tensors,
+                        std::map<std::string, std::string>& metadata) const {
+  for (size_t k = 0; k < params_.size(); ++k) {
+    tensors.emplace_back(prefix + "exp_avg." + params_[k]->name, &exp_avg_[k]);
+    tensors.emplace_back(prefix + "exp_avg_sq." + params_[k]->name, &exp_avg_sq_[k]);
+  }
+  metadata[prefix + "step"] = std::to_string(steps_);
+}
+
+void Adam::import_state(const std::string& prefix, const std::map<std::string, Tensor>& tensors,
+                        const std::map<std::string, std::string>& metadata) {
+  const auto step = metadata.find(prefix + "step");
+  if (step == metadata.end()) fail(DN_EFORMAT, "optimiser state lacks metadata " + prefix + "step");
+  char* end = nullptr;
+  const long long steps = std::strtoll(step->second.c_str(), &end, 10);
+  if (step->second.empty() || *end != '\0' || steps < 0)
+    fail(DN_EFORMAT, "optimiser metadata " + prefix + "step is not a count: " + step->second);
+  const auto moment = [&](const std::string& kind, const Parameter& p) -> const Tensor& {
+    const std::string name = prefix + kind + p.name;
+    const auto it = tensors.find(name);
+    if (it == tensors.end()) fail(DN_EFORMAT, "optimiser state lacks tensor " + name);
+    if (!(it->second.shape() == p.value.shape()))
+      fail(DN_EFORMAT, "optimiser tensor " + name + " has shape " + it->second.shape().str() + ", parameter has " +
+                           p.value.shape().str());
+    return it->second;
+  };
+  std::vector<Tensor> m, v;
+  for (const Parameter* p : params_) {
+    m.push_back(moment("exp_avg.", *p));
+    v.push_back(moment("exp_avg_sq.", *p));
+  }
+  exp_avg_ = std::move(m);
+  exp_avg_sq_ = std::move(v);
+  steps_ = steps;
+}
+
+double clip_grad_norm(std::span<Parameter* const> params, double max_norm) {
+  double sq = 0.0;
+  for (const Parameter* p : params)
+    for (float g : p->grad.span()) sq += static_cast<double>(g) * g;
+  const double norm = std::sqrt(sq);
+  const double coef = max_norm / (norm + 1e-6);
+  if (coef < 1.0) {
+    const float c = static_cast<float>(coef);
+    for (Parameter* p : params)
+      for (float& g : p->grad.span()) g *= c;
+  }
+  return norm;
+}
+
+}  // namespace dn::nn

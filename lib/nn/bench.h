@@ -1,0 +1,32 @@
+// Benchmarks of the engine (`denoise bench nn`): the 64x64 conv encoder+decoder of algorithm.md §1.5-1.6,
+// the RSSM-like GRU/MLP stack, and a plain Eigen matmul as the machine's GEMM yardstick.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace dn::nn {
+
+struct BenchRow {
+  std::string name;
+  int64_t frames = 0;
+  int threads = 0;
+  double ms = 0.0;      // median over repeats, after one warm-up run
+  double gflops = 0.0;  // analytic FLOPs / median time
+};
+
+struct BenchOptions {
+  int threads = 2;
+  int repeats = 5;
+  std::vector<int64_t> encoder_decoder_frames = {2500, 512};
+  int64_t sequence_batch = 50;   // GRU/MLP stack: batch x length
+  int64_t sequence_length = 50;
+};
+
+// Row names: "encoder_decoder_fwd_bwd" (one per frame count), "gru_mlp_fwd_bwd", "matmul_1024".
+std::vector<BenchRow> run_nn_benchmarks(const BenchOptions& options);
+// {"name": ..., "frames": ..., "threads": ..., "ms": ..., "gflops": ...}
+std::string bench_row_json(const BenchRow& row);
+
+}  // namespace dn::nn

@@ -1,0 +1,78 @@
+// Differentiable ops on tape variables. Every op records one node; its backward adds into the
+// gradients of those inputs that lead to an unfrozen parameter. Binary ops broadcast like NumPy.
+#pragma once
+
+#include <span>
+#include <vector>
+
+#include "nn/tape.h"
+
+namespace dn::nn {
+
+// Elementwise, one input.
+Var relu(Var x);
+Var elu(Var x, float alpha = 1.0f);
+Var tanh(Var x);
+Var sigmoid(Var x);
+Var softplus(Var x);  // PyTorch's: log(1 + e^x), and x itself above 20
+Var exp(Var x);
+Var log(Var x);
+Var square(Var x);
+Var sqrt(Var x);
+Var atanh(Var x);
+Var neg(Var x);
+Var clamp(Var x, float lo, float hi);  // gradient 1 where lo <= x <= hi, as torch.clamp
+Var clamp_min(Var x, float lo);
+Var add(Var x, float c);
+Var mul(Var x, float c);
+
+// Elementwise, two inputs with broadcasting.
+Var add(Var a, Var b);
+Var sub(Var a, Var b);
+Var mul(Var a, Var b);
+Var div(Var a, Var b);
+Var maximum(Var a, Var b);  // ties send the gradient to a
+
+inline Var operator+(Var a, Var b) { return add(a, b); }
+inline Var operator-(Var a, Var b) { return sub(a, b); }
+inline Var operator*(Var a, Var b) { return mul(a, b); }
+inline Var operator/(Var a, Var b) { return div(a, b); }
+inline Var operator-(Var a) { return neg(a); }
+inline Var operator+(Var a, float c) { return add(a, c); }
+inline Var operator-(Var a, float c) { return add(a, -c); }
+inline Var operator*(Var a, float c) { return mul(a, c); }
+inline Var operator*(float c, Var a) { return mul(a, c); }
+
+// Reductions. sum/mean of everything give shape [] (one element).
+Var sum(Var x);
+Var mean(Var x);
+Var sum(Var x, int axis, bool keepdim = false);
+Var mean(Var x, int axis, bool keepdim = false);
+
+// Shapes. reshape shares the values; slice/concat/stack copy.
+Var reshape(Var x, const Shape& shape);
+Var slice(Var x, int axis, int64_t start, int64_t length);
+Var select(Var x, int axis, int64_t index);  // slice of length 1 with the axis removed
+Var concat(std::span<const Var> xs, int axis);
+Var concat(std::initializer_list<Var> xs, int axis);
+Var stack(std::span<const Var> xs, int axis = 0);
+std::vector<Var> split(Var x, int axis, std::span<const int64_t> sizes);
+std::vector<Var> chunk(Var x, int pieces, int axis);
+
+// Dense algebra. matmul: [M, K] x [K, N]. linear: x [..., in], w [out, in], optional b [out] (pass Var{}).
+Var matmul(Var a, Var b);
+Var linear(Var x, Var w, Var b);
+
+enum class Activation { none, relu };
+
+// x [N, C, H, W], w [O, C, kh, kw], b [O] or Var{}: VALID padding, output (H - kh) / stride + 1.
+Var conv2d(Var x, Var w, Var b, int stride, Activation act = Activation::none);
+// x [N, Cin, H, W], w [Cin, Cout, kh, kw] (PyTorch layout), b [Cout] or Var{}: padding 0, output_padding 0,
+// output (H - 1) * stride + kh.
+Var conv_transpose2d(Var x, Var w, Var b, int stride, Activation act = Activation::none);
+
+// torch.nn.GRUCell: x [N, I], h [N, H], w_ih [3H, I], w_hh [3H, H], b_ih, b_hh [3H]; gates in order r, z, n,
+// with the reset gate applied after the hidden matmul: n = tanh(W_in x + b_in + r * (W_hn h + b_hn)).
+Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh);
+
+}  // namespace dn::nn

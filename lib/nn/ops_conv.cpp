@@ -1,0 +1,311 @@
+// Conv2d (VALID) and ConvTranspose2d (padding 0) as im2col/col2im around Eigen GEMMs. Frames are
+// processed in chunks, one chunk per OpenMP thread at a time, so each GEMM is single-threaded, cache
+// sized and wide (chunk frames x spatial columns). Weight gradients are summed per thread and then
+// combined in thread order, which keeps results bitwise reproducible for a fixed thread count.
+#include <Eigen/Core>
+#include <algorithm>
+#include <cstring>
+#include <vector>
+
+#include "core/error.h"
+#include "nn/ops.h"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace dn::nn {
+
+namespace {
+
+using MatR = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Map = Eigen::Map<MatR>;
+using CMap = Eigen::Map<const MatR>;
+
+int thread_id() {
+#ifdef _OPENMP
+  return omp_get_thread_num();
+#else
+  return 0;
+#endif
+}
+int max_threads() {
+#ifdef _OPENMP
+  return omp_get_max_threads();
+#else
+  return 1;
+#endif
+}
+
+// The im2col relation between an image [C, IH, IW] and a column matrix [C * kh * kw, PH * PW]:
+// column (ph, pw) holds the kh x kw window at (ph * stride, pw * stride). For conv2d the image is the
+// input; for the transposed conv it is the output.
+struct Geometry {
+  int64_t frames, channels, ih, iw, kh, kw, stride, ph, pw;
+  int64_t image_size() const { return channels * ih * iw; }
+  int64_t patches() const { return ph * pw; }
+  int64_t rows() const { return channels * kh * kw; }
+};
+
+// Writes frame columns into cols[:, 0:patches] of a matrix with leading dimension ld. With a mask, an
+// entry is zero where the mask (the ReLU output) is not positive.
+void im2col(const Geometry& g, const float* image, const float* mask, float* cols, int64_t ld) {
+  for (int64_t c = 0; c < g.channels; ++c)
+    for (int64_t ki = 0; ki < g.kh; ++ki)
+      for (int64_t kj = 0; kj < g.kw; ++kj) {
+        float* row = cols + ((c * g.kh + ki) * g.kw + kj) * ld;
+        for (int64_t p = 0; p < g.ph; ++p) {
+          const int64_t offset = (c * g.ih + p * g.stride + ki) * g.iw + kj;
+          const float* src = image + offset;
+          float* dst = row + p * g.pw;
+          if (mask) {
+            const float* m = mask + offset;
+            for (int64_t q = 0; q < g.pw; ++q) dst[q] = m[q * g.stride] > 0.0f ? src[q * g.stride] : 0.0f;
+          } else if (g.stride == 1) {
+            std::memcpy(dst, src, static_cast<size_t>(g.pw) * sizeof(float));
+          } else {
+            for (int64_t q = 0; q < g.pw; ++q) dst[q] = src[q * g.stride];
+          }
+        }
+      }
+}
+
+// Adds frame columns back into the image (the adjoint of im2col).
+void col2im(const Geometry& g, const float* cols, int64_t ld, float* image) {
+  for (int64_t c = 0; c < g.channels; ++c)
+    for (int64_t ki = 0; ki < g.kh; ++ki)
+      for (int64_t kj = 0; kj < g.kw; ++kj) {
+        const float* row = cols + ((c * g.kh + ki) * g.kw + kj) * ld;
+        for (int64_t p = 0; p < g.ph; ++p) {
+          float* dst = image + (c * g.ih + p * g.stride + ki) * g.iw + kj;
+          const float* src = row + p * g.pw;
+          for (int64_t q = 0; q < g.pw; ++q) dst[q * g.stride] += src[q];
+        }
+      }
+}
+
+// Frames per chunk: about 1 MiB of columns, enough for wide GEMMs while the chunk stays in L2/L3.
+int64_t chunk_frames(const Geometry& g) {
+  const int64_t per_frame = std::max<int64_t>(1, g.rows() * g.patches());
+  return std::clamp<int64_t>((int64_t{1} << 18) / per_frame, 1, std::max<int64_t>(g.frames, 1));
+}
+
+// Per-thread scratch that grows once and is reused by every later call: no allocation on the hot path.
+float* thread_scratch(int slot, int64_t count) {
+  thread_local std::vector<float> buffers[3];
+  auto& b = buffers[slot];
+  if (static_cast<int64_t>(b.size()) < count) b.resize(static_cast<size_t>(count));
+  return b.data();
+}
+
+float activate(float v, bool relu) { return relu && v < 0.0f ? 0.0f : v; }
+
+// Node layout shared by both ops: inputs x, w[, b]; ints = {stride, relu}.
+struct ConvNode {
+  const float *x, *w, *b, *y, *gy;
+  float *gx, *gw, *gb;
+  bool relu;
+};
+
+ConvNode unpack(Tape& t, int32_t id) {
+  const Node& n = t.node(id);
+  const int32_t ix = t.input(n, 0), iw = t.input(n, 1), ib = n.input_count == 3 ? t.input(n, 2) : -1;
+  return ConvNode{t.node(ix).value, t.node(iw).value, ib >= 0 ? t.node(ib).value : nullptr, n.value, n.grad,
+                  t.grad_of(ix),   t.grad_of(iw),     ib >= 0 ? t.grad_of(ib) : nullptr, n.ints[1] != 0};
+}
+
+// Sums per-thread partials [threads][count] into dst in thread order.
+void reduce_partials(const float* partials, int threads, int64_t count, float* dst) {
+  for (int t = 0; t < threads; ++t)
+    for (int64_t i = 0; i < count; ++i) dst[i] += partials[t * count + i];
+}
+
+// ---- conv2d: image = input x [C, H, W]; columns [C*k*k, OH*OW]; weights [O, C*k*k] ----
+Geometry conv_geometry(const Shape& x, const Shape& w, int64_t stride) {
+  return Geometry{x[0], x[1], x[2], x[3], w[2], w[3], stride, (x[2] - w[2]) / stride + 1, (x[3] - w[3]) / stride + 1};
+}
+
+void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
+                    float* y) {
+  const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
+#pragma omp parallel for schedule(static)
+  for (int64_t c = 0; c < chunks; ++c) {
+    const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
+    float* cols = thread_scratch(0, K * ld);
+    float* res = thread_scratch(1, out_ch * ld);
+    for (int64_t f = 0; f < nf; ++f) im2col(g, x + (f0 + f) * g.image_size(), nullptr, cols + f * P, ld);
+    Map(res, out_ch, ld).noalias() = CMap(w, out_ch, K) * CMap(cols, K, ld);
+    for (int64_t f = 0; f < nf; ++f)
+      for (int64_t o = 0; o < out_ch; ++o) {
+        float* dst = y + ((f0 + f) * out_ch + o) * P;
+        const float* src = res + o * ld + f * P;
+        const float bias = b ? b[o] : 0.0f;
+        for (int64_t p = 0; p < P; ++p) dst[p] = activate(src[p] + bias, relu);
+      }
+  }
+}
+
+void conv2d_backward(Tape& t, int32_t id) {
+  const Node& n = t.node(id);
+  const ConvNode c = unpack(t, id);
+  const Geometry g = conv_geometry(t.node(t.input(n, 0)).shape, t.node(t.input(n, 1)).shape, n.ints[0]);
+  const int64_t O = n.shape[1], P = g.patches(), K = g.rows();
+  const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk;
+  const int threads = max_threads();
+  float* gw_part = c.gw ? t.scratch(threads * O * K) : nullptr;
+  float* gb_part = c.gb ? t.scratch(threads * O) : nullptr;
+#pragma omp parallel for schedule(static)
+  for (int64_t ci = 0; ci < chunks; ++ci) {
+    const int tid = thread_id();
+    const int64_t f0 = ci * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
+    float* gres = thread_scratch(1, O * ld);
+    for (int64_t f = 0; f < nf; ++f)
+      for (int64_t o = 0; o < O; ++o) {
+        const int64_t at = ((f0 + f) * O + o) * P;
+        float* dst = gres + o * ld + f * P;
+        for (int64_t p = 0; p < P; ++p) dst[p] = !c.relu || c.y[at + p] > 0.0f ? c.gy[at + p] : 0.0f;
+      }
+    const CMap G(gres, O, ld);
+    if (gb_part) Eigen::Map<Eigen::VectorXf>(gb_part + tid * O, O) += G.rowwise().sum();
+    float* cols = thread_scratch(0, K * ld);
+    if (gw_part) {
+      for (int64_t f = 0; f < nf; ++f) im2col(g, c.x + (f0 + f) * g.image_size(), nullptr, cols + f * P, ld);
+      Map(gw_part + tid * O * K, O, K).noalias() += G * CMap(cols, K, ld).transpose();
+    }
+    if (c.gx) {
+      Map(cols, K, ld).noalias() = CMap(c.w, O, K).transpose() * G;
+      for (int64_t f = 0; f < nf; ++f) col2im(g, cols + f * P, ld, c.gx + (f0 + f) * g.image_size());
+    }
+  }
+  if (gw_part) reduce_partials(gw_part, threads, O * K, c.gw);
+  if (gb_part) reduce_partials(gb_part, threads, O, c.gb);
+}
+
+// ---- conv_transpose2d: image = output y [Cout, OH, OW]; columns [Cout*k*k, H*W]; weights [Cin, Cout*k*k] ----
+Geometry deconv_geometry(const Shape& x, const Shape& w, int64_t stride) {
+  return Geometry{x[0], w[1], (x[2] - 1) * stride + w[2], (x[3] - 1) * stride + w[3], w[2], w[3], stride, x[2], x[3]};
+}
+
+// Gathers input frames [Cin, P] side by side into xin [Cin, nf * P].
+void gather_frames(const float* x, int64_t f0, int64_t nf, int64_t cin, int64_t P, float* xin) {
+  const int64_t ld = nf * P;
+  for (int64_t f = 0; f < nf; ++f)
+    for (int64_t ch = 0; ch < cin; ++ch)
+      std::memcpy(xin + ch * ld + f * P, x + ((f0 + f) * cin + ch) * P, static_cast<size_t>(P) * sizeof(float));
+}
+
+void deconv_forward(const Geometry& g, int64_t cin, const float* x, const float* w, const float* b, bool relu,
+                    float* y) {
+  const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
+  const int64_t plane = g.ih * g.iw;
+#pragma omp parallel for schedule(static)
+  for (int64_t c = 0; c < chunks; ++c) {
+    const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
+    float* xin = thread_scratch(1, cin * ld);
+    float* cols = thread_scratch(0, K * ld);
+    gather_frames(x, f0, nf, cin, P, xin);
+    Map(cols, K, ld).noalias() = CMap(w, cin, K).transpose() * CMap(xin, cin, ld);
+    for (int64_t f = 0; f < nf; ++f) {
+      float* img = y + (f0 + f) * g.image_size();
+      std::memset(img, 0, static_cast<size_t>(g.image_size()) * sizeof(float));
+      col2im(g, cols + f * P, ld, img);
+      for (int64_t ch = 0; ch < g.channels; ++ch) {
+        const float bias = b ? b[ch] : 0.0f;
+        float* plane_ptr = img + ch * plane;
+        for (int64_t i = 0; i < plane; ++i) plane_ptr[i] = activate(plane_ptr[i] + bias, relu);
+      }
+    }
+  }
+}
+
+void deconv_backward(Tape& t, int32_t id) {
+  const Node& n = t.node(id);
+  const ConvNode c = unpack(t, id);
+  const Shape& xs = t.node(t.input(n, 0)).shape;
+  const Geometry g = deconv_geometry(xs, t.node(t.input(n, 1)).shape, n.ints[0]);
+  const int64_t cin = xs[1], P = g.patches(), K = g.rows(), plane = g.ih * g.iw;
+  const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk;
+  const int threads = max_threads();
+  float* gw_part = c.gw ? t.scratch(threads * cin * K) : nullptr;
+  float* gb_part = c.gb ? t.scratch(threads * g.channels) : nullptr;
+  const float* mask = c.relu ? c.y : nullptr;
+#pragma omp parallel for schedule(static)
+  for (int64_t ci = 0; ci < chunks; ++ci) {
+    const int tid = thread_id();
+    const int64_t f0 = ci * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
+    float* gcols = thread_scratch(0, K * ld);
+    for (int64_t f = 0; f < nf; ++f) {
+      const int64_t at = (f0 + f) * g.image_size();
+      im2col(g, c.gy + at, mask ? mask + at : nullptr, gcols + f * P, ld);
+      if (gb_part)
+        for (int64_t ch = 0; ch < g.channels; ++ch) {
+          float s = 0.0f;
+          for (int64_t i = ch * plane; i < (ch + 1) * plane; ++i)
+            s += !mask || mask[at + i] > 0.0f ? c.gy[at + i] : 0.0f;
+          gb_part[tid * g.channels + ch] += s;
+        }
+    }
+    const CMap G(gcols, K, ld);
+    float* xin = thread_scratch(1, cin * ld);
+    if (gw_part) {
+      gather_frames(c.x, f0, nf, cin, P, xin);
+      Map(gw_part + tid * cin * K, cin, K).noalias() += CMap(xin, cin, ld) * G.transpose();
+    }
+    if (c.gx) {
+      Map(xin, cin, ld).noalias() = CMap(c.w, cin, K) * G;
+      for (int64_t f = 0; f < nf; ++f)
+        for (int64_t ch = 0; ch < cin; ++ch) {
+          float* dst = c.gx + ((f0 + f) * cin + ch) * P;
+          const float* src = xin + ch * ld + f * P;
+          for (int64_t p = 0; p < P; ++p) dst[p] += src[p];
+        }
+    }
+  }
+  if (gw_part) reduce_partials(gw_part, threads, cin * K, c.gw);
+  if (gb_part) reduce_partials(gb_part, threads, g.channels, c.gb);
+}
+
+Var record_conv(Var x, Var w, Var b, const Shape& out, BackwardFn backward, int stride, Activation act) {
+  const Var y = b.valid() ? x.tape->record(out, backward, {x, w, b}) : x.tape->record(out, backward, {x, w});
+  x.tape->node(y.id).ints = {stride, act == Activation::relu ? 1 : 0, 0, 0};
+  return y;
+}
+
+void check_conv_args(Var x, Var w, Var b, int stride, int64_t bias_size, const char* op) {
+  check_same_tape(x, w, op);
+  if (x.shape().rank() != 4 || w.shape().rank() != 4 || stride < 1)
+    fail(DN_EINVAL, std::string(op) + ": needs x [N, C, H, W], w of rank 4 and stride >= 1; got " + x.shape().str() +
+                        ", " + w.shape().str());
+  if (b.valid()) {
+    check_same_tape(x, b, op);
+    if (!(b.shape() == Shape{bias_size}))
+      fail(DN_EINVAL, std::string(op) + ": bias " + b.shape().str() + " for weight " + w.shape().str());
+  }
+}
+
+}  // namespace
+
+Var conv2d(Var x, Var w, Var b, int stride, Activation act) {
+  check_conv_args(x, w, b, stride, w.shape()[0], "conv2d");
+  const Shape &xs = x.shape(), &ws = w.shape();
+  if (xs[1] != ws[1] || xs[2] < ws[2] || xs[3] < ws[3])
+    fail(DN_EINVAL, "conv2d: input " + xs.str() + " does not fit weight " + ws.str());
+  const Geometry g = conv_geometry(xs, ws, stride);
+  const Var y = record_conv(x, w, b, Shape{xs[0], ws[0], g.ph, g.pw}, &conv2d_backward, stride, act);
+  conv2d_forward(g, ws[0], x.data(), w.data(), b.valid() ? b.data() : nullptr, act == Activation::relu,
+                 x.tape->node(y.id).value);
+  return y;
+}
+
+Var conv_transpose2d(Var x, Var w, Var b, int stride, Activation act) {
+  check_conv_args(x, w, b, stride, w.shape()[1], "conv_transpose2d");
+  const Shape &xs = x.shape(), &ws = w.shape();
+  if (xs[1] != ws[0]) fail(DN_EINVAL, "conv_transpose2d: input " + xs.str() + " does not fit weight " + ws.str());
+  const Geometry g = deconv_geometry(xs, ws, stride);
+  const Var y = record_conv(x, w, b, Shape{xs[0], ws[1], g.ih, g.iw}, &deconv_backward, stride, act);
+  deconv_forward(g, xs[1], x.data(), w.data(), b.valid() ? b.data() : nullptr, act == Activation::relu,
+                 x.tape->node(y.id).value);
+  return y;
+}
+
+}  // namespace dn::nn

@@ -1,0 +1,104 @@
+// Fused torch.nn.GRUCell: two GEMMs for the gate pre-activations, then one pass for the gates.
+// Saved per row: r, z, n and the hidden candidate term W_hn h + b_hn, which the backward pass needs.
+#include <Eigen/Core>
+#include <cmath>
+
+#include "core/error.h"
+#include "nn/ops.h"
+
+namespace dn::nn {
+
+namespace {
+
+using MatR = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Map = Eigen::Map<MatR>;
+using CMap = Eigen::Map<const MatR>;
+using CVec = Eigen::Map<const Eigen::RowVectorXf>;
+using Vec = Eigen::Map<Eigen::RowVectorXf>;
+
+float sigmoid_of(float v) { return 1.0f / (1.0f + std::exp(-v)); }
+
+// Inputs x, h, w_ih, w_hh, b_ih, b_hh; ints = {rows, input, hidden}; saved = [rows, 4H] of (r, z, n, hn).
+void gru_backward(Tape& t, int32_t id) {
+  const Node& n = t.node(id);
+  const int64_t rows = n.ints[0], in = n.ints[1], H = n.ints[2];
+  const int32_t ix = t.input(n, 0), ih = t.input(n, 1), iwi = t.input(n, 2), iwh = t.input(n, 3);
+  const int32_t ibi = t.input(n, 4), ibh = t.input(n, 5);
+  const float* h = t.node(ih).value;
+  // d(gi) and d(gh): pre-activation gradients of the input and hidden GEMMs, [rows, 3H] each.
+  float* dgi = t.scratch(rows * 3 * H);
+  float* dgh = t.scratch(rows * 3 * H);
+  float* gh_prev = t.grad_of(ih);
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* s = n.saved + r * 4 * H;
+    const float* g = n.grad + r * H;
+    float* di = dgi + r * 3 * H;
+    float* dh = dgh + r * 3 * H;
+    for (int64_t j = 0; j < H; ++j) {
+      const float rg = s[j], zg = s[H + j], ng = s[2 * H + j], hn = s[3 * H + j], hp = h[r * H + j];
+      const float dn = g[j] * (1.0f - zg) * (1.0f - ng * ng);
+      const float dz = g[j] * (hp - ng) * zg * (1.0f - zg);
+      const float dr = dn * hn * rg * (1.0f - rg);
+      di[j] = dr;
+      di[H + j] = dz;
+      di[2 * H + j] = dn;
+      dh[j] = dr;
+      dh[H + j] = dz;
+      dh[2 * H + j] = dn * rg;
+      if (gh_prev) gh_prev[r * H + j] += g[j] * zg;
+    }
+  }
+  const CMap Di(dgi, rows, 3 * H), Dh(dgh, rows, 3 * H);
+  if (float* gx = t.grad_of(ix)) Map(gx, rows, in).noalias() += Di * CMap(t.node(iwi).value, 3 * H, in);
+  if (gh_prev) Map(gh_prev, rows, H).noalias() += Dh * CMap(t.node(iwh).value, 3 * H, H);
+  if (float* g = t.grad_of(iwi)) Map(g, 3 * H, in).noalias() += Di.transpose() * CMap(t.node(ix).value, rows, in);
+  if (float* g = t.grad_of(iwh)) Map(g, 3 * H, H).noalias() += Dh.transpose() * CMap(h, rows, H);
+  if (float* g = t.grad_of(ibi)) Vec(g, 3 * H) += Di.colwise().sum();
+  if (float* g = t.grad_of(ibh)) Vec(g, 3 * H) += Dh.colwise().sum();
+}
+
+}  // namespace
+
+Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh) {
+  for (Var v : {h, w_ih, w_hh, b_ih, b_hh}) check_same_tape(x, v, "gru_cell");
+  const Shape &xs = x.shape(), &hs = h.shape();
+  if (xs.rank() != 2 || hs.rank() != 2 || xs[0] != hs[0])
+    fail(DN_EINVAL, "gru_cell: x " + xs.str() + " and h " + hs.str() + " must be [N, I] and [N, H]");
+  const int64_t rows = xs[0], in = xs[1], H = hs[1];
+  if (!(w_ih.shape() == Shape{3 * H, in}) || !(w_hh.shape() == Shape{3 * H, H}) || !(b_ih.shape() == Shape{3 * H}) ||
+      !(b_hh.shape() == Shape{3 * H}))
+    fail(DN_EINVAL, "gru_cell: weights " + w_ih.shape().str() + ", " + w_hh.shape().str() + " do not fit input " +
+                        std::to_string(in) + " and hidden " + std::to_string(H));
+  Tape& t = *x.tape;
+  const Var y = t.record(hs, &gru_backward, {x, h, w_ih, w_hh, b_ih, b_hh});
+  Node& n = t.node(y.id);
+  n.ints = {rows, in, H, 0};
+  n.saved = t.alloc(rows * 4 * H);
+  float* gi = t.alloc(rows * 3 * H);
+  float* gh = t.alloc(rows * 3 * H);
+  Map Gi(gi, rows, 3 * H), Gh(gh, rows, 3 * H);
+  Gi.noalias() = CMap(x.data(), rows, in) * CMap(w_ih.data(), 3 * H, in).transpose();
+  Gi.rowwise() += CVec(b_ih.data(), 3 * H);
+  Gh.noalias() = CMap(h.data(), rows, H) * CMap(w_hh.data(), 3 * H, H).transpose();
+  Gh.rowwise() += CVec(b_hh.data(), 3 * H);
+  const float* hv = h.data();
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* a = gi + r * 3 * H;
+    const float* b = gh + r * 3 * H;
+    float* s = n.saved + r * 4 * H;
+    float* out = n.value + r * H;
+    for (int64_t j = 0; j < H; ++j) {
+      const float rg = sigmoid_of(a[j] + b[j]);
+      const float zg = sigmoid_of(a[H + j] + b[H + j]);
+      const float ng = std::tanh(a[2 * H + j] + rg * b[2 * H + j]);
+      s[j] = rg;
+      s[H + j] = zg;
+      s[2 * H + j] = ng;
+      s[3 * H + j] = b[2 * H + j];
+      out[j] = (1.0f - zg) * ng + zg * hv[r * H + j];
+    }
+  }
+  return y;
+}
+
+}  // namespace dn::nn

@@ -1,0 +1,184 @@
+// Conv2d and ConvTranspose2d: shape rules of the 64x64 encoder/decoder, values against direct loops,
+// finite-difference gradients with stride, and bitwise reproducibility.
+#include <cstring>
+#include <functional>
+
+#include "gradcheck.h"
+#include "nn/modules.h"
+#include "nn/threads.h"
+
+using namespace dn;
+using namespace dn::nn;
+using dn::nn::test::check_gradients;
+using dn::nn::test::random_param;
+using dn::nn::test::random_tensor;
+
+namespace {
+
+// Direct definitions, in double.
+std::vector<double> direct_conv(const Tensor& x, const Tensor& w, const Tensor& b, int s) {
+  const auto &xs = x.shape(), &ws = w.shape();
+  const int64_t N = xs[0], C = xs[1], H = xs[2], W = xs[3], O = ws[0], K = ws[2];
+  const int64_t OH = (H - K) / s + 1, OW = (W - K) / s + 1;
+  std::vector<double> y(static_cast<size_t>(N * O * OH * OW));
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t o = 0; o < O; ++o)
+      for (int64_t i = 0; i < OH; ++i)
+        for (int64_t j = 0; j < OW; ++j) {
+          double acc = b[o];
+          for (int64_t c = 0; c < C; ++c)
+            for (int64_t ki = 0; ki < K; ++ki)
+              for (int64_t kj = 0; kj < K; ++kj)
+                acc += double(x[((n * C + c) * H + i * s + ki) * W + j * s + kj]) * w[((o * C + c) * K + ki) * K + kj];
+          y[((n * O + o) * OH + i) * OW + j] = acc;
+        }
+  return y;
+}
+
+std::vector<double> direct_deconv(const Tensor& x, const Tensor& w, const Tensor& b, int s) {
+  const auto &xs = x.shape(), &ws = w.shape();
+  const int64_t N = xs[0], C = xs[1], H = xs[2], W = xs[3], O = ws[1], K = ws[2];
+  const int64_t OH = (H - 1) * s + K, OW = (W - 1) * s + K;
+  std::vector<double> y(static_cast<size_t>(N * O * OH * OW));
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t o = 0; o < O; ++o)
+      for (int64_t p = 0; p < OH * OW; ++p) y[(n * O + o) * OH * OW + p] = b[o];
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t c = 0; c < C; ++c)
+      for (int64_t i = 0; i < H; ++i)
+        for (int64_t j = 0; j < W; ++j)
+          for (int64_t o = 0; o < O; ++o)
+            for (int64_t ki = 0; ki < K; ++ki)
+              for (int64_t kj = 0; kj < K; ++kj)
+                y[((n * O + o) * OH + i * s + ki) * OW + j * s + kj] +=
+                    double(x[((n * C + c) * H + i) * W + j]) * w[((c * O + o) * K + ki) * K + kj];
+  return y;
+}
+
+// Gradients of sum(f(t) * weights) for each parameter, concatenated.
+std::vector<float> gradients(const std::vector<Parameter*>& ps, const std::function<Var(Tape&)>& f) {
+  for (Parameter* p : ps) p->grad.fill(0.0f);
+  Tape t;
+  const Var y = f(t);
+  Rng rng(99);
+  t.backward(sum(y * t.constant(random_tensor(y.shape(), rng))));
+  std::vector<float> out;
+  for (Parameter* p : ps) out.insert(out.end(), p->grad.span().begin(), p->grad.span().end());
+  return out;
+}
+
+// The fused ReLU gives the same values and gradients as a separate relu op (itself checked by differences;
+// finite differences across the kink of a fused ReLU would be unreliable).
+void check_fused_relu_matches(const std::vector<Parameter*>& ps, const std::function<Var(Tape&, Activation)>& f) {
+  const auto fused = gradients(ps, [&](Tape& t) { return f(t, Activation::relu); });
+  const auto split = gradients(ps, [&](Tape& t) { return relu(f(t, Activation::none)); });
+  REQUIRE(fused.size() == split.size());
+  for (size_t i = 0; i < fused.size(); ++i) CHECK(fused[i] == doctest::Approx(split[i]).epsilon(1e-5));
+}
+
+}  // namespace
+
+TEST_CASE("encoder and decoder shape rules") {
+  Rng rng(1);
+  Tape t;
+  Var e = t.full(Shape{2, 3, 64, 64}, 0.1f);
+  const int64_t enc_sizes[] = {31, 14, 6, 2};
+  const int64_t channels[] = {3, 32, 64, 128, 256};
+  for (int i = 0; i < 4; ++i) {
+    const Conv2d conv(channels[i], channels[i + 1], 4, 2, rng);
+    e = conv(e, Activation::relu);
+    CHECK(e.shape() == Shape{2, channels[i + 1], enc_sizes[i], enc_sizes[i]});
+  }
+  Var d = t.full(Shape{2, 1024, 1, 1}, 0.1f);
+  const int64_t dec_sizes[] = {5, 13, 30, 64};
+  const int64_t dec_channels[] = {1024, 128, 64, 32, 3};
+  const int64_t kernels[] = {5, 5, 6, 6};
+  for (int i = 0; i < 4; ++i) {
+    const ConvTranspose2d deconv(dec_channels[i], dec_channels[i + 1], kernels[i], 2, rng);
+    d = deconv(d, i < 3 ? Activation::relu : Activation::none);
+    CHECK(d.shape() == Shape{2, dec_channels[i + 1], dec_sizes[i], dec_sizes[i]});
+  }
+}
+
+TEST_CASE("conv2d and conv_transpose2d values match direct loops") {
+  Rng rng(2);
+  // Many frames, so the chunked/threaded path runs with several chunks.
+  const Tensor x = random_tensor(Shape{40, 3, 9, 9}, rng), w = random_tensor(Shape{4, 3, 3, 3}, rng);
+  const Tensor b = random_tensor(Shape{4}, rng);
+  Tape t;
+  const Var y = conv2d(t.constant(x), t.constant(w), t.constant(b), 2);
+  CHECK(y.shape() == Shape{40, 4, 4, 4});
+  const auto ref = direct_conv(x, w, b, 2);
+  double err = 0.0;
+  for (size_t i = 0; i < ref.size(); ++i) err = std::max(err, std::abs(ref[i] - y.data()[i]));
+  CHECK(err < 1e-5);
+
+  const Tensor xd = random_tensor(Shape{30, 4, 3, 3}, rng), wd = random_tensor(Shape{4, 2, 4, 4}, rng);
+  const Tensor bd = random_tensor(Shape{2}, rng);
+  const Var yd = conv_transpose2d(t.constant(xd), t.constant(wd), t.constant(bd), 2, Activation::relu);
+  CHECK(yd.shape() == Shape{30, 2, 8, 8});
+  const auto refd = direct_deconv(xd, wd, bd, 2);
+  err = 0.0;
+  for (size_t i = 0; i < refd.size(); ++i) err = std::max(err, std::abs(std::max(refd[i], 0.0) - yd.data()[i]));
+  CHECK(err < 1e-5);
+}
+
+TEST_CASE("conv2d gradients with stride, bias and fused ReLU") {
+  Rng rng(3);
+  auto x = random_param(Shape{2, 2, 7, 7}, rng, -1, 1, "x");
+  auto w = random_param(Shape{3, 2, 3, 3}, rng, -0.5, 0.5, "w");
+  auto b = random_param(Shape{3}, rng, -0.5, 0.5, "b");
+  const std::vector<Parameter*> all{x.get(), w.get(), b.get()};
+  check_gradients(all, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), t.param(*b), 2); });
+  check_gradients(all, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), t.param(*b), 1); });
+  check_fused_relu_matches(all, [&](Tape& t, Activation act) { return conv2d(t.param(*x), t.param(*w), t.param(*b), 2, act); });
+  auto w4 = random_param(Shape{2, 2, 4, 4}, rng, -0.5, 0.5, "w4");
+  check_gradients({x.get(), w4.get()}, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w4), Var{}, 3); });
+}
+
+TEST_CASE("conv_transpose2d gradients with stride, bias and fused ReLU") {
+  Rng rng(4);
+  auto x = random_param(Shape{2, 3, 3, 3}, rng, -1, 1, "x");
+  auto w = random_param(Shape{3, 2, 4, 4}, rng, -0.5, 0.5, "w");
+  auto b = random_param(Shape{2}, rng, -0.5, 0.5, "b");
+  const std::vector<Parameter*> all{x.get(), w.get(), b.get()};
+  check_gradients(all, [&](Tape& t) { return conv_transpose2d(t.param(*x), t.param(*w), t.param(*b), 2); });
+  check_gradients(all, [&](Tape& t) { return conv_transpose2d(t.param(*x), t.param(*w), t.param(*b), 3); });
+  check_fused_relu_matches(
+      all, [&](Tape& t, Activation act) { return conv_transpose2d(t.param(*x), t.param(*w), t.param(*b), 2, act); });
+  auto w5 = random_param(Shape{3, 2, 5, 5}, rng, -0.5, 0.5, "w5");
+  auto x1 = random_param(Shape{2, 3, 1, 1}, rng, -1, 1, "x1");  // the decoder's 1x1 start
+  check_gradients({x1.get(), w5.get()}, [&](Tape& t) { return conv_transpose2d(t.param(*x1), t.param(*w5), Var{}, 2); });
+}
+
+TEST_CASE("conv, deconv, linear and GRU forward+backward are bitwise reproducible") {
+  set_num_threads(2);
+  Rng rng(5);
+  const Conv2d conv(3, 8, 4, 2, rng);
+  const ConvTranspose2d deconv(8, 3, 4, 2, rng);
+  const Linear head(8 * 7 * 7, 16, rng);
+  const GRUCell cell(16, 16, rng);
+  const Tensor obs = random_tensor(Shape{48, 3, 16, 16}, rng);
+  const auto run = [&] {
+    std::vector<Parameter*> params = conv.parameters();
+    for (const Module* m : std::initializer_list<const Module*>{&deconv, &head, &cell})
+      for (Parameter* p : m->parameters()) params.push_back(p);
+    for (Parameter* p : params) p->grad.fill(0.0f);
+    Tape t;
+    const Var o = t.constant(obs);
+    const Var e = conv(o, Activation::relu);
+    const Var rec = deconv(e);
+    const Var f = head(reshape(e, Shape{48, 8 * 7 * 7}));
+    const Var h = cell(f, cell(f, tanh(f)));
+    t.backward(sum(square(slice(rec, 2, 0, 14) - slice(o, 2, 0, 14))) + mean(square(h)));
+    std::vector<float> bytes;
+    for (Parameter* p : params) bytes.insert(bytes.end(), p->grad.span().begin(), p->grad.span().end());
+    return bytes;
+  };
+  const auto a = run(), b = run();
+  REQUIRE(a.size() == b.size());
+  CHECK(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+  double norm = 0.0;
+  for (float v : a) norm += v * v;
+  CHECK(norm > 0.0);
+}

@@ -1,0 +1,187 @@
+// Values and finite-difference gradients of the elementwise, reduction, shape and dense ops.
+#include <cmath>
+
+#include "gradcheck.h"
+
+using namespace dn;
+using namespace dn::nn;
+using dn::nn::test::check_gradients;
+using dn::nn::test::random_param;
+
+namespace {
+
+// Values in [lo, hi] but at least `gap` away from `kink` (ReLU, clamp), so finite differences stay on one side.
+std::unique_ptr<Parameter> param_away_from(const Shape& s, Rng& rng, double lo, double hi, double kink, double gap) {
+  auto p = random_param(s, rng, lo, hi);
+  for (float& v : p->value.span())
+    if (std::abs(v - kink) < gap) v = static_cast<float>(v < kink ? kink - gap : kink + gap);
+  return p;
+}
+
+}  // namespace
+
+TEST_CASE("unary ops match their definitions") {
+  Tape t;
+  const Var x = t.constant(Shape{5}, std::vector<float>{-2.0f, -0.5f, 0.0f, 0.5f, 25.0f});
+  const float* e = elu(x).data();
+  CHECK(e[0] == doctest::Approx(std::expm1(-2.0)));
+  CHECK(e[4] == 25.0f);
+  const float* sp = softplus(x).data();
+  CHECK(sp[1] == doctest::Approx(std::log1p(std::exp(-0.5))));
+  CHECK(sp[4] == 25.0f);  // linear above the threshold 20, as PyTorch
+  const float* r = relu(x).data();
+  CHECK(r[0] == 0.0f);
+  CHECK(r[3] == 0.5f);
+  const float* c = clamp(x, -1.0f, 1.0f).data();
+  CHECK(c[0] == -1.0f);
+  CHECK(c[4] == 1.0f);
+  CHECK(sigmoid(x).data()[2] == 0.5f);
+}
+
+TEST_CASE("gradients of smooth unary ops") {
+  Rng rng(1);
+  auto x = random_param(Shape{3, 4}, rng, -2.0, 2.0, "x");
+  auto pos = random_param(Shape{3, 4}, rng, 0.5, 2.0, "pos");
+  auto unit = random_param(Shape{3, 4}, rng, -0.8, 0.8, "unit");
+  using Fn = Var (*)(Var);
+  for (Fn fn : {static_cast<Fn>(&tanh), static_cast<Fn>(&sigmoid), static_cast<Fn>(&softplus), static_cast<Fn>(&exp),
+                static_cast<Fn>(&square), static_cast<Fn>(&neg)}) {
+    check_gradients({x.get()}, [&](Tape& t) { return fn(t.param(*x)); });
+  }
+  check_gradients({x.get()}, [&](Tape& t) { return elu(t.param(*x), 1.3f); }, {.eps = 1e-3, .rtol = 1e-2, .atol = 3e-3});
+  check_gradients({pos.get()}, [&](Tape& t) { return log(t.param(*pos)); });
+  check_gradients({pos.get()}, [&](Tape& t) { return sqrt(t.param(*pos)); });
+  check_gradients({unit.get()}, [&](Tape& t) { return atanh(t.param(*unit)); });
+  check_gradients({x.get()}, [&](Tape& t) { return add(mul(t.param(*x), 3.0f), -1.5f); });
+}
+
+TEST_CASE("gradients of kinked ops away from the kinks") {
+  Rng rng(2);
+  auto x = param_away_from(Shape{4, 5}, rng, -2.0, 2.0, 0.0, 0.05);
+  check_gradients({x.get()}, [&](Tape& t) { return relu(t.param(*x)); });
+  auto y = param_away_from(Shape{4, 5}, rng, -2.0, 2.0, 0.7, 0.05);
+  check_gradients({y.get()}, [&](Tape& t) { return clamp_min(t.param(*y), 0.7f); });
+  auto z = param_away_from(Shape{4, 5}, rng, -2.0, 2.0, -0.5, 0.05);
+  for (float& v : z->value.span())
+    if (std::abs(v - 0.5f) < 0.05f) v = 0.6f;
+  check_gradients({z.get()}, [&](Tape& t) { return clamp(t.param(*z), -0.5f, 0.5f); });
+}
+
+TEST_CASE("broadcasting binary ops: values and gradients") {
+  Tape t;
+  const Var a = t.constant(Shape{2, 3}, std::vector<float>{1, 2, 3, 4, 5, 6});
+  const Var b = t.constant(Shape{3}, std::vector<float>{10, 20, 30});
+  const Var c = t.constant(Shape{2, 1}, std::vector<float>{-1, 1});
+  const Var s = a + b;
+  CHECK(s.shape() == Shape{2, 3});
+  CHECK(s.data()[5] == 36.0f);
+  const Var m = b * c;  // [3] x [2, 1] -> [2, 3]
+  CHECK(m.shape() == Shape{2, 3});
+  CHECK(m.data()[0] == -10.0f);
+  CHECK(m.data()[4] == 20.0f);
+  CHECK_THROWS_AS(a + t.constant(Shape{2}, std::vector<float>{1, 2}), dn::Error);
+
+  Rng rng(3);
+  auto pa = random_param(Shape{2, 3, 4}, rng, -1.0, 1.0, "a");
+  auto pb = random_param(Shape{3, 1}, rng, 0.5, 1.5, "b");
+  auto pc = random_param(Shape{4}, rng, 0.5, 1.5, "c");
+  const std::vector<Parameter*> all{pa.get(), pb.get(), pc.get()};
+  check_gradients(all, [&](Tape& t) { return (t.param(*pa) + t.param(*pb)) * t.param(*pc); });
+  check_gradients(all, [&](Tape& t) { return (t.param(*pa) - t.param(*pc)) / t.param(*pb); });
+  check_gradients({pa.get()}, [&](Tape& t) { return t.param(*pa) * t.param(*pa); });  // same node twice
+  auto pd = param_away_from(Shape{2, 3, 4}, rng, -1.0, 1.0, 0.0, 0.0);
+  for (int64_t i = 0; i < pd->value.numel(); ++i)
+    if (std::abs(pd->value[i] - pa->value[i]) < 0.05f) pd->value[i] = pa->value[i] + 0.1f;
+  check_gradients({pa.get(), pd.get()}, [&](Tape& t) { return maximum(t.param(*pa), t.param(*pd)); });
+}
+
+TEST_CASE("reductions: values and gradients") {
+  Tape t;
+  const Var x = t.constant(Shape{2, 3}, std::vector<float>{1, 2, 3, 4, 5, 6});
+  CHECK(sum(x).item() == 21.0f);
+  CHECK(mean(x).item() == 3.5f);
+  const Var s0 = sum(x, 0);
+  CHECK(s0.shape() == Shape{3});
+  CHECK(s0.data()[2] == 9.0f);
+  const Var m1 = mean(x, -1, true);
+  CHECK(m1.shape() == Shape{2, 1});
+  CHECK(m1.data()[1] == 5.0f);
+
+  Rng rng(4);
+  auto p = random_param(Shape{2, 3, 4}, rng);
+  check_gradients({p.get()}, [&](Tape& t) { return sum(t.param(*p)); });
+  check_gradients({p.get()}, [&](Tape& t) { return mean(t.param(*p)); });
+  for (int axis = 0; axis < 3; ++axis) {
+    check_gradients({p.get()}, [&](Tape& t) { return sum(t.param(*p), axis); });
+    check_gradients({p.get()}, [&](Tape& t) { return mean(t.param(*p), axis, true); });
+  }
+}
+
+TEST_CASE("shape ops: values and gradients") {
+  Tape t;
+  const Var x = t.constant(Shape{2, 3}, std::vector<float>{1, 2, 3, 4, 5, 6});
+  const Var sl = slice(x, 1, 1, 2);
+  CHECK(sl.shape() == Shape{2, 2});
+  CHECK(sl.data()[0] == 2.0f);
+  CHECK(sl.data()[3] == 6.0f);
+  const Var cat = concat({x, sl}, 1);
+  CHECK(cat.shape() == Shape{2, 5});
+  CHECK(cat.data()[4] == 3.0f);
+  CHECK(cat.data()[5] == 4.0f);
+  const Var st = stack(std::vector<Var>{x, x}, 1);
+  CHECK(st.shape() == Shape{2, 2, 3});
+  CHECK(st.data()[3] == 1.0f);
+  const Var row = select(x, 0, 1);
+  CHECK(row.shape() == Shape{3});
+  CHECK(row.data()[0] == 4.0f);
+  const auto parts = chunk(x, 3, 1);
+  CHECK(parts.size() == 3);
+  CHECK(parts[2].data()[1] == 6.0f);
+  CHECK(reshape(x, Shape{3, 2}).data() == x.data());  // a view
+  CHECK_THROWS_AS(reshape(x, Shape{4}), dn::Error);
+  CHECK_THROWS_AS(slice(x, 1, 2, 2), dn::Error);
+
+  Rng rng(5);
+  auto a = random_param(Shape{2, 3, 4}, rng, -1, 1, "a");
+  auto b = random_param(Shape{2, 1, 4}, rng, -1, 1, "b");
+  check_gradients({a.get(), b.get()}, [&](Tape& t) { return concat({t.param(*a), t.param(*b), t.param(*a)}, 1); });
+  check_gradients({a.get()}, [&](Tape& t) { return slice(t.param(*a), 2, 1, 2); });
+  check_gradients({a.get()}, [&](Tape& t) { return select(t.param(*a), 1, 2); });
+  check_gradients({a.get()}, [&](Tape& t) { return square(reshape(t.param(*a), Shape{6, 4})); });
+  check_gradients({a.get()}, [&](Tape& t) {
+    const auto p = split(t.param(*a), 1, std::vector<int64_t>{1, 2});
+    return concat({p[1] * 2.0f, p[0]}, 1);
+  });
+  check_gradients({a.get(), b.get()}, [&](Tape& t) {
+    const Var s = select(t.param(*b), 1, 0);
+    return stack(std::vector<Var>{select(t.param(*a), 1, 0), s, s * s}, 0);
+  });
+}
+
+TEST_CASE("matmul and linear: values and gradients") {
+  Tape t;
+  const Var a = t.constant(Shape{2, 3}, std::vector<float>{1, 2, 3, 4, 5, 6});
+  const Var b = t.constant(Shape{3, 1}, std::vector<float>{1, 0, -1});
+  const Var ab = matmul(a, b);
+  CHECK(ab.shape() == Shape{2, 1});
+  CHECK(ab.data()[0] == -2.0f);
+  CHECK(ab.data()[1] == -2.0f);
+  const Var w = t.constant(Shape{2, 3}, std::vector<float>{1, 0, 0, 0, 1, 1});
+  const Var bias = t.constant(Shape{2}, std::vector<float>{0.5f, -0.5f});
+  const Var y = linear(a, w, bias);
+  CHECK(y.shape() == Shape{2, 2});
+  CHECK(y.data()[0] == 1.5f);
+  CHECK(y.data()[3] == 10.5f);
+  CHECK_THROWS_AS(matmul(a, a), dn::Error);
+
+  Rng rng(6);
+  auto pa = random_param(Shape{3, 4}, rng, -1, 1, "a");
+  auto pb = random_param(Shape{4, 2}, rng, -1, 1, "b");
+  check_gradients({pa.get(), pb.get()}, [&](Tape& t) { return matmul(t.param(*pa), t.param(*pb)); });
+  auto x = random_param(Shape{2, 3, 4}, rng, -1, 1, "x");
+  auto pw = random_param(Shape{5, 4}, rng, -1, 1, "w");
+  auto pbias = random_param(Shape{5}, rng, -1, 1, "bias");
+  check_gradients({x.get(), pw.get(), pbias.get()},
+                  [&](Tape& t) { return linear(t.param(*x), t.param(*pw), t.param(*pbias)); });
+  check_gradients({x.get(), pw.get()}, [&](Tape& t) { return linear(t.param(*x), t.param(*pw), Var{}); });
+}
