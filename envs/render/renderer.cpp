@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <numbers>
 #include <string>
@@ -21,9 +22,13 @@ namespace {
 constexpr std::array<int, 4> kSlicesPerLevel = {8, 12, 20, 28};
 constexpr int kCylinderRings = 4;  // rings along a cylinder: per-vertex spot lighting needs them
 constexpr int kBoxQuads = 4;
-// Lighting is per vertex, so a plane is a grid fine enough for a spot light's falloff to show.
+// Lighting is per vertex, so a plane is a grid fine enough for a spot light's falloff to show. The
+// grid is drawn in chunks, and chunks outside the view frustum are skipped: a 200 m floor strip
+// seen from the side shows only a few metres of itself.
 constexpr double kPlaneCell = 0.1;
-constexpr int kMaxPlaneGrid = 200;  // MuJoCo's mjMAXPLANEGRID
+constexpr int kMaxPlaneCells = 1000;   // per axis; bigger planes get bigger cells
+constexpr int kMinChunkCells = 8;      // per axis
+constexpr int kMaxPlaneChunks = 64;    // per axis; bounds the culling work per frame
 constexpr int kCheckerTexels = 300;  // MuJoCo's DMC grid texture is 300x300 for a 2x2-square tile
 constexpr int kSkyTexels = 512;      // per cube face
 constexpr int kMaxSceneLights = 7;   // GL guarantees 8 lights; GL_LIGHT0 is the headlight
@@ -37,7 +42,8 @@ uint64_t splitmix64(uint64_t& state) {
 
 double uniform01(uint64_t& state) { return static_cast<double>(splitmix64(state) >> 11) * 0x1.0p-53; }
 
-// MuJoCo stores texels as uint8(255 * c); the epsilon keeps 0.4f * 255 = 101.99999 from becoming 101.
+// MuJoCo stores texels as uint8(255 * c); the epsilon keeps a colour that is 102 up to rounding
+// (101.99999) from truncating to 101.
 uint8_t to_byte(double c) { return static_cast<uint8_t>(std::clamp(255.0 * c + 1e-4, 0.0, 255.0)); }
 
 // MuJoCo's builtin gradient skybox colour for a direction (envs.md §1.4).
@@ -216,14 +222,40 @@ Mesh unit_box() {
   return mesh.upload();
 }
 
-// A grid over [-1, 1]^2 facing +z; texture coordinates are the grid coordinates.
-Mesh unit_plane(int nx, int ny) {
+// A grid of nx x ny cells over [0, 1]^2 facing +z; texture coordinates are the grid coordinates.
+Mesh unit_plane_chunk(int nx, int ny) {
   MeshBuilder mesh;
   mesh.grid(ny, nx, [&](int r, int c) {
-    const double x = -1 + 2.0 * c / nx, y = -1 + 2.0 * r / ny;
+    const double x = static_cast<double>(c) / nx, y = static_cast<double>(r) / ny;
     mesh.vertex(x, y, 0, 0, 0, 1, x, y);
   });
   return mesh.upload();
+}
+
+// Whether the rectangle [x0, x1] x [y0, y1] of the local z = 0 plane lies wholly outside one plane of
+// the view frustum; clip is the column-major object-to-clip-space matrix.
+bool outside_frustum(const std::array<double, 16>& clip, double x0, double y0, double x1, double y1) {
+  std::array<std::array<double, 4>, 4> corners;
+  const double xs[4] = {x0, x1, x1, x0}, ys[4] = {y0, y0, y1, y1};
+  for (int k = 0; k < 4; ++k)
+    for (int i = 0; i < 4; ++i) corners[k][i] = clip[i] * xs[k] + clip[4 + i] * ys[k] + clip[12 + i];
+  for (int axis = 0; axis < 3; ++axis) {
+    for (double side : {-1.0, 1.0}) {
+      bool all_outside = true;
+      for (const auto& c : corners) all_outside = all_outside && side * c[axis] > c[3];
+      if (all_outside) return true;
+    }
+  }
+  return false;
+}
+
+// Column-major 4x4 product a * b.
+std::array<double, 16> multiply(const std::array<double, 16>& a, const std::array<double, 16>& b) {
+  std::array<double, 16> m{};
+  for (int col = 0; col < 4; ++col)
+    for (int row = 0; row < 4; ++row)
+      for (int k = 0; k < 4; ++k) m[col * 4 + row] += a[k * 4 + row] * b[col * 4 + k];
+  return m;
 }
 
 void set_light(GLenum id, const std::array<float, 3>& ambient, const std::array<float, 3>& diffuse,
@@ -234,6 +266,17 @@ void set_light(GLenum id, const std::array<float, 3>& ambient, const std::array<
   glLightfv(id, GL_AMBIENT, a);
   glLightfv(id, GL_DIFFUSE, d);
   glLightfv(id, GL_SPECULAR, s);
+}
+
+// The first opaque plane with reflectance whose front the camera sees; one mirror per frame.
+const Geom* reflecting_plane(const Scene& scene, const Camera& camera) {
+  for (const Geom& geom : scene.geoms) {
+    if (geom.shape != Shape::Plane || geom.material.reflectance <= 0 || geom.material.rgba[3] < 1) continue;
+    double height = 0;  // of the camera above the plane
+    for (int i = 0; i < 3; ++i) height += geom.rot[i * 3 + 2] * (camera.pos[i] - geom.pos[i]);
+    if (height > 0) return &geom;
+  }
+  return nullptr;
 }
 
 }  // namespace
@@ -249,21 +292,25 @@ struct Renderer::Impl {
   };
   std::array<RoundMeshes, kSlicesPerLevel.size()> round_meshes;  // by level of detail
   Mesh box;
-  std::map<std::pair<int, int>, Mesh> plane_grids;  // by grid resolution
+  std::map<std::pair<int, int>, Mesh> plane_chunks;  // by cells per axis
   std::vector<std::pair<Checker, GLuint>> checker_textures;
   std::array<GLuint, 6> sky_textures{};  // cube faces in GL order +x, -x, +y, -y, +z, -z
   Skybox sky_params;
+  float colour_scale = 1;  // material colours are multiplied by it (the reflection pass dims them)
 
   Impl(int w, int h, int ss);
   ~Impl() { OSMesaDestroyContext(context); }
 
   void make_current();
   void init_gl_state();
-  const Mesh& plane_grid(double half_x, double half_y);
+  const Mesh& plane_chunk(int nx, int ny);
+  void draw_plane_grid(double half_x, double half_y, const Checker* checker);
   GLuint checker_texture(const Checker& checker);
   void update_sky_textures(const Skybox& sky);
   void draw_sky(const Scene& scene, const Camera& camera);
-  void set_lights(const Scene& scene, const Camera& camera);
+  void set_lights(const Scene& scene, const std::array<double, 16>& world_to_eye);
+  void draw_reflection(const Scene& scene, const Camera& camera, const Geom& mirror,
+                       const std::array<double, 16>& view);
   size_t detail_level(const Camera& camera, const Vec3& centre, double radius) const;
   void draw_geom(const Scene& scene, const Camera& camera, const Geom& geom);
   void draw_plane(const Scene& scene, const Camera& camera, const Geom& geom);
@@ -277,6 +324,11 @@ Renderer::Impl::Impl(int w, int h, int ss) : width(w), height(h), supersample(ss
   fb_width = w * ss;
   fb_height = h * ss;
   framebuffer.resize(static_cast<size_t>(fb_width) * fb_height * 4);
+  // At this size llvmpipe's worker threads cost more in hand-offs than they save, and they would
+  // compete with the caller's own threads: rasterise in the calling thread unless the user chose
+  // otherwise. llvmpipe reads it once, when the first context is created.
+  static const bool threads_configured = setenv("LP_NUM_THREADS", "0", 0) == 0;
+  (void)threads_configured;
   context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 0, 0, nullptr);
   if (!context) fail(DN_EUNSUPPORTED, "Renderer: OSMesaCreateContextExt failed");
   try {
@@ -329,15 +381,53 @@ void Renderer::Impl::init_gl_state() {
   box = unit_box();
 }
 
-const Mesh& Renderer::Impl::plane_grid(double half_x, double half_y) {
-  const auto cells = [](double half) {
-    return static_cast<int>(std::clamp(std::ceil(2 * half / kPlaneCell), 1.0, double{kMaxPlaneGrid}));
-  };
-  const std::pair<int, int> key{cells(half_x), cells(half_y)};
-  auto it = plane_grids.find(key);
-  if (it == plane_grids.end())
-    it = plane_grids.emplace(key, unit_plane(key.first, key.second)).first;
+const Mesh& Renderer::Impl::plane_chunk(int nx, int ny) {
+  auto it = plane_chunks.find({nx, ny});
+  if (it == plane_chunks.end()) it = plane_chunks.emplace(std::pair{nx, ny}, unit_plane_chunk(nx, ny)).first;
   return it->second;
+}
+
+// Draws the local rectangle [-half_x, half_x] x [-half_y, half_y] (z = 0) under the current modelview
+// matrix. With a checker, texture coordinates follow local position: u = (x / square + 1) / 2.
+void Renderer::Impl::draw_plane_grid(double half_x, double half_y, const Checker* checker) {
+  std::array<double, 16> modelview, projection;
+  glGetDoublev(GL_MODELVIEW_MATRIX, modelview.data());
+  glGetDoublev(GL_PROJECTION_MATRIX, projection.data());
+  const auto clip = multiply(projection, modelview);
+
+  const double cell = std::max(kPlaneCell, 2 * std::max(half_x, half_y) / kMaxPlaneCells);
+  const int nx = std::max(1, static_cast<int>(std::ceil(2 * half_x / cell)));
+  const int ny = std::max(1, static_cast<int>(std::ceil(2 * half_y / cell)));
+  const int chunk_x = std::max(kMinChunkCells, (nx + kMaxPlaneChunks - 1) / kMaxPlaneChunks);
+  const int chunk_y = std::max(kMinChunkCells, (ny + kMaxPlaneChunks - 1) / kMaxPlaneChunks);
+  const double cell_x = 2 * half_x / nx, cell_y = 2 * half_y / ny;
+  for (int j = 0; j < ny; j += chunk_y) {
+    for (int i = 0; i < nx; i += chunk_x) {
+      const int cells_x = std::min(chunk_x, nx - i), cells_y = std::min(chunk_y, ny - j);
+      const double x0 = -half_x + i * cell_x, y0 = -half_y + j * cell_y;
+      const double width = cells_x * cell_x, height = cells_y * cell_y;
+      if (outside_frustum(clip, x0, y0, x0 + width, y0 + height)) continue;
+      if (checker) {
+        glMatrixMode(GL_TEXTURE);
+        glLoadIdentity();
+        glTranslated(0.5, 0.5, 0);
+        glScaled(1 / (2 * checker->square), 1 / (2 * checker->square), 1);
+        glTranslated(x0, y0, 0);
+        glScaled(width, height, 1);
+        glMatrixMode(GL_MODELVIEW);
+      }
+      glPushMatrix();
+      glTranslated(x0, y0, 0);
+      glScaled(width, height, 1);
+      draw_mesh(plane_chunk(cells_x, cells_y));
+      glPopMatrix();
+    }
+  }
+  if (checker) {
+    glMatrixMode(GL_TEXTURE);
+    glLoadIdentity();
+    glMatrixMode(GL_MODELVIEW);
+  }
 }
 
 GLuint Renderer::Impl::checker_texture(const Checker& checker) {
@@ -436,7 +526,7 @@ void Renderer::Impl::draw_sky(const Scene& scene, const Camera& camera) {
   glEnable(GL_LIGHTING);
 }
 
-void Renderer::Impl::set_lights(const Scene& scene, const Camera& camera) {
+void Renderer::Impl::set_lights(const Scene& scene, const std::array<double, 16>& world_to_eye) {
   glEnable(GL_LIGHTING);
   // The headlight is fixed in eye space: directional, shining along the view direction (-z).
   glMatrixMode(GL_MODELVIEW);
@@ -447,8 +537,7 @@ void Renderer::Impl::set_lights(const Scene& scene, const Camera& camera) {
   glEnable(GL_LIGHT0);
 
   // Scene lights are given in world coordinates, so they are placed under the view matrix.
-  const auto view = view_matrix(camera, true);
-  glLoadMatrixd(view.data());
+  glLoadMatrixd(world_to_eye.data());
   const int count = std::min<int>(static_cast<int>(scene.lights.size()), kMaxSceneLights);
   for (int i = 0; i < kMaxSceneLights; ++i) {
     const GLenum id = GL_LIGHT1 + i;
@@ -493,10 +582,11 @@ size_t Renderer::Impl::detail_level(const Camera& camera, const Vec3& centre, do
 
 void Renderer::Impl::draw_geom(const Scene& scene, const Camera& camera, const Geom& geom) {
   const Material& mat = geom.material;
-  const GLfloat specular[4] = {mat.specular, mat.specular, mat.specular, 1};
+  const float k = colour_scale;
+  const GLfloat specular[4] = {k * mat.specular, k * mat.specular, k * mat.specular, 1};
   glMaterialfv(GL_FRONT_AND_BACK, GL_SPECULAR, specular);
   glMaterialf(GL_FRONT_AND_BACK, GL_SHININESS, std::clamp(128 * mat.shininess, 0.0f, 128.0f));
-  glColor4fv(mat.rgba.data());
+  glColor4f(k * mat.rgba[0], k * mat.rgba[1], k * mat.rgba[2], mat.rgba[3]);
 
   const auto model = model_matrix(geom.rot, geom.pos);
   glPushMatrix();
@@ -544,8 +634,7 @@ void Renderer::Impl::draw_plane(const Scene& scene, const Camera& camera, const 
   const double hx = geom.size[0] > 0 ? geom.size[0] : camera.zfar;
   const double hy = geom.size[1] > 0 ? geom.size[1] : camera.zfar;
   if (!mat.textured) {
-    glScaled(hx, hy, 1);
-    draw_mesh(plane_grid(hx, hy));
+    draw_plane_grid(hx, hy, nullptr);
     return;
   }
 
@@ -565,7 +654,8 @@ void Renderer::Impl::draw_plane(const Scene& scene, const Camera& camera, const 
     }
   }
   set_light(GL_LIGHT0, ambient, diffuse, scene.headlight_specular);
-  glColor4f(0.5f * mat.rgba[0], 0.5f * mat.rgba[1], 0.5f * mat.rgba[2], mat.rgba[3]);
+  const float half = 0.5f * colour_scale;
+  glColor4f(half * mat.rgba[0], half * mat.rgba[1], half * mat.rgba[2], mat.rgba[3]);
   glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_COMBINE);
   glTexEnvi(GL_TEXTURE_ENV, GL_COMBINE_RGB, GL_MODULATE);
   glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE0_RGB, GL_TEXTURE);
@@ -574,21 +664,46 @@ void Renderer::Impl::draw_plane(const Scene& scene, const Camera& camera, const 
   glTexEnvi(GL_TEXTURE_ENV, GL_COMBINE_ALPHA, GL_REPLACE);
   glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE0_ALPHA, GL_PRIMARY_COLOR);
 
-  // Texture coordinate u = (x / square + 1) / 2 (see checker_texture), from grid coordinates in [-1, 1].
   glBindTexture(GL_TEXTURE_2D, checker_texture(mat.checker));
   glEnable(GL_TEXTURE_2D);
-  glMatrixMode(GL_TEXTURE);
-  glLoadIdentity();
-  glTranslated(0.5, 0.5, 0);
-  glScaled(hx / (2 * mat.checker.square), hy / (2 * mat.checker.square), 1);
-  glMatrixMode(GL_MODELVIEW);
-  glScaled(hx, hy, 1);
-  draw_mesh(plane_grid(hx, hy));
+  draw_plane_grid(hx, hy, &mat.checker);
   glDisable(GL_TEXTURE_2D);
-  glMatrixMode(GL_TEXTURE);
-  glLoadIdentity();
-  glMatrixMode(GL_MODELVIEW);
   set_light(GL_LIGHT0, scene.headlight_ambient, scene.headlight_diffuse, scene.headlight_specular);
+}
+
+// Draws the mirror image of the opaque scene in `mirror` with colours scaled by its reflectance, and
+// leaves the depth buffer clear. The mirror plane is then drawn additively on top: the reference
+// floors keep their full lit colour (texel * (1 + spot)) and only gain the faint reflections, and
+// no sky is reflected.
+void Renderer::Impl::draw_reflection(const Scene& scene, const Camera& camera, const Geom& mirror,
+                                     const std::array<double, 16>& view) {
+  const double n[3] = {mirror.rot[2], mirror.rot[5], mirror.rot[8]};  // the plane's local z in world
+  const double offset = n[0] * mirror.pos[0] + n[1] * mirror.pos[1] + n[2] * mirror.pos[2];
+  // x -> x - 2 (n.x - offset) n
+  std::array<double, 16> reflect{};
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) reflect[j * 4 + i] = (i == j) - 2 * n[i] * n[j];
+    reflect[12 + i] = 2 * offset * n[i];
+  }
+  reflect[15] = 1;
+  const auto mirrored_view = multiply(view, reflect);
+  set_lights(scene, mirrored_view);  // the lights' mirror images light the mirror images
+
+  // Keep only the mirror images of what lies in front of the plane (they lie behind it).
+  glMatrixMode(GL_MODELVIEW);
+  glLoadMatrixd(view.data());
+  const GLdouble behind_plane[4] = {-n[0], -n[1], -n[2], offset};
+  glClipPlane(GL_CLIP_PLANE0, behind_plane);
+  glEnable(GL_CLIP_PLANE0);
+  glFrontFace(GL_CW);  // a reflection turns counter-clockwise faces clockwise
+  glLoadMatrixd(mirrored_view.data());
+  colour_scale = mirror.material.reflectance;
+  for (const Geom& geom : scene.geoms)
+    if (geom.material.rgba[3] >= 1 && &geom != &mirror) draw_geom(scene, camera, geom);
+  colour_scale = 1;
+  glFrontFace(GL_CCW);
+  glDisable(GL_CLIP_PLANE0);
+  glClear(GL_DEPTH_BUFFER_BIT);
 }
 
 void Renderer::Impl::downsample(uint8_t* out_rgb) const {
@@ -635,12 +750,22 @@ void Renderer::render(const Scene& scene, const Camera& camera, uint8_t* out_rgb
   const double right = top * r.fb_width / r.fb_height;
   glFrustum(-right, right, -top, top, camera.znear, camera.zfar);
 
-  r.set_lights(scene, camera);
   const auto view = view_matrix(camera, true);
+  const Geom* mirror = reflecting_plane(scene, camera);
+  if (mirror) r.draw_reflection(scene, camera, *mirror, view);
+  r.set_lights(scene, view);
   glMatrixMode(GL_MODELVIEW);
   glLoadMatrixd(view.data());
+  if (mirror) {
+    // First, so that nothing behind the mirror shows through it; added onto the reflection.
+    glEnable(GL_BLEND);
+    glBlendFunc(GL_ONE, GL_ONE);
+    r.draw_geom(scene, camera, *mirror);
+    glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
+    glDisable(GL_BLEND);
+  }
   for (const Geom& geom : scene.geoms)
-    if (geom.material.rgba[3] >= 1) r.draw_geom(scene, camera, geom);
+    if (geom.material.rgba[3] >= 1 && &geom != mirror) r.draw_geom(scene, camera, geom);
   r.draw_sky(scene, camera);
   // Translucent geoms last, blended over everything without hiding each other.
   glLoadMatrixd(view.data());
