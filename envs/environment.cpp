@@ -142,4 +142,23 @@ void Environment::noise_state(double* out, size_t n) const {
   }
 }
 
+std::vector<uint64_t> Environment::save_random_state() const {
+  if (episode_running_) fail(DN_ESTATE, "the env's random state can only be saved between episodes");
+  std::vector<uint64_t> out{has_reset_ ? 1u : 0u};
+  init_rng_.save(out);
+  for (const auto& layer : layers_) layer->save_state(out);
+  return out;
+}
+
+void Environment::load_random_state(const std::vector<uint64_t>& state) {
+  std::vector<uint64_t> expected = save_random_state();  // also checks that no episode runs
+  if (state.size() != expected.size())
+    fail(DN_EFORMAT, "env random state has " + std::to_string(state.size()) + " words, this env needs " +
+                         std::to_string(expected.size()));
+  const uint64_t* in = state.data();
+  has_reset_ = *in++ != 0;
+  init_rng_.load(in);
+  for (const auto& layer : layers_) layer->load_state(in);
+}
+
 }  // namespace dn::envs

@@ -67,6 +67,13 @@ class Environment {
   const std::vector<std::string>& noise_state_names() const { return noise_names_; }
 
   Task& task() { return *task_; }
+  bool episode_running() const { return episode_running_; }
+
+  // The random state between episodes (the env's RNG streams and its distractor processes), for
+  // checkpoints: loaded into an env built with the same id and seed, the same episodes follow.
+  // Throws DN_ESTATE during an episode (the physics state is not part of it).
+  std::vector<uint64_t> save_random_state() const;
+  void load_random_state(const std::vector<uint64_t>& state);
 
  private:
   void check_obs_buffer(const uint8_t* obs, size_t obs_size) const;

@@ -1,5 +1,6 @@
 #include "envs/distractors/camera_jitter.h"
 
+#include <bit>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
@@ -21,6 +22,16 @@ void SmoothRandomWalk::step() {
     v_[i] = (v_[i] + config_.time_scale * a[i]) * decay;
     p_[i] += config_.time_scale * v_[i];
   }
+}
+
+void SmoothRandomWalk::save(std::vector<uint64_t>& out) const {
+  rng_.save(out);
+  for (double x : {p_[0], p_[1], v_[0], v_[1]}) out.push_back(std::bit_cast<uint64_t>(x));
+}
+
+void SmoothRandomWalk::load(const uint64_t*& in) {
+  rng_.load(in);
+  for (double* x : {&p_[0], &p_[1], &v_[0], &v_[1]}) *x = std::bit_cast<double>(*in++);
 }
 
 void translate_frame(uint8_t* rgb, int width, int height, double dx, double dy) {

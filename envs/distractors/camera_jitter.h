@@ -29,6 +29,8 @@ class SmoothRandomWalk {
   std::array<double, 2> offset_pixels() const { return {config_.pixels_per_unit * p_[0], config_.pixels_per_unit * p_[1]}; }
   const std::array<double, 2>& position() const { return p_; }
   const std::array<double, 2>& velocity() const { return v_; }
+  void save(std::vector<uint64_t>& out) const;
+  void load(const uint64_t*& in);
 
  private:
   SmoothRandomWalkConfig config_;
@@ -47,6 +49,8 @@ class CameraJitter final : public Distractor {
   void apply(uint8_t* rgb, int width, int height) override;
   std::vector<std::string> noise_state_names() const override { return {"jitter/x_px", "jitter/y_px"}; }
   void noise_state(double* out) const override;
+  void save_state(std::vector<uint64_t>& out) const override { walk_.save(out); }
+  void load_state(const uint64_t*& in) override { walk_.load(in); }
   const SmoothRandomWalk& walk() const { return walk_; }
 
  private:

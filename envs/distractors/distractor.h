@@ -24,6 +24,10 @@ class Distractor {
   // The true state of the noise process (for probes), with a name per entry.
   virtual std::vector<std::string> noise_state_names() const = 0;
   virtual void noise_state(double* out) const = 0;
+
+  // Random and process state for checkpoints (append to out / read from in, advancing it).
+  virtual void save_state(std::vector<uint64_t>& out) const = 0;
+  virtual void load_state(const uint64_t*& in) = 0;
 };
 
 }  // namespace dn::envs

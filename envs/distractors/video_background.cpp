@@ -49,4 +49,16 @@ void VideoBackground::noise_state(double* out) const {
   out[1] = patch_mean();
 }
 
+void VideoBackground::save_state(std::vector<uint64_t>& out) const {
+  rng_.save(out);
+  out.push_back(started_ ? 1 : 0);
+  out.push_back(static_cast<uint64_t>(index_));
+}
+
+void VideoBackground::load_state(const uint64_t*& in) {
+  rng_.load(in);
+  started_ = *in++ != 0;
+  index_ = static_cast<int>(*in++ % static_cast<uint64_t>(video_.size()));
+}
+
 }  // namespace dn::envs

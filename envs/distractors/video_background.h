@@ -32,6 +32,8 @@ class VideoBackground final : public Distractor {
   void apply(uint8_t* rgb, int width, int height) override;
   std::vector<std::string> noise_state_names() const override;
   void noise_state(double* out) const override;
+  void save_state(std::vector<uint64_t>& out) const override;
+  void load_state(const uint64_t*& in) override;
 
   const uint8_t* current_frame() const { return video_.frame(index_); }
   int frame_index() const { return index_; }
@@ -61,6 +63,8 @@ class NoisySensor final : public Distractor {
   // The offset the next control step's reading will get (from the displayed background frame).
   std::vector<std::string> noise_state_names() const override { return {"sensor/offset"}; }
   void noise_state(double* out) const override { out[0] = reading_scale_ * sensor_noise(); }
+  void save_state(std::vector<uint64_t>&) const override {}  // derived from the background
+  void load_state(const uint64_t*&) override {}
 
  private:
   const VideoBackground& background_;

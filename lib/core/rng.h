@@ -4,9 +4,11 @@
 #pragma once
 
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <numbers>
+#include <vector>
 
 namespace dn {
 
@@ -94,6 +96,19 @@ class Rng {
     has_spare_normal_ = s.has_spare_normal;
     spare_normal_ = s.spare_normal;
   }
+
+  // The state as 6 words, for checkpoints: append to `out`, or read from `in` (advancing it).
+  void save(std::vector<uint64_t>& out) const {
+    out.insert(out.end(), state_.begin(), state_.end());
+    out.push_back(has_spare_normal_ ? 1 : 0);
+    out.push_back(std::bit_cast<uint64_t>(spare_normal_));
+  }
+  void load(const uint64_t*& in) {
+    for (auto& w : state_) w = *in++;
+    has_spare_normal_ = *in++ != 0;
+    spare_normal_ = std::bit_cast<double>(*in++);
+  }
+  static constexpr size_t kSavedWords = 6;
 
  private:
   static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
