@@ -8,5 +8,7 @@ namespace dn::cli {
 void add_envs_command(CLI::App& app);
 void add_rollout_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
+void add_train_command(CLI::App& app);
+void add_eval_command(CLI::App& app);
 
 }  // namespace dn::cli

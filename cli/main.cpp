@@ -15,6 +15,8 @@ int main(int argc, char** argv) {
   });
   dn::cli::add_envs_command(app);
   dn::cli::add_rollout_command(app);
+  dn::cli::add_train_command(app);
+  dn::cli::add_eval_command(app);
   dn::cli::add_bench_command(app);
   try {
     app.parse(argc, argv);

@@ -6,7 +6,16 @@ target_link_libraries(dn_core INTERFACE denoise_headers)
 # lib/nn: tensors, autodiff, layers, Adam, safetensors on Eigen.
 add_subdirectory(nn)
 
-# lib/train: configuration, replay, the trainer loop and checkpoints.
+# lib/model and lib/agent: the Denoised MDP / Dreamer world model and the policy learner on lib/nn.
+add_library(dn_model STATIC
+  model/rssm.cpp model/conv_nets.cpp model/world_model.cpp
+  agent/actor_critic.cpp agent/acting.cpp)
+target_link_libraries(dn_model PUBLIC dn_nn)
+
+# lib/train: configuration, replay, the trainer loop, checkpoints and loaded agents.
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
-add_library(dn_train STATIC train/config.cpp train/replay.cpp)
-target_link_libraries(dn_train PUBLIC dn_core PRIVATE PkgConfig::TOMLPP)
+find_package(nlohmann_json 3 REQUIRED)
+add_library(dn_train STATIC
+  train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/loaded_agent.cpp)
+target_include_directories(dn_train PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dn_train PUBLIC dn_core dn_model dn_envs PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)

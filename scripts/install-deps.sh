@@ -12,6 +12,7 @@ packages=(
   libcli11-dev        # command-line parsing
   doctest-dev         # unit tests
   libtomlplusplus-dev # TOML configuration files
+  nlohmann-json3-dev  # checkpoint state files
   opencv-doc          # examples/data/*.avi: the built-in natural videos for distractors
   python3             # the ctypes example
 )

@@ -15,5 +15,7 @@
 #include <denoise/version.h> /* generated into the build tree */
 #include "status.h"
 #include "env.h"
+#include "trainer.h"
+#include "agent.h"
 
 #endif /* DENOISE_DENOISE_H */

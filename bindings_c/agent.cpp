@@ -1,0 +1,129 @@
+// C handles over a loaded agent and its per-episode acting states.
+#include "denoise/agent.h"
+
+#include <cstring>
+#include <memory>
+
+#include "agent/acting.h"
+#include "bindings_c/guard.h"
+#include "train/loaded_agent.h"
+
+struct dn_agent {
+  std::unique_ptr<dn::train::LoadedAgent> impl;
+};
+
+struct dn_agent_state {
+  const dn_agent* agent;
+  dn::agent::ActingState acting;
+  dn::nn::Tape tape;
+  dn::Rng rng;
+};
+
+using dn::capi::check_struct_size;
+using dn::capi::guard;
+using dn::capi::require;
+
+extern "C" {
+
+DN_API dn_status dn_agent_load(dn_agent** out, const char* path) {
+  return guard(__func__, [&] {
+    require(out, "out");
+    *out = nullptr;
+    require(path, "run_or_checkpoint");
+    auto a = std::make_unique<dn_agent>();
+    a->impl = dn::train::LoadedAgent::load(path);
+    *out = a.release();
+  });
+}
+
+DN_API void dn_agent_destroy(dn_agent* agent) {
+  guard(__func__, [&] { delete agent; });
+}
+
+DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
+  return guard(__func__, [&] {
+    require(agent, "agent");
+    require(out, "out");
+    check_struct_size(out->struct_size, sizeof(dn_agent_info), "dn_agent_info");
+    const auto& i = agent->impl->env_info;
+    const auto& s = agent->impl->nets->model.config().sizes;
+    *out = dn_agent_info{sizeof(dn_agent_info),
+                         i.action_dim,
+                         i.obs_height,
+                         i.obs_width,
+                         i.obs_channels,
+                         static_cast<int32_t>(s.x_feature()),
+                         static_cast<int32_t>(s.y_feature()),
+                         static_cast<int32_t>(s.z_feature()),
+                         agent->impl->env_steps};
+  });
+}
+
+DN_API const char* dn_agent_env_id(const dn_agent* agent) {
+  return agent ? agent->impl->config.get_string("env.id").c_str() : nullptr;
+}
+
+DN_API dn_status dn_agent_state_create(const dn_agent* agent, uint64_t seed, dn_agent_state** out) {
+  return guard(__func__, [&] {
+    require(out, "out");
+    *out = nullptr;
+    require(agent, "agent");
+    auto s = std::make_unique<dn_agent_state>();
+    s->agent = agent;
+    s->rng.reseed(seed);
+    s->acting.reset(agent->impl->nets->model.config().sizes, agent->impl->env_info.action_dim);
+    *out = s.release();
+  });
+}
+
+DN_API void dn_agent_state_destroy(dn_agent_state* state) {
+  guard(__func__, [&] { delete state; });
+}
+
+DN_API dn_status dn_agent_state_reset(dn_agent_state* state) {
+  return guard(__func__, [&] {
+    require(state, "state");
+    state->acting.reset(state->agent->impl->nets->model.config().sizes, state->agent->impl->env_info.action_dim);
+  });
+}
+
+DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, const uint8_t* obs, size_t obs_size,
+                              int32_t mode, float* action, size_t action_dim) {
+  return guard(__func__, [&] {
+    require(agent, "agent");
+    require(state, "state");
+    require(obs, "obs");
+    require(action, "action");
+    if (state->agent != agent) dn::fail(DN_EINVAL, "the state was created for another agent");
+    const auto& a = *agent->impl;
+    const size_t needed = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
+    if (obs_size < needed)
+      dn::fail(DN_EBUFSIZE, "observation of " + std::to_string(obs_size) + " bytes, " + std::to_string(needed) + " needed");
+    if (action_dim != static_cast<size_t>(a.env_info.action_dim))
+      dn::fail(DN_EINVAL, "action_dim is " + std::to_string(action_dim) + ", the agent acts in " +
+                              std::to_string(a.env_info.action_dim) + " dimensions");
+    dn::agent::ActionMode m;
+    switch (mode) {
+      case DN_ACT_MODE: m = dn::agent::ActionMode::Mode; break;
+      case DN_ACT_SAMPLE: m = dn::agent::ActionMode::Sample; break;
+      case DN_ACT_EXPLORE: m = dn::agent::ActionMode::Explore; break;
+      default: dn::fail(DN_EINVAL, "unknown act mode " + std::to_string(mode));
+    }
+    dn::agent::act(a.nets->model, a.nets->policy.actor(), state->acting, obs, m,
+                   a.config.get_float("train.exploration_noise"), state->tape, state->rng, action);
+  });
+}
+
+DN_API dn_status dn_agent_state_features(const dn_agent_state* state, int32_t part, float* out, size_t n) {
+  return guard(__func__, [&] {
+    require(state, "state");
+    if (part < DN_LATENT_X || part > DN_LATENT_Z) dn::fail(DN_EINVAL, "unknown latent part " + std::to_string(part));
+    const std::vector<float> f = dn::agent::state_features(state->acting, "xyz"[part]);
+    if (f.empty()) return;
+    require(out, "out");
+    if (n < f.size()) dn::fail(DN_EBUFSIZE, "features need " + std::to_string(f.size()) + " floats");
+    std::memcpy(out, f.data(), f.size() * sizeof(float));
+  });
+}
+
+}  // extern "C"

@@ -1,0 +1,99 @@
+// denoise eval: play test episodes with a trained agent (its policy's mode) and report the returns.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <vector>
+
+#include "cli/commands.h"
+#include "cli/common.h"
+#include "cli/video.h"
+
+namespace dn::cli {
+namespace {
+
+struct EvalOptions {
+  std::string run;
+  int episodes = 10;
+  uint64_t seed = 1841;
+  bool json = false;
+  std::string video_dir;
+  std::string env_id;
+};
+
+void run_eval(const EvalOptions& o) {
+  dn_agent* agent = nullptr;
+  check(dn_agent_load(&agent, o.run.c_str()));
+  std::unique_ptr<dn_agent, void (*)(dn_agent*)> owner(agent, dn_agent_destroy);
+  dn_agent_info ainfo = DN_AGENT_INFO_INIT;
+  check(dn_agent_get_info(agent, &ainfo));
+  const std::string env_id = o.env_id.empty() ? dn_agent_env_id(agent) : o.env_id;
+  if (!o.video_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(o.video_dir, ec);
+    if (ec) throw CliError("cannot create " + o.video_dir + ": " + ec.message());
+  }
+  std::vector<double> returns;
+  for (int e = 0; e < o.episodes; ++e) {
+    const uint64_t seed = o.seed + static_cast<uint64_t>(e);
+    Env env(env_id, seed);
+    if (env.info().action_dim != ainfo.action_dim || env.info().obs_height != ainfo.obs_height)
+      throw CliError("env " + env_id + " does not match the agent's action or image size");
+    dn_agent_state* state = nullptr;
+    check(dn_agent_state_create(agent, seed, &state));
+    std::unique_ptr<dn_agent_state, void (*)(dn_agent_state*)> state_owner(state, dn_agent_state_destroy);
+    std::vector<uint8_t> obs(env.obs_size());
+    std::vector<float> action(static_cast<size_t>(ainfo.action_dim));
+    std::unique_ptr<VideoFile> video;
+    if (!o.video_dir.empty()) {
+      char name[64];
+      std::snprintf(name, sizeof name, "eval-%03d.mp4", e);
+      video = std::make_unique<VideoFile>((std::filesystem::path(o.video_dir) / name).string(), env.info().obs_width,
+                                          env.info().obs_height, 1.0 / (env.info().control_timestep * env.info().action_repeat), 4);
+    }
+    check(dn_env_reset(env.get(), obs.data(), obs.size()));
+    if (video) video->write(obs.data());
+    double total = 0;
+    dn_step_result r = DN_STEP_RESULT_INIT;
+    do {
+      check(dn_agent_act(agent, state, obs.data(), obs.size(), DN_ACT_MODE, action.data(), action.size()));
+      check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &r));
+      total += r.reward;
+      if (video) video->write(obs.data());
+    } while (!r.terminated && !r.truncated);
+    returns.push_back(total);
+    if (!o.json) std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f\n", e + 1, o.episodes,
+                              static_cast<unsigned long long>(seed), total);
+  }
+  double mean = 0, var = 0;
+  for (double r : returns) mean += r / returns.size();
+  for (double r : returns) var += (r - mean) * (r - mean) / returns.size();
+  const double stddev = std::sqrt(var);
+  if (o.json) {
+    std::printf("{\"run\": \"%s\", \"env\": \"%s\", \"env_steps\": %lld, \"episodes\": %d, \"return_mean\": %.3f, "
+                "\"return_std\": %.3f, \"returns\": [",
+                json_escape(o.run).c_str(), json_escape(env_id).c_str(), static_cast<long long>(ainfo.env_steps),
+                o.episodes, mean, stddev);
+    for (size_t i = 0; i < returns.size(); ++i) std::printf("%s%.1f", i ? ", " : "", returns[i]);
+    std::printf("]}\n");
+  } else {
+    std::printf("%s on %s (%lld env steps): return %.1f +- %.1f over %d episodes\n", o.run.c_str(), env_id.c_str(),
+                static_cast<long long>(ainfo.env_steps), mean, stddev, o.episodes);
+  }
+}
+
+}  // namespace
+
+void add_eval_command(CLI::App& app) {
+  auto o = std::make_shared<EvalOptions>();
+  auto* cmd = app.add_subcommand("eval", "Evaluate a trained agent: mean and std of test returns");
+  cmd->add_option("--run", o->run, "Run directory or checkpoint directory")->required();
+  cmd->add_option("--episodes", o->episodes, "Test episodes")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--seed", o->seed, "Seed of episode 0; episode i uses seed + i")->capture_default_str();
+  cmd->add_option("--env", o->env_id, "Evaluate on another env id (same action and image size)");
+  cmd->add_flag("--json", o->json, "Print one JSON object");
+  cmd->add_option("--video", o->video_dir, "Write eval-NNN.mp4 videos into this directory");
+  cmd->callback([o] { run_eval(*o); });
+}
+
+}  // namespace dn::cli

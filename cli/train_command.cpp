@@ -1,0 +1,135 @@
+// denoise train: online training of a Denoised MDP (or Dreamer) agent, resumable from its run directory.
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <memory>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "cli/commands.h"
+#include "cli/common.h"
+
+namespace dn::cli {
+namespace {
+
+std::atomic<bool> stop_requested{false};
+extern "C" void request_stop(int) { stop_requested.store(true); }
+
+struct TrainOptions {
+  std::string env_id;
+  std::string model;
+  std::string preset = "quick";
+  std::string config_file;
+  std::vector<std::string> settings;
+  int64_t steps = 0;
+  std::string out;
+  int64_t seed = -1;
+  int threads = 2;
+};
+
+struct Progress {
+  int64_t total = 0;
+  bool tty = false;
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+  int64_t start_steps = -1;
+  double last_return = NAN, last_eval = NAN, loss_obs = NAN, kl_x = NAN, kl_y = NAN, updates_per_s = NAN;
+};
+
+std::string format_eta(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0) return "--:--";
+  const long s = static_cast<long>(seconds);
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%ld:%02ld:%02ld", s / 3600, s / 60 % 60, s % 60);
+  return buf;
+}
+
+int32_t on_progress(const dn_metrics* m, void* user) {
+  auto& p = *static_cast<Progress*>(user);
+  const double steps = dn_metrics_find(m, "env_steps", 0);
+  if (p.start_steps < 0) p.start_steps = static_cast<int64_t>(steps);
+  p.last_return = dn_metrics_find(m, "episode/return", p.last_return);
+  p.last_eval = dn_metrics_find(m, "eval/return_mean", p.last_eval);
+  p.loss_obs = dn_metrics_find(m, "train/loss/obs", p.loss_obs);
+  p.kl_x = dn_metrics_find(m, "train/loss/kl_x", p.kl_x);
+  p.kl_y = dn_metrics_find(m, "train/loss/kl_y", p.kl_y);
+  p.updates_per_s = dn_metrics_find(m, "train/updates_per_s", p.updates_per_s);
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - p.start).count();
+  const double rate = (steps - static_cast<double>(p.start_steps)) / std::max(elapsed, 1e-9);
+  const double eta = rate > 0 ? (static_cast<double>(p.total) - steps) / rate : NAN;
+  char line[320];
+  std::snprintf(line, sizeof line,
+                "%8.0f/%lld env steps (%3.0f%%) | return %6.1f | eval %6.1f | obs %8.1f kl_x %5.2f kl_y %5.2f | "
+                "%5.2f upd/s | ETA %s",
+                steps, static_cast<long long>(p.total), 100.0 * steps / std::max<int64_t>(p.total, 1), p.last_return,
+                p.last_eval, p.loss_obs, p.kl_x, p.kl_y, p.updates_per_s, format_eta(eta).c_str());
+  if (p.tty)
+    std::fprintf(stderr, "\r%s\033[K", line);
+  else
+    std::fprintf(stderr, "%s\n", line);
+  std::fflush(stderr);
+  return stop_requested.load() ? 1 : 0;
+}
+
+void run_train(const TrainOptions& o) {
+  std::vector<const char*> settings;
+  for (const auto& s : o.settings) settings.push_back(s.c_str());
+  dn_trainer_params params;
+  dn_trainer_params_init(&params);
+  params.preset = o.preset.c_str();
+  params.model = o.model.empty() ? nullptr : o.model.c_str();
+  params.config_file = o.config_file.empty() ? nullptr : o.config_file.c_str();
+  params.settings = settings.data();
+  params.settings_count = settings.size();
+  params.env_id = o.env_id.empty() ? nullptr : o.env_id.c_str();
+  params.seed = o.seed;
+  params.run_dir = o.out.c_str();
+  params.threads = o.threads;
+  dn_trainer* trainer = nullptr;
+  check(dn_trainer_create(&trainer, &params));
+  std::unique_ptr<dn_trainer, void (*)(dn_trainer*)> owner(trainer, dn_trainer_destroy);
+
+  std::fprintf(stderr, "%s %s at %lld env steps (run directory %s, %d threads)\n",
+               dn_trainer_resumed(trainer) ? "resuming" : "training", o.env_id.empty() ? "" : o.env_id.c_str(),
+               static_cast<long long>(dn_trainer_env_steps(trainer)), o.out.c_str(), o.threads);
+  Progress progress;
+  progress.total = o.steps;
+  progress.tty = ::isatty(STDERR_FILENO) != 0;
+  // SIGINT / SIGTERM: finish the current episode, checkpoint, exit 0 (re-run to resume).
+  std::signal(SIGINT, request_stop);
+  std::signal(SIGTERM, request_stop);
+  const dn_status status = dn_trainer_run(trainer, o.steps, on_progress, &progress);
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (progress.tty) std::fprintf(stderr, "\n");
+  if (status == DN_EABORTED) {
+    std::fprintf(stderr, "stopped at %lld env steps with a checkpoint; run the same command again to resume\n",
+                 static_cast<long long>(dn_trainer_env_steps(trainer)));
+    return;
+  }
+  check(status);
+  std::fprintf(stderr, "done: %lld env steps; last eval return %.1f; run directory %s\n",
+               static_cast<long long>(dn_trainer_env_steps(trainer)), progress.last_eval, o.out.c_str());
+}
+
+}  // namespace
+
+void add_train_command(CLI::App& app) {
+  auto o = std::make_shared<TrainOptions>();
+  auto* cmd = app.add_subcommand("train", "Train a Denoised MDP (or Dreamer) agent online; re-running resumes");
+  cmd->add_option("--env", o->env_id, "Environment id (default: the config's env.id, reacher_easy)");
+  cmd->add_option("--model", o->model, "denoised or dreamer")->check(CLI::IsMember({"denoised", "dreamer"}));
+  cmd->add_option("--preset", o->preset, "paper, quick or debug")->capture_default_str();
+  cmd->add_option("--config", o->config_file, "TOML file of config keys")->check(CLI::ExistingFile);
+  cmd->add_option("--set", o->settings, "key=value, repeatable (e.g. --set model.kl.beta_y=0.125)");
+  cmd->add_option("--steps", o->steps, "Total env steps of the run (after action repeat)")->required()->check(CLI::PositiveNumber);
+  cmd->add_option("--out", o->out, "Run directory")->required();
+  cmd->add_option("--seed", o->seed, "Root seed (default: the config's train.seed)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", o->threads, "Worker threads")->check(CLI::Range(1, 256))->capture_default_str();
+  cmd->callback([o] { run_train(*o); });
+}
+
+}  // namespace dn::cli

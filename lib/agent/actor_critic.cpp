@@ -1,0 +1,141 @@
+#include "agent/actor_critic.h"
+
+#include <cmath>
+#include <limits>
+
+#include "nn/distributions.h"
+
+namespace dn::agent {
+
+using nn::Var;
+
+namespace {
+std::vector<int64_t> repeat(int64_t width, int64_t layers) { return std::vector<int64_t>(static_cast<size_t>(layers), width); }
+}  // namespace
+
+Actor::Actor(int64_t feature_size, int64_t action_dim, const PolicyConfig& c, Rng& init)
+    : net_(std::make_unique<nn::MLP>(feature_size, repeat(c.hidden, c.actor_layers), 2 * action_dim, init)),
+      action_dim_(action_dim),
+      mean_scale_(static_cast<float>(c.mean_scale)),
+      raw_init_std_(static_cast<float>(std::log(std::expm1(c.init_std)))),
+      min_std_(static_cast<float>(c.min_std)) {
+  register_module("net", *net_);
+}
+
+model::Gaussian Actor::distribution(Var x_features) const {
+  const auto halves = nn::chunk((*net_)(x_features), 2, 1);
+  const Var mean = nn::tanh(halves[0] * (1.0f / mean_scale_)) * mean_scale_;
+  const Var std = nn::softplus(halves[1] + raw_init_std_) + min_std_;
+  return {mean, std};
+}
+
+Var Actor::rsample(Var x_features, Rng& rng) const {
+  const model::Gaussian d = distribution(x_features);
+  return nn::tanh(nn::normal_rsample(d.mean, d.std, rng));
+}
+
+namespace {
+// log N(u; m, s) - log|d tanh(u)/du|, summed over dims (constants dropped: only comparisons use it).
+double tanh_normal_log_prob(const double* u, const float* mean, const float* std, int64_t n) {
+  double lp = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double z = (u[i] - mean[i]) / std[i];
+    const double log_det = 2.0 * (std::log(2.0) - u[i] - std::log1p(std::exp(-2.0 * u[i])));
+    lp += -0.5 * z * z - std::log(static_cast<double>(std[i])) - log_det;
+  }
+  return lp;
+}
+}  // namespace
+
+void tanh_normal_sample_mode(const float* mean, const float* std, int64_t action_dim, int samples, Rng& rng, float* action) {
+  std::vector<double> u(static_cast<size_t>(action_dim)), best(static_cast<size_t>(action_dim));
+  double best_lp = -std::numeric_limits<double>::infinity();
+  for (int s = 0; s < samples; ++s) {
+    for (int64_t i = 0; i < action_dim; ++i) u[i] = mean[i] + std[i] * rng.normal();
+    const double lp = tanh_normal_log_prob(u.data(), mean, std, action_dim);
+    if (lp > best_lp) {
+      best_lp = lp;
+      best = u;
+    }
+  }
+  for (int64_t i = 0; i < action_dim; ++i) action[i] = static_cast<float>(std::tanh(best[i]));
+}
+
+void tanh_normal_sample(const float* mean, const float* std, int64_t action_dim, Rng& rng, float* action) {
+  for (int64_t i = 0; i < action_dim; ++i) action[i] = static_cast<float>(std::tanh(mean[i] + std[i] * rng.normal()));
+}
+
+Var lambda_returns(Var rewards, Var values, double discount, double lambda) {
+  const int64_t H = rewards.shape()[0];
+  const float g = static_cast<float>(discount), l = static_cast<float>(lambda);
+  std::vector<Var> returns(static_cast<size_t>(H - 1));
+  Var next = nn::select(values, 0, H - 1);  // R_{H-1} = V_{H-1}
+  for (int64_t k = H - 2; k >= 0; --k) {
+    const Var v_next = nn::select(values, 0, k + 1);
+    const Var target = k == H - 2 ? v_next : v_next * (1.0f - l) + next * l;
+    next = nn::select(rewards, 0, k) + target * g;
+    returns[static_cast<size_t>(k)] = next;
+  }
+  return nn::stack(returns, 0);
+}
+
+DynamicsBackprop::DynamicsBackprop(const model::WorldModel& world_model, const PolicyConfig& c, Rng& init)
+    : world_model_(world_model), config_(c) {
+  const int64_t xf = world_model.config().sizes.x_feature();
+  actor_ = std::make_unique<Actor>(xf, world_model.config().action_dim, c, init);
+  value_ = std::make_unique<nn::MLP>(xf, repeat(c.hidden, c.value_layers), 1, init);
+  actor_opt_ = std::make_unique<nn::Adam>(actor_->parameters(), nn::AdamOptions{.lr = c.actor_lr, .eps = c.adam_eps});
+  value_opt_ = std::make_unique<nn::Adam>(value_->parameters(), nn::AdamOptions{.lr = c.value_lr, .eps = c.adam_eps});
+}
+
+PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& start_features, int64_t count, Rng& rng) {
+  const auto& sizes = world_model_.config().sizes;
+  const int64_t H = config_.horizon;
+  tape.clear();
+  const Var start = tape.constant(nn::Shape{count, sizes.x_feature()}, start_features);
+  const int64_t parts[2] = {sizes.x_belief, sizes.x_state};
+  auto hs = nn::split(start, 1, parts);
+  Var h = hs[0], s = hs[1];
+
+  PolicyTerms terms;
+  Var returns, weights, features;
+  {
+    // Frozen for the actor's backward: the x transition, r_x and the value (gradients still pass through).
+    std::vector<nn::Parameter*> frozen = world_model_.imagination_parameters();
+    for (nn::Parameter* p : value_->parameters()) frozen.push_back(p);
+    nn::FreezeGuard freeze(frozen);
+
+    std::vector<Var> imagined;
+    for (int64_t k = 0; k < H; ++k) {
+      const Var action = actor_->rsample(tape.detach(nn::concat({h, s}, 1)), rng);  // the actor input is stop-gradient
+      world_model_.transition().imagine_step(h, s, action, rng);
+      imagined.push_back(nn::concat({h, s}, 1));
+    }
+    features = nn::concat(imagined, 0);  // [H * N, xf], time-major
+    const Var rewards = nn::reshape(world_model_.reward_x(features), nn::Shape{H, count});
+    const Var values = nn::reshape((*value_)(features), nn::Shape{H, count});
+    returns = lambda_returns(rewards, values, config_.discount, config_.lambda);  // [H-1, N]
+    std::vector<float> w(static_cast<size_t>(H - 1));
+    for (int64_t k = 0; k < H - 1; ++k) w[static_cast<size_t>(k)] = static_cast<float>(std::pow(config_.discount, k));
+    weights = tape.constant(nn::Shape{H - 1, 1}, w);
+    const Var actor_loss = -nn::mean(weights * returns);
+    actor_opt_->zero_grad();
+    tape.backward(actor_loss);
+    terms.actor_grad_norm = nn::clip_grad_norm(actor_->parameters(), config_.grad_clip);
+    actor_opt_->step();
+    terms.actor_loss = actor_loss.item();
+    terms.imagined_reward = nn::mean(rewards).item();
+    terms.imagined_value = nn::mean(values).item();
+  }
+  // Value regression onto the (detached) lambda-returns, on detached imagined states.
+  const Var v = nn::slice(nn::reshape((*value_)(tape.detach(features)), nn::Shape{H, count}), 0, 0, H - 1);
+  const Var value_loss = nn::mean(weights * nn::square(v - tape.detach(returns))) * 0.5f;
+  value_opt_->zero_grad();
+  tape.backward(value_loss);
+  terms.value_grad_norm = nn::clip_grad_norm(value_->parameters(), config_.grad_clip);
+  value_opt_->step();
+  terms.value_loss = value_loss.item();
+  return terms;
+}
+
+}  // namespace dn::agent

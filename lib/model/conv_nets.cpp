@@ -1,0 +1,51 @@
+#include "model/conv_nets.h"
+
+#include <string>
+
+#include "core/error.h"
+
+namespace dn::model {
+
+using nn::Var;
+
+Encoder::Encoder(int image_size, int64_t depth, int64_t embedding_size, Rng& init) : embedding_size_(embedding_size) {
+  if (image_size != 64 && image_size != 96) fail(DN_EINVAL, "encoder: image size must be 64 or 96");
+  const int64_t channels[5] = {3, depth, 2 * depth, 4 * depth, 8 * depth};
+  for (int i = 0; i < 4; ++i) convs_.push_back(std::make_unique<nn::Conv2d>(channels[i], channels[i + 1], 4, 2, init));
+  if (image_size == 96) convs_.push_back(std::make_unique<nn::Conv2d>(8 * depth, 8 * depth, 3, 1, init));
+  flat_ = 8 * depth * 2 * 2;  // 64: 31, 14, 6, 2; 96: 47, 22, 10, 4, then 2
+  out_ = std::make_unique<nn::Linear>(flat_, embedding_size, init);
+  for (size_t i = 0; i < convs_.size(); ++i) register_module("conv" + std::to_string(i), *convs_[i]);
+  register_module("out", *out_);
+}
+
+Var Encoder::operator()(Var images) const {
+  Var h = images;
+  for (const auto& conv : convs_) h = (*conv)(h, nn::Activation::relu);
+  return (*out_)(nn::reshape(h, nn::Shape{h.shape()[0], flat_}));
+}
+
+Decoder::Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init) : hidden_(hidden) {
+  if (image_size != 64 && image_size != 96) fail(DN_EINVAL, "decoder: image size must be 64 or 96");
+  in_ = std::make_unique<nn::Linear>(feature_size, hidden, init);
+  struct Layer { int64_t in, out, kernel; int stride; };
+  std::vector<Layer> layers;
+  if (image_size == 64)  // 1 -> 5 -> 13 -> 30 -> 64
+    layers = {{hidden, 4 * depth, 5, 2}, {4 * depth, 2 * depth, 5, 2}, {2 * depth, depth, 6, 2}, {depth, 3, 6, 2}};
+  else  // 1 -> 3 -> 9 -> 21 -> 46 -> 96
+    layers = {{hidden, 4 * depth, 3, 1}, {4 * depth, 4 * depth, 5, 2}, {4 * depth, 2 * depth, 5, 2},
+              {2 * depth, depth, 6, 2}, {depth, 3, 6, 2}};
+  for (const auto& l : layers) deconvs_.push_back(std::make_unique<nn::ConvTranspose2d>(l.in, l.out, l.kernel, l.stride, init));
+  register_module("in", *in_);
+  for (size_t i = 0; i < deconvs_.size(); ++i) register_module("deconv" + std::to_string(i), *deconvs_[i]);
+}
+
+Var Decoder::operator()(Var features) const {
+  // The conv head starts with a ReLU on the Linear's output (unlike Dreamer TF).
+  Var h = nn::reshape(nn::relu((*in_)(features)), nn::Shape{features.shape()[0], hidden_, 1, 1});
+  for (size_t i = 0; i < deconvs_.size(); ++i)
+    h = (*deconvs_[i])(h, i + 1 < deconvs_.size() ? nn::Activation::relu : nn::Activation::none);
+  return h;
+}
+
+}  // namespace dn::model

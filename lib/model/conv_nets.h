@@ -1,0 +1,39 @@
+// The convolutional encoder and decoder of Denoised MDP (algorithm.md §1.5-1.6), for 64x64 and 96x96.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "core/rng.h"
+#include "nn/modules.h"
+
+namespace dn::model {
+
+// 4 x (Conv k4 s2 + ReLU) with depth k, 2k, 4k, 8k (96x96: one more Conv k3 s1 + ReLU), flatten, then a
+// Linear to the embedding with no activation. Input [N, 3, S, S] in [-0.5, 0.5]; output [N, E].
+class Encoder : public nn::Module {
+ public:
+  Encoder(int image_size, int64_t depth, int64_t embedding_size, Rng& init);
+  nn::Var operator()(nn::Var images) const;
+  int64_t embedding_size() const { return embedding_size_; }
+
+ private:
+  std::vector<std::unique_ptr<nn::Conv2d>> convs_;
+  std::unique_ptr<nn::Linear> out_;
+  int64_t embedding_size_, flat_;
+};
+
+// Linear(F -> hidden), ReLU, reshape to [hidden, 1, 1], then transposed convs (ReLU between, none at
+// the end) up to [N, 3, S, S]: the mean of a unit-variance Gaussian per pixel.
+class Decoder : public nn::Module {
+ public:
+  Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init);
+  nn::Var operator()(nn::Var features) const;
+
+ private:
+  std::unique_ptr<nn::Linear> in_;
+  std::vector<std::unique_ptr<nn::ConvTranspose2d>> deconvs_;
+  int64_t hidden_;
+};
+
+}  // namespace dn::model

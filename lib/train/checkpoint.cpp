@@ -1,0 +1,231 @@
+#include "train/checkpoint.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "nn/safetensors.h"
+#include "train/trainer.h"
+
+namespace dn::train {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+void fsync_path(const std::string& path, bool directory) {
+  const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
+  if (fd < 0) fail(DN_EIO, "cannot open " + path + " to sync it");
+  const int rc = ::fsync(fd);
+  ::close(fd);
+  if (rc != 0) fail(DN_EIO, "fsync of " + path + " failed");
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(DN_ENOTFOUND, "cannot open " + path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+json words_to_json(const std::vector<uint64_t>& words) {
+  json a = json::array();
+  for (uint64_t w : words) a.push_back(std::to_string(w));  // as strings: JSON numbers lose 64-bit precision
+  return a;
+}
+
+std::vector<uint64_t> words_from_json(const json& a, const std::string& what) {
+  if (!a.is_array()) fail(DN_EFORMAT, "state.json: " + what + " is not an array");
+  std::vector<uint64_t> words;
+  for (const auto& w : a) {
+    if (!w.is_string()) fail(DN_EFORMAT, "state.json: " + what + " holds a non-string");
+    words.push_back(std::stoull(w.get<std::string>()));
+  }
+  return words;
+}
+
+}  // namespace
+
+void write_file_atomic(const std::string& path, const std::string& content) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out.write(content.data(), static_cast<std::streamsize>(content.size()));
+    out.flush();
+    if (!out) fail(DN_EIO, "cannot write " + tmp);
+  }
+  fsync_path(tmp, false);
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) fail(DN_EIO, "cannot rename " + tmp + " to " + path + ": " + ec.message());
+  fsync_path(fs::path(path).parent_path().string(), true);
+}
+
+std::string latest_checkpoint(const std::string& run_dir) {
+  const fs::path latest = fs::path(run_dir) / "ckpt" / "latest";
+  std::error_code ec;
+  if (!fs::exists(latest, ec)) return "";
+  std::string name = read_text(latest.string());
+  while (!name.empty() && (name.back() == '\n' || name.back() == ' ')) name.pop_back();
+  const fs::path dir = fs::path(run_dir) / "ckpt" / name;
+  if (name.empty() || !fs::is_directory(dir, ec))
+    fail(DN_EFORMAT, latest.string() + " names checkpoint '" + name + "', which does not exist");
+  return dir.string();
+}
+
+std::string resolve_checkpoint(const std::string& path) {
+  std::error_code ec;
+  if (fs::exists(fs::path(path) / "state.json", ec)) return path;
+  if (fs::is_directory(path, ec)) {
+    const std::string latest = latest_checkpoint(path);
+    if (!latest.empty()) return latest;
+    fail(DN_ENOTFOUND, "run directory " + path + " has no checkpoint yet (ckpt/latest is missing)");
+  }
+  fail(DN_ENOTFOUND, "no run directory or checkpoint at " + path);
+}
+
+void write_checkpoint(const std::string& run_dir, const Networks& nets, const Config& config, const CheckpointState& s) {
+  const fs::path ckpt_root = fs::path(run_dir) / "ckpt";
+  const std::string name = std::to_string(s.env_steps);
+  const fs::path dir = ckpt_root / name, tmp = ckpt_root / (name + ".tmp");
+  std::error_code ec;
+  fs::remove_all(tmp, ec);
+  fs::create_directories(tmp, ec);
+  if (ec) fail(DN_EIO, "cannot create " + tmp.string() + ": " + ec.message());
+
+  nn::save_safetensors((tmp / "model.safetensors").string(), nets.parameter_tensors(), {{"format", "denoise-model-1"}});
+  nn::TensorRefs moments;
+  nn::Metadata opt_meta{{"format", "denoise-optim-1"}};
+  nets.export_optimizers(moments, opt_meta);
+  nn::save_safetensors((tmp / "optim.safetensors").string(), moments, opt_meta);
+  json state = {{"format", "denoise-state-1"},
+                {"env_steps", s.env_steps},
+                {"updates", s.updates},
+                {"episodes", s.episodes},
+                {"test_rounds", s.test_rounds},
+                {"last_train", s.last_train},
+                {"last_test", s.last_test},
+                {"rng", words_to_json(s.rng_words)},
+                {"env_random_state", words_to_json(s.env_random_state)}};
+  std::ofstream(tmp / "state.json") << state.dump(2) << "\n";
+  std::ofstream(tmp / "config.toml") << config.to_toml();
+  for (const char* f : {"model.safetensors", "optim.safetensors", "state.json", "config.toml"}) fsync_path((tmp / f).string(), false);
+  fs::remove_all(dir, ec);
+  fs::rename(tmp, dir, ec);
+  if (ec) fail(DN_EIO, "cannot rename " + tmp.string() + ": " + ec.message());
+  fsync_path(ckpt_root.string(), true);
+  write_file_atomic((ckpt_root / "latest").string(), name + "\n");
+}
+
+Config read_checkpoint_config(const std::string& dir) {
+  Config c = Config::preset("paper");
+  c.merge_toml_file((fs::path(dir) / "config.toml").string());
+  return c;
+}
+
+void read_checkpoint_weights(const std::string& dir, Networks& nets) {
+  nets.load_parameters(nn::load_safetensors((fs::path(dir) / "model.safetensors").string()));
+}
+
+namespace {
+json read_state_json(const std::string& dir) {
+  try {
+    return json::parse(read_text((fs::path(dir) / "state.json").string()));
+  } catch (const json::exception& e) {
+    fail(DN_EFORMAT, "checkpoint " + dir + ": state.json is not valid JSON: " + e.what());
+  }
+}
+}  // namespace
+
+int64_t read_checkpoint_env_steps(const std::string& dir) {
+  try {
+    return read_state_json(dir).at("env_steps").get<int64_t>();
+  } catch (const json::exception& e) {
+    fail(DN_EFORMAT, "checkpoint " + dir + ": state.json: " + e.what());
+  }
+}
+
+CheckpointState read_checkpoint(const std::string& dir, Networks& nets) {
+  const json state = read_state_json(dir);
+  CheckpointState s;
+  try {
+    if (state.at("format") != "denoise-state-1") fail(DN_EVERSION, "checkpoint " + dir + ": unknown state format");
+    s.env_steps = state.at("env_steps").get<int64_t>();
+    s.updates = state.at("updates").get<int64_t>();
+    s.episodes = state.at("episodes").get<int64_t>();
+    s.test_rounds = state.at("test_rounds").get<int64_t>();
+    s.last_train = state.at("last_train").get<int64_t>();
+    s.last_test = state.at("last_test").get<int64_t>();
+    s.rng_words = words_from_json(state.at("rng"), "rng");
+    s.env_random_state = words_from_json(state.at("env_random_state"), "env_random_state");
+  } catch (const json::exception& e) {
+    fail(DN_EFORMAT, "checkpoint " + dir + ": state.json: " + e.what());
+  } catch (const std::logic_error& e) {
+    fail(DN_EFORMAT, "checkpoint " + dir + ": state.json holds a bad number");
+  }
+  // Weights and moments are checked completely before anything is copied.
+  const auto weights = nn::load_safetensors((fs::path(dir) / "model.safetensors").string());
+  const auto moments = nn::load_safetensors((fs::path(dir) / "optim.safetensors").string());
+  nets.load_parameters(weights);
+  nets.import_optimizers(moments);
+  return s;
+}
+
+std::string episode_path(const std::string& run_dir, int64_t index) {
+  char name[48];
+  std::snprintf(name, sizeof name, "episode-%06lld.safetensors", static_cast<long long>(index));
+  return (fs::path(run_dir) / "replay" / name).string();
+}
+
+void save_episode(const std::string& path, const ReplayBuffer::Episode& e, const envs::EnvInfo& info) {
+  const int64_t n = e.size();
+  const nn::Tensor actions(nn::Shape{n, info.action_dim}, e.actions);
+  const nn::Tensor rewards(nn::Shape{n}, e.rewards);
+  const nn::ByteTensor frames{nn::Shape{n, info.obs_height, info.obs_width, info.obs_channels}, e.frames};
+  const std::string bytes = nn::encode_safetensors({{"actions", &actions}, {"rewards", &rewards}},
+                                                   {{"format", "denoise-episode-1"}}, {{"frames", &frames}});
+  write_file_atomic(path, bytes);
+}
+
+ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo& info) {
+  const nn::SafetensorsContent c = nn::load_safetensors(path);
+  auto tensor = [&](const char* name) -> const nn::Tensor& {
+    const auto it = c.tensors.find(name);
+    if (it == c.tensors.end()) fail(DN_EFORMAT, path + ": no tensor '" + name + "'");
+    return it->second;
+  };
+  const auto frames = c.byte_tensors.find("frames");
+  if (frames == c.byte_tensors.end()) fail(DN_EFORMAT, path + ": no tensor 'frames'");
+  const nn::Tensor& actions = tensor("actions");
+  const nn::Tensor& rewards = tensor("rewards");
+  const int64_t n = rewards.numel();
+  if (!(frames->second.shape == nn::Shape{n, info.obs_height, info.obs_width, info.obs_channels}) ||
+      !(actions.shape() == nn::Shape{n, info.action_dim}))
+    fail(DN_EFORMAT, path + ": frame, action and reward shapes do not match the env");
+  ReplayBuffer::Episode e;
+  e.frames = frames->second.data;
+  e.actions.assign(actions.data(), actions.data() + actions.numel());
+  e.rewards.assign(rewards.data(), rewards.data() + n);
+  return e;
+}
+
+std::string metrics_to_json(const Metrics& metrics) {
+  nlohmann::ordered_json j = nlohmann::ordered_json::object();
+  for (const auto& [name, value] : metrics) {
+    if (std::isfinite(value))
+      j[name] = value;
+    else
+      j[name] = nullptr;  // JSON has no NaN or infinity
+  }
+  return j.dump();
+}
+
+}  // namespace dn::train

@@ -1,0 +1,55 @@
+// Run-directory files: checkpoints (safetensors weights and optimiser moments, state.json with counters
+// and RNG states, the resolved config), replay episodes, metrics lines. Everything is written
+// atomically: a temporary name, fsync, rename, then the `latest` pointer (architecture.md, "Files").
+//
+//   RUN/config.toml          resolved configuration
+//   RUN/metrics.jsonl        one JSON object per log step
+//   RUN/replay/episode-NNNNNN.safetensors   one per complete episode (frames U8, actions, rewards F32)
+//   RUN/ckpt/latest          name of the newest complete checkpoint directory
+//   RUN/ckpt/<env_steps>/    model.safetensors, optim.safetensors, state.json, config.toml
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "envs/environment.h"
+#include "train/config.h"
+#include "train/replay.h"
+
+namespace dn::train {
+
+class Networks;
+using Metrics = std::vector<std::pair<std::string, double>>;
+
+struct CheckpointState {
+  int64_t env_steps = 0, updates = 0, episodes = 0, test_rounds = 0, last_train = -1, last_test = -1;
+  std::vector<uint64_t> rng_words;         // the trainer's streams, in a fixed order
+  std::vector<uint64_t> env_random_state;  // the collection env between episodes
+};
+
+// Write `content` to `path` through a temporary file, fsync and rename. Throws DN_EIO.
+void write_file_atomic(const std::string& path, const std::string& content);
+
+// The newest complete checkpoint directory of a run ("" if none). Throws DN_EFORMAT if `latest`
+// names a missing directory.
+std::string latest_checkpoint(const std::string& run_dir);
+void write_checkpoint(const std::string& run_dir, const Networks& nets, const Config& config, const CheckpointState& state);
+// The config a checkpoint was made with (its config.toml merged over the paper preset).
+Config read_checkpoint_config(const std::string& checkpoint_dir);
+// Load weights and optimiser states into nets (after checking every tensor), and return the state.
+CheckpointState read_checkpoint(const std::string& checkpoint_dir, Networks& nets);
+// Weights only, and the env-step count, for agents.
+void read_checkpoint_weights(const std::string& checkpoint_dir, Networks& nets);
+int64_t read_checkpoint_env_steps(const std::string& checkpoint_dir);
+// A run directory or a checkpoint directory, resolved to a checkpoint directory. Throws DN_ENOTFOUND.
+std::string resolve_checkpoint(const std::string& run_or_checkpoint);
+
+std::string episode_path(const std::string& run_dir, int64_t index);
+void save_episode(const std::string& path, const ReplayBuffer::Episode& episode, const envs::EnvInfo& info);
+ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo& info);
+
+// {"env_steps": 1000, "train/loss/obs": ...} on one line.
+std::string metrics_to_json(const Metrics& metrics);
+
+}  // namespace dn::train

@@ -1,0 +1,21 @@
+#include "train/loaded_agent.h"
+
+#include "envs/registry.h"
+#include "train/checkpoint.h"
+
+namespace dn::train {
+
+std::unique_ptr<LoadedAgent> LoadedAgent::load(const std::string& path) {
+  auto a = std::make_unique<LoadedAgent>();
+  a->checkpoint_dir = resolve_checkpoint(path);
+  a->config = read_checkpoint_config(a->checkpoint_dir);
+  a->config.validate();
+  // The env gives the action and image sizes the networks were built for.
+  a->env_info = envs::make_env(a->config.get_string("env.id"), 0)->info();
+  a->nets = std::make_unique<Networks>(a->config, a->env_info.action_dim, a->env_info.obs_height);
+  read_checkpoint_weights(a->checkpoint_dir, *a->nets);
+  a->env_steps = read_checkpoint_env_steps(a->checkpoint_dir);
+  return a;
+}
+
+}  // namespace dn::train

@@ -1,0 +1,110 @@
+// The online training loop of Denoised MDP (algorithm.md §3, the paper's Algorithm 1): collect with the
+// current policy, train the world model and the policy on replayed chunks every train.interval env
+// steps, test every test.interval, checkpoint every checkpoint.interval. Env steps are counted after
+// action repeat, as the paper does.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "agent/acting.h"
+#include "agent/actor_critic.h"
+#include "envs/environment.h"
+#include "model/world_model.h"
+#include "nn/safetensors.h"
+#include "train/config.h"
+#include "train/replay.h"
+
+namespace dn::train {
+
+using Metrics = std::vector<std::pair<std::string, double>>;
+
+// Return false to stop the run (it then ends at the next episode boundary with a checkpoint).
+using ProgressFn = std::function<bool(const Metrics& metrics)>;
+
+// Fixed ids of the run's random streams (architecture.md, "Randomness").
+enum class RunStream : uint64_t { ModelInit = 1, Replay = 2, Exploration = 3, TrainNoise = 4, CollectEnv = 5, Eval = 7 };
+
+struct EvalResult {
+  std::vector<double> returns;
+  double mean = 0, stddev = 0;
+};
+
+// Networks and their optimisers, built from a config: what a checkpoint stores and an agent loads.
+class Networks {
+  Rng init_rng_;  // first: the networks below draw their initial weights from it
+
+ public:
+  Networks(const Config& config, int64_t action_dim, int image_size);
+  model::WorldModel model;
+  agent::DynamicsBackprop policy;
+  nn::Adam model_optimizer;
+
+  // Named tensors for checkpoints: parameters under "model.", "actor.", "value."; optimiser moments
+  // under "model_opt.", "actor_opt.", "value_opt." (steps in the metadata).
+  nn::TensorRefs parameter_tensors() const;
+  void load_parameters(const nn::SafetensorsContent& content);
+  void export_optimizers(nn::TensorRefs& tensors, nn::Metadata& metadata) const;
+  void import_optimizers(const nn::SafetensorsContent& content);
+
+  static model::WorldModelConfig model_config(const Config& c, int64_t action_dim, int image_size);
+  static agent::PolicyConfig policy_config(const Config& c);
+};
+
+class Trainer {
+ public:
+  // run_dir may be empty (nothing is written). An existing run directory with a checkpoint is resumed;
+  // a checkpoint whose config differs is refused with DN_EINVAL naming the keys.
+  Trainer(const Config& config, const std::string& run_dir, int threads);
+  ~Trainer();
+
+  // Train until total_env_steps (the run's total: a larger value continues a finished run).
+  // Returns false if stopped early (progress returned false, or *stop became true).
+  bool run(int64_t total_env_steps, const ProgressFn& progress, const std::atomic<bool>* stop = nullptr);
+  // Test episodes with the policy's mode; optionally hand every frame (uint8 HWC) to on_frame.
+  EvalResult evaluate(int episodes, uint64_t seed, agent::ActionMode mode = agent::ActionMode::Mode,
+                      const std::function<void(int episode, const uint8_t* frame)>& on_frame = {});
+  // Write a checkpoint now (only between episodes; the run loop does it at episode boundaries).
+  void save_checkpoint();
+
+  int64_t env_steps() const { return env_steps_; }
+  int64_t updates() const { return updates_; }
+  const Metrics& last_metrics() const { return last_metrics_; }
+  const Config& config() const { return config_; }
+  const Networks& networks() const { return *nets_; }
+  bool resumed() const { return resumed_; }
+
+ private:
+  void train_round(Metrics& metrics);
+  void test_round(Metrics& metrics);
+  void agent_step();
+  void log(const Metrics& metrics);
+  void load_checkpoint(const std::string& dir);
+
+  Config config_;
+  std::string run_dir_;
+  int threads_;
+  std::unique_ptr<envs::Environment> env_;
+  envs::EnvInfo info_{};
+  std::unique_ptr<Networks> nets_;
+  ReplayBuffer replay_;
+  Rng replay_rng_, explore_rng_, noise_rng_;
+  nn::Tape tape_;
+  agent::ActingState acting_;
+  std::vector<uint8_t> obs_;
+  model::SequenceBatch batch_;
+  ReplayBatch replay_batch_;
+  int64_t env_steps_ = 0, updates_ = 0, episodes_ = 0, test_rounds_ = 0;
+  int64_t last_train_ = -1, last_test_ = -1, last_checkpoint_ = 0;
+  double episode_return_ = 0;
+  Metrics last_metrics_;
+  bool resumed_ = false;
+  double train_seconds_ = 0, collect_seconds_ = 0;
+};
+
+}  // namespace dn::train

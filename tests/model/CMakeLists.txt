@@ -1,0 +1,1 @@
+dn_add_test(model_test SOURCES world_model_test.cpp LIBS dn_model)

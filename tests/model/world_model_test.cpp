@@ -1,0 +1,112 @@
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include "core/rng.h"
+#include "model/world_model.h"
+#include "nn/adam.h"
+
+using namespace dn::model;
+
+namespace {
+int64_t count_prefix(const WorldModel& m, const std::string& prefix) {
+  int64_t n = 0;
+  for (const auto* p : m.parameters())
+    if (p->name.rfind(prefix, 0) == 0) n += p->value.numel();
+  return n;
+}
+
+WorldModelConfig small_config() {
+  WorldModelConfig c;
+  c.sizes = {16, 4, 16, 4, 0, 0, true};
+  c.action_dim = 2;
+  c.embedding_size = 32;
+  c.cnn_depth = 4;
+  c.decoder_hidden = 32;
+  c.reward_hidden = 32;
+  return c;
+}
+}  // namespace
+
+TEST_CASE("world model: parameter counts equal the official model (algorithm.md §1.10)") {
+  dn::Rng init(0);
+  WorldModelConfig c;  // paper defaults, A = 6, 64x64
+  WorldModel m(c, init);
+  CHECK(count_prefix(m, "transition.") == 541600);
+  CHECK(count_prefix(m, "reward_") == 434402);
+  CHECK(count_prefix(m, "encoder.") == 1739744);
+  CHECK(count_prefix(m, "decoder.") == 3846755);
+  CHECK(m.parameter_count() == 6562501);
+  CHECK(m.parameters().front()->name == "encoder.conv0.weight");
+}
+
+TEST_CASE("world model: RoboDesk 96x96 counts") {
+  dn::Rng init(0);
+  WorldModelConfig c;
+  c.action_dim = 5;
+  c.image_size = 96;
+  WorldModel m(c, init);
+  CHECK(count_prefix(m, "transition.") == 541480);
+  CHECK(count_prefix(m, "encoder.") == 2329824);
+  CHECK(count_prefix(m, "decoder.") == 2159331);
+  CHECK(m.parameter_count() == 5465037);
+}
+
+TEST_CASE("world model: the loss falls on a small fixed dataset") {
+  dn::Rng init(1), data_rng(2), noise(3);
+  WorldModelConfig c = small_config();
+  WorldModel m(c, init);
+  SequenceBatch batch;
+  batch.time = 6;
+  batch.batch = 3;
+  batch.images.resize(6 * 3 * 3 * 64 * 64);
+  batch.actions.resize(6 * 3 * 2);
+  batch.rewards.resize(6 * 3);
+  // Smooth synthetic images: a blob whose position follows the actions.
+  for (int t = 0; t < 6; ++t)
+    for (int b = 0; b < 3; ++b) {
+      const float ax = static_cast<float>(data_rng.uniform(-1, 1));
+      batch.actions[(t * 3 + b) * 2] = ax;
+      batch.actions[(t * 3 + b) * 2 + 1] = 0;
+      batch.rewards[t * 3 + b] = ax > 0 ? 1.0f : 0.0f;
+      float* img = &batch.images[static_cast<size_t>(t * 3 + b) * 3 * 64 * 64];
+      for (int ch = 0; ch < 3; ++ch)
+        for (int y = 0; y < 64; ++y)
+          for (int x = 0; x < 64; ++x) {
+            const float dx = (x - 32 - 20 * ax) / 8.0f, dy = (y - 32) / 8.0f;
+            img[(ch * 64 + y) * 64 + x] = 0.4f * std::exp(-(dx * dx + dy * dy)) - 0.2f;
+          }
+    }
+  dn::nn::Adam adam(m.parameters(), {.lr = 1e-3});
+  dn::nn::Tape tape;
+  double first = 0, last = 0;
+  for (int it = 0; it < 60; ++it) {
+    tape.clear();
+    adam.zero_grad();
+    ObserveResult r = m.observe(tape, batch, noise);
+    tape.backward(r.loss);
+    dn::nn::clip_grad_norm(m.parameters(), 100.0);
+    adam.step();
+    if (it == 0) first = r.terms.obs_nll;
+    last = r.terms.obs_nll;
+    CHECK(std::isfinite(r.terms.total));
+    CHECK(r.terms.kl_x >= 0);
+    CHECK(r.terms.kl_y >= 0);
+  }
+  MESSAGE("observation NLL: " << first << " -> " << last);
+  CHECK(last < first - 5.0);
+}
+
+TEST_CASE("world model: free nats clamp KL_x per element, dreamer has no y") {
+  dn::Rng init(4), noise(5);
+  WorldModelConfig c = small_config();
+  c.sizes.y_belief = c.sizes.y_state = 0;
+  WorldModel dreamer(c, init);
+  CHECK(dreamer.parameter_count() > 0);
+  SequenceBatch batch{2, 2, std::vector<float>(2 * 2 * 3 * 64 * 64, 0.0f), std::vector<float>(8, 0.0f), std::vector<float>(4, 0.0f)};
+  dn::nn::Tape tape;
+  const ObserveResult r = dreamer.observe(tape, batch, noise);
+  CHECK(r.terms.kl_y == 0.0);
+  // total = obs + reward + max(KL, 3) per element: at least 3 above the likelihoods.
+  CHECK(r.terms.total >= r.terms.obs_nll + r.terms.reward_nll + 3.0 - 1e-3);
+}
