@@ -1,20 +1,11 @@
 #include "nn/tape.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cstring>
 
 #include "core/error.h"
 
 namespace dn::nn {
-
-namespace {
-// Epochs are unique across all tapes, so a Parameter's cached node can never be mistaken for another tape's.
-uint64_t next_epoch() {
-  static std::atomic<uint64_t> counter{0};
-  return ++counter;
-}
-}  // namespace
 
 FreezeGuard::FreezeGuard(std::span<Parameter* const> params) {
   saved_.reserve(params.size());
@@ -42,14 +33,14 @@ void check_same_tape(Var a, Var b, const char* op) {
     fail(DN_EINVAL, std::string(op) + ": operands must be valid nodes of the same tape");
 }
 
-Tape::Tape() : epoch_(next_epoch()) {}
+Tape::Tape() = default;
 
 void Tape::clear() {
   nodes_.clear();
   edges_.clear();
   values_.reset();
   grads_.reset();
-  epoch_ = next_epoch();
+  param_nodes_.clear();
 }
 
 Var Tape::record(const Shape& shape, BackwardFn backward, std::span<const Var> inputs) {
@@ -94,11 +85,13 @@ Var Tape::full(const Shape& shape, float value) {
 }
 
 Var Tape::param(Parameter& p) {
-  if (p.tape_epoch == epoch_) return Var{this, p.tape_node};
+  const auto [it, inserted] = param_nodes_.try_emplace(&p, -1);
+  // A cached node is reused only if it still describes p (a destroyed parameter's address may be reused).
+  if (!inserted && nodes_[it->second].value == p.value.data() && nodes_[it->second].shape == p.value.shape())
+    return Var{this, it->second};
   const Var v = push(p.value.shape(), nullptr, {}, p.value.data());
   nodes_[v.id].param = &p;
-  p.tape_epoch = epoch_;
-  p.tape_node = v.id;
+  it->second = v.id;
   return v;
 }
 

@@ -7,6 +7,7 @@
 #include <initializer_list>
 #include <span>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "nn/arena.h"
@@ -23,10 +24,6 @@ struct Parameter {
   Tensor value;
   Tensor grad;
   bool frozen = false;
-
-  // Tape cache: the node that already holds this parameter on the current tape epoch.
-  uint64_t tape_epoch = 0;
-  int32_t tape_node = -1;
 };
 
 // Freezes a group of parameters for the lifetime of the guard (actor loss: transition and reward frozen).
@@ -120,7 +117,9 @@ class Tape {
   std::vector<int32_t> edges_;
   Arena values_;
   Arena grads_;
-  uint64_t epoch_ = 0;
+  // The node that already holds each parameter on this tape: one leaf per parameter, and tapes of
+  // different threads never write into shared parameters (an agent is shared by many threads).
+  std::unordered_map<const Parameter*, int32_t> param_nodes_;
 };
 
 // Throws DN_EINVAL unless `v` is a valid node of `tape`.

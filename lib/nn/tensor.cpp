@@ -67,7 +67,7 @@ bool Shape::operator==(const Shape& o) const {
 
 Tensor::Tensor(const Shape& shape, float fill) : shape_(shape), data_(static_cast<size_t>(shape.numel()), fill) {}
 
-Tensor::Tensor(const Shape& shape, std::vector<float> values) : shape_(shape), data_(std::move(values)) {
+Tensor::Tensor(const Shape& shape, std::vector<float> values) : shape_(shape), data_(values.begin(), values.end()) {
   if (static_cast<int64_t>(data_.size()) != shape.numel())
     fail(DN_EINVAL, "tensor of shape " + shape.str() + " needs " + std::to_string(shape.numel()) + " values, got " +
                         std::to_string(data_.size()));

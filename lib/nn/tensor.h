@@ -3,7 +3,9 @@
 
 #include <array>
 #include <cstdint>
+#include <cstddef>
 #include <initializer_list>
+#include <new>
 #include <span>
 #include <string>
 #include <vector>
@@ -35,6 +37,22 @@ class Shape {
   int rank_ = 0;
 };
 
+// 64-byte aligned storage: Eigen's vectorised reductions peel by address, so an aligned base makes
+// results independent of where malloc put the buffer (same seed, same threads: same bytes).
+template <class T>
+struct AlignedAllocator {
+  using value_type = T;
+  static constexpr std::size_t kAlignment = 64;
+  AlignedAllocator() = default;
+  template <class U>
+  AlignedAllocator(const AlignedAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t{kAlignment})); }
+  void deallocate(T* p, std::size_t) noexcept { ::operator delete(p, std::align_val_t{kAlignment}); }
+  template <class U>
+  bool operator==(const AlignedAllocator<U>&) const noexcept { return true; }
+};
+using AlignedFloats = std::vector<float, AlignedAllocator<float>>;
+
 // Owning storage for parameters, gradients, optimiser state and data; values on a tape live in its arena.
 class Tensor {
  public:
@@ -54,7 +72,7 @@ class Tensor {
 
  private:
   Shape shape_;
-  std::vector<float> data_;
+  AlignedFloats data_;
 };
 
 }  // namespace dn::nn

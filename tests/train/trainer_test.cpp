@@ -1,0 +1,192 @@
+// The trainer end to end on the debug preset: train, checkpoint, resume (bytes equal to an uninterrupted
+// run), evaluate, refuse mismatched or corrupt checkpoints. Plus the policy learner's pieces.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "agent/actor_critic.h"
+#include "core/error.h"
+#include "nn/tape.h"
+#include "train/checkpoint.h"
+#include "train/trainer.h"
+
+namespace fs = std::filesystem;
+using dn::train::Config;
+using dn::train::Trainer;
+
+namespace {
+
+std::string fresh_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("denoise_trainer_test_" + name);
+  fs::remove_all(p);
+  return p.string();
+}
+
+std::string read_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+Config debug_config() {
+  Config c = Config::preset("debug");
+  c.set("env.id=reacher_easy");
+  return c;
+}
+
+// metrics.jsonl without the wall-clock entries (throughput differs between runs; nothing else may).
+std::vector<std::string> deterministic_metrics(const std::string& run) {
+  std::ifstream in(fs::path(run) / "metrics.jsonl");
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) {
+    std::string kept;
+    std::stringstream fields(line.substr(1, line.size() - 2));
+    for (std::string f; std::getline(fields, f, ',');)
+      if (f.find("per_s") == std::string::npos && f.find("fps/") == std::string::npos) kept += f + ",";
+    lines.push_back(kept);
+  }
+  return lines;
+}
+
+int status_of(const std::function<void()>& f, std::string* message = nullptr) {
+  try {
+    f();
+  } catch (const dn::Error& e) {
+    if (message) *message = e.what();
+    return e.status();
+  }
+  return DN_OK;
+}
+
+}  // namespace
+
+TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed run equals an uninterrupted one") {
+  const std::string whole = fresh_dir("whole"), parts = fresh_dir("parts");
+  const Config config = debug_config();
+  const int64_t total = 3000;  // prefill 1000, then train rounds every 500, tests and checkpoints every 1000
+  {
+    Trainer t(config, whole, 1);
+    CHECK(t.run(total, {}));
+    CHECK(t.env_steps() == total);
+    CHECK(t.updates() == 4 * config.get_int("train.iterations"));  // rounds at 1000, 1500, 2000, 2500
+  }
+  {
+    // Stop from the progress callback at the first logged step after 1500 env steps: the run finishes
+    // its episode (episodes are 500 agent steps = 1000 env steps), checkpoints and returns false.
+    Trainer t(config, parts, 1);
+    CHECK_FALSE(t.resumed());
+    const bool finished = t.run(total, [](const dn::train::Metrics& m) {
+      for (const auto& [k, v] : m)
+        if (k == "env_steps") return v < 1500;
+      return true;
+    });
+    CHECK_FALSE(finished);
+    CHECK(t.env_steps() == 2000);
+  }
+  {
+    Trainer t(config, parts, 1);
+    CHECK(t.resumed());
+    CHECK(t.env_steps() == 2000);
+    CHECK(t.run(total, {}));
+  }
+  // Same metrics (to the last digit) and the same final weights, optimiser moments and counters.
+  CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
+  CHECK(deterministic_metrics(whole).size() >= 6);
+  for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
+    INFO(f);
+    CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
+  }
+  CHECK(read_bytes(fs::path(whole) / "ckpt/latest").rfind("3000", 0) == 0);
+  CHECK(fs::exists(fs::path(whole) / "replay/episode-000002.safetensors"));
+  CHECK(read_bytes(fs::path(whole) / "config.toml") == config.to_toml());
+
+  // Re-running to the same total is a no-op that keeps the checkpoint; a larger total continues.
+  {
+    Trainer t(config, whole, 1);
+    CHECK(t.run(total, {}));
+    CHECK(t.env_steps() == total);
+    CHECK(t.run(total + 1000, {}));
+    CHECK(t.env_steps() == total + 1000);
+    // Evaluation is deterministic for a seed, and returns lie in reacher's range [0, 500].
+    const auto a = t.evaluate(2, 77), b = t.evaluate(2, 77);
+    REQUIRE(a.returns.size() == 2);
+    CHECK(a.returns == b.returns);
+    for (double r : a.returns) CHECK((r >= 0 && r <= 500));
+    CHECK(a.mean == doctest::Approx((a.returns[0] + a.returns[1]) / 2));
+  }
+  if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
+    fs::remove_all(whole);
+    fs::remove_all(parts);
+  }
+}
+
+TEST_CASE("trainer: a checkpoint made with another config, or a corrupt one, is refused with a clear error") {
+  const std::string run = fresh_dir("refuse");
+  const Config config = debug_config();
+  {
+    Trainer t(config, run, 1);
+    t.run(1000, {});
+  }
+  const std::string before = read_bytes(fs::path(run) / "ckpt/1000/model.safetensors");
+  Config other = config;
+  other.set("train.batch_size=5");
+  std::string message;
+  CHECK(status_of([&] { Trainer t(other, run, 1); }, &message) == DN_EINVAL);
+  CHECK(message.find("train.batch_size") != std::string::npos);
+  CHECK(message.find("4 vs 5") != std::string::npos);
+  // Nothing was lost or overwritten by the refused attempt.
+  CHECK(read_bytes(fs::path(run) / "ckpt/1000/model.safetensors") == before);
+
+  // Truncated weights: a format error naming the file; the run directory is left as it was.
+  {
+    std::ofstream out(fs::path(run) / "ckpt/1000/model.safetensors", std::ios::binary | std::ios::trunc);
+    out << before.substr(0, before.size() / 2);
+  }
+  CHECK(status_of([&] { Trainer t(config, run, 1); }, &message) == DN_EFORMAT);
+  CHECK(message.find("model.safetensors") != std::string::npos);
+
+  // A `latest` pointer to a missing checkpoint is an error too, not a silent fresh start.
+  {
+    std::ofstream out(fs::path(run) / "ckpt/latest", std::ios::trunc);
+    out << "999\n";
+  }
+  CHECK(status_of([&] { Trainer t(config, run, 1); }, &message) != DN_OK);
+  CHECK(message.find("999") != std::string::npos);
+  fs::remove_all(run);
+}
+
+TEST_CASE("policy: lambda-returns match a hand computation") {
+  // H = 4 imagined steps, 2 trajectories. R_3 = V_3; R_k = r_k + g ((1 - l) V_{k+1} + l R_{k+1}),
+  // except R_2 = r_2 + g V_3 (the last target is the bootstrap value itself).
+  const std::vector<float> r = {1, 0, 2, 1, -1, 3, 0.5f, 0};
+  const std::vector<float> v = {0.3f, 0.1f, 1.0f, -2, 4, 0.5f, 2, 1};
+  const double g = 0.9, l = 0.8;
+  dn::nn::Tape tape;
+  const auto out = dn::agent::lambda_returns(tape.constant(dn::nn::Shape{4, 2}, r), tape.constant(dn::nn::Shape{4, 2}, v), g, l);
+  REQUIRE(out.shape() == dn::nn::Shape{3, 2});
+  for (int b = 0; b < 2; ++b) {
+    auto at = [&](const std::vector<float>& x, int k) { return static_cast<double>(x[k * 2 + b]); };
+    const double R2 = at(r, 2) + g * at(v, 3);
+    const double R1 = at(r, 1) + g * ((1 - l) * at(v, 2) + l * R2);
+    const double R0 = at(r, 0) + g * ((1 - l) * at(v, 1) + l * R1);
+    CHECK(out.data()[0 * 2 + b] == doctest::Approx(R0).epsilon(1e-6));
+    CHECK(out.data()[1 * 2 + b] == doctest::Approx(R1).epsilon(1e-6));
+    CHECK(out.data()[2 * 2 + b] == doctest::Approx(R2).epsilon(1e-6));
+  }
+}
+
+TEST_CASE("policy: actor and value have the paper's sizes (algorithm.md §1.10)") {
+  Config c = Config::preset("paper");
+  dn::train::Networks nets(c, 6, 64);
+  int64_t actor = 0, value = 0;
+  for (auto* p : nets.policy.actor().parameters()) actor += p->value.numel();
+  for (auto* p : nets.policy.value_net().parameters()) value += p->value.numel();
+  CHECK(actor == 542412);  // 140 -> 4 x 400 ELU -> 2 x 6
+  CHECK(value == 377601);  // 140 -> 3 x 400 ELU -> 1
+}
