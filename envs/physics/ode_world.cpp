@@ -49,13 +49,22 @@ void ensure_ode_ready() {
 OdeWorld::OdeWorld() {
   ensure_ode_ready();
   world_ = dWorldCreate();
+  // ODE's default stepping implementation is one global object without locks: two worlds stepped on two
+  // threads corrupt it. Each world gets its own (single-threaded) implementation instead.
+  threading_ = dThreadingAllocateSelfThreadedImplementation();
+  if (!threading_) throw Error(DN_ENOMEM, "ODE could not allocate a threading implementation");
+  dWorldSetStepThreadingImplementation(world_, dThreadingImplementationGetFunctions(threading_), threading_);
   dWorldSetGravity(world_, 0, 0, -9.81);
   // Disabling bodies at rest would make trajectories depend on thresholds MuJoCo does not have.
   dWorldSetAutoDisableFlag(world_, 0);
 }
 
 OdeWorld::~OdeWorld() {
-  if (world_) dWorldDestroy(world_);
+  if (world_) {
+    dWorldSetStepThreadingImplementation(world_, nullptr, nullptr);
+    dWorldDestroy(world_);
+  }
+  if (threading_) dThreadingFreeImplementation(threading_);
 }
 
 void OdeWorld::step(double dt) {

@@ -27,6 +27,7 @@ class OdeWorld {
 
  private:
   dWorldID world_ = nullptr;
+  dThreadingImplementationID threading_ = nullptr;
 };
 
 // A hinge with MuJoCo-style implicit viscous damping. ODE has no joint damping, and an explicit torque

@@ -10,3 +10,11 @@ add_executable(cxx_header_test cxx_header_test.cpp)
 target_link_libraries(cxx_header_test PRIVATE denoise)
 target_compile_options(cxx_header_test PRIVATE -Wall -Wextra -pedantic -Werror)
 add_test(NAME cxx_header_test COMMAND cxx_header_test)
+
+# The trainer and agent API from C99, with an agent shared by two threads.
+find_package(Threads REQUIRED)
+add_executable(c_trainer_test c_trainer_test.c)
+target_link_libraries(c_trainer_test PRIVATE denoise Threads::Threads m)
+set_target_properties(c_trainer_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(c_trainer_test PRIVATE -Wall -Wextra -pedantic -Werror -O2)
+add_test(NAME c_trainer_test COMMAND c_trainer_test)
