@@ -29,6 +29,20 @@ struct CheckpointState {
 };
 
 // Write `content` to `path` through a temporary file, fsync and rename. Throws DN_EIO.
+// An exclusive lock on RUN/lock for the lifetime of the object (flock: released when the process dies),
+// so two trainers never write into one run directory. Throws DN_ESTATE if another process holds it.
+class RunDirLock {
+ public:
+  RunDirLock() = default;
+  explicit RunDirLock(const std::string& run_dir);
+  RunDirLock(RunDirLock&& o) noexcept : fd_(o.fd_) { o.fd_ = -1; }
+  RunDirLock& operator=(RunDirLock&& o) noexcept;
+  ~RunDirLock();
+
+ private:
+  int fd_ = -1;
+};
+
 void write_file_atomic(const std::string& path, const std::string& content);
 
 // The newest complete checkpoint directory of a run ("" if none). Throws DN_EFORMAT if `latest`

@@ -134,6 +134,7 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
     std::error_code ec;
     fs::create_directories(fs::path(run_dir_) / "replay", ec);
     if (ec) fail(DN_EIO, "cannot create run directory " + run_dir_ + ": " + ec.message());
+    lock_ = RunDirLock(run_dir_);
     const std::string latest = latest_checkpoint(run_dir_);
     if (!latest.empty()) {
       load_checkpoint(latest);

@@ -17,6 +17,7 @@
 #include "envs/environment.h"
 #include "model/world_model.h"
 #include "nn/safetensors.h"
+#include "train/checkpoint.h"
 #include "train/config.h"
 #include "train/replay.h"
 
@@ -88,6 +89,7 @@ class Trainer {
 
   Config config_;
   std::string run_dir_;
+  RunDirLock lock_;  // held while the trainer lives
   int threads_;
   std::unique_ptr<envs::Environment> env_;
   envs::EnvInfo info_{};

@@ -161,6 +161,20 @@ TEST_CASE("trainer: a checkpoint made with another config, or a corrupt one, is 
   fs::remove_all(run);
 }
 
+TEST_CASE("trainer: a run directory in use by another trainer is refused") {
+  const std::string run = fresh_dir("lock");
+  const Config config = debug_config();
+  {
+    Trainer first(config, run, 1);
+    std::string message;
+    CHECK(status_of([&] { Trainer second(config, run, 1); }, &message) == DN_ESTATE);
+    CHECK(message.find("in use") != std::string::npos);
+  }
+  Trainer again(config, run, 1);  // released with the first trainer
+  CHECK_FALSE(again.resumed());
+  fs::remove_all(run);
+}
+
 TEST_CASE("policy: lambda-returns match a hand computation") {
   // H = 4 imagined steps, 2 trajectories. R_3 = V_3; R_k = r_k + g ((1 - l) V_{k+1} + l R_{k+1}),
   // except R_2 = r_2 + g V_3 (the last target is the bootstrap value itself).
