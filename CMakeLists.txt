@@ -31,6 +31,7 @@ set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib/static)
 
 option(DENOISE_BUILD_TESTS "Build the tests" ON)
+option(DENOISE_BUILD_BENCH "Build the benchmark and fidelity programs in bench/" ON)
 option(DENOISE_NATIVE "Tune for the build machine (-march=native)" ON)
 
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
@@ -60,6 +61,10 @@ add_subdirectory(lib)
 add_subdirectory(envs)
 add_subdirectory(bindings_c)
 add_subdirectory(cli)
+if(DENOISE_BUILD_BENCH)
+  add_subdirectory(bench/nn)
+  add_subdirectory(bench/envs)
+endif()
 
 if(DENOISE_BUILD_TESTS)
   enable_testing()

@@ -9,6 +9,9 @@ add_library(dn_envs STATIC
   distractors/video_background.cpp
   distractors/camera_jitter.cpp
   reacher/reacher.cpp
+  physics/planar.cpp
+  cheetah/cheetah.cpp
+  walker/walker.cpp
   rewards.cpp
   environment.cpp
   registry.cpp)

@@ -3,7 +3,9 @@
 #include <functional>
 
 #include "core/error.h"
+#include "envs/cheetah/cheetah.h"
 #include "envs/reacher/reacher.h"
+#include "envs/walker/walker.h"
 
 namespace dn::envs {
 namespace {
@@ -29,6 +31,10 @@ constexpr Variant kVariants[] = {
 
 const std::vector<TaskEntry>& tasks() {
   static const std::vector<TaskEntry> table = {
+      {"cheetah_run", "DMC cheetah-run: planar runner, reward clip(forward speed / 10, 0, 1)",
+       [] { return std::make_unique<CheetahRun>(); }},
+      {"walker_walk", "DMC walker-walk: planar biped, reward for standing tall, upright and walking at 1 m/s",
+       [] { return std::make_unique<WalkerWalk>(); }},
       {"reacher_easy", "DMC reacher-easy: 2-link arm, reward 1 within 6 cm of the target",
        [] { return std::make_unique<ReacherEasy>(); }},
   };
