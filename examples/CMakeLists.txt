@@ -10,3 +10,19 @@ if(Python3_Interpreter_FOUND)
   add_test(NAME example_python_env
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/denoise_env.py --lib $<TARGET_FILE:denoise>)
 endif()
+
+# Load a trained agent and act: the run is made first by a short debug-preset training (a CTest fixture).
+add_executable(example_act c/act.c)
+target_link_libraries(example_act PRIVATE denoise)
+target_compile_options(example_act PRIVATE -Wall -Wextra -pedantic -Werror)
+set_target_properties(example_act PROPERTIES C_STANDARD 99 C_EXTENSIONS OFF)
+set(example_run ${CMAKE_CURRENT_BINARY_DIR}/example_debug_run)
+add_test(NAME example_train_debug_run
+         COMMAND ${CMAKE_COMMAND} -E env --unset=TERM
+                 $<TARGET_FILE:denoise_cli> train --env reacher_easy --preset debug --steps 2000 --out ${example_run} --threads 1)
+set_tests_properties(example_train_debug_run PROPERTIES FIXTURES_SETUP example_run)
+add_test(NAME example_clean_debug_run COMMAND ${CMAKE_COMMAND} -E rm -rf ${example_run})
+set_tests_properties(example_clean_debug_run PROPERTIES FIXTURES_SETUP example_run_clean)
+set_tests_properties(example_train_debug_run PROPERTIES FIXTURES_REQUIRED example_run_clean)
+add_test(NAME example_c_act COMMAND example_act ${example_run} 2 5)
+set_tests_properties(example_c_act PROPERTIES FIXTURES_REQUIRED example_run)
