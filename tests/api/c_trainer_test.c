@@ -9,19 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static int passed = 0, failed = 0;
-
-#define EXPECT(cond)                                                                                    \
-  do {                                                                                                  \
-    if (cond) {                                                                                         \
-      ++passed;                                                                                         \
-    } else {                                                                                            \
-      ++failed;                                                                                         \
-      fprintf(stderr, "%s:%d: FAILED: %s (last error: %s)\n", __FILE__, __LINE__, #cond, dn_last_error()); \
-    }                                                                                                   \
-  } while (0)
-
-static int contains(const char* text, const char* part) { return text && strstr(text, part) != NULL; }
+#include "expect.h"
 
 /* Counts calls; asks to stop once the run has passed 1500 env steps. */
 typedef struct {
