@@ -6,11 +6,8 @@
 
 #include "agent/acting.h"
 #include "bindings_c/guard.h"
+#include "bindings_c/agent_handle.h"
 #include "train/loaded_agent.h"
-
-struct dn_agent {
-  std::unique_ptr<dn::train::LoadedAgent> impl;
-};
 
 struct dn_agent_state {
   const dn_agent* agent;

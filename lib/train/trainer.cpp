@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "analysis/plot.h"
 #include "core/error.h"
 #include "envs/registry.h"
 #include "nn/threads.h"
@@ -254,6 +255,7 @@ void Trainer::test_round(Metrics& metrics) {
   }
   metrics.insert(metrics.end(), {{"eval/return_mean", r.mean}, {"eval/return_std", r.stddev}, {"eval/return_min", lo},
                                  {"eval/return_max", hi}, {"eval/episodes", static_cast<double>(r.returns.size())}});
+  analysis::write_run_plot(run_dir_, static_cast<double>(env_steps_), metrics);  // RUN/plot.png; never throws
 }
 
 void Trainer::agent_step() {

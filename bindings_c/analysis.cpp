@@ -1,0 +1,149 @@
+// C glue of denoise/analysis.h: encoding, decoding, ridge probes and plots.
+#include "denoise/analysis.h"
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "analysis/encode.h"
+#include "analysis/plot.h"
+#include "analysis/probe.h"
+#include "bindings_c/agent_handle.h"
+#include "bindings_c/guard.h"
+
+using dn::capi::check_struct_size;
+using dn::capi::guard;
+using dn::capi::require;
+
+namespace {
+
+void check_buffer(size_t given, size_t needed, const char* name) {
+  if (given < needed)
+    dn::fail(DN_EBUFSIZE, std::string(name) + " holds " + std::to_string(given) + ", " + std::to_string(needed) + " needed");
+}
+
+}  // namespace
+
+extern "C" {
+
+DN_API void dn_encode_params_init(dn_encode_params* p) {
+  if (p) *p = dn_encode_params{sizeof(dn_encode_params), 0, 0};
+}
+
+DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* obs, size_t obs_size, const float* actions,
+                                          size_t action_count, size_t steps, const dn_encode_params* params, float* x,
+                                          size_t x_n, float* y, size_t y_n, float* z, size_t z_n) {
+  return guard(__func__, [&] {
+    require(agent, "agent");
+    require(obs, "obs");
+    require(actions, "actions");
+    require(x, "x");
+    dn_encode_params p;
+    dn_encode_params_init(&p);
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_encode_params), "dn_encode_params");
+      p = *params;
+    }
+    if (steps == 0) dn::fail(DN_EINVAL, "steps is 0");
+    const auto& a = *agent->impl;
+    const auto& s = a.nets->model.config().sizes;
+    const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
+    const size_t A = static_cast<size_t>(a.env_info.action_dim);
+    check_buffer(obs_size, steps * frame, "obs (bytes)");
+    if (action_count != steps * A)
+      dn::fail(DN_EINVAL, "action_count is " + std::to_string(action_count) + ", steps * action_dim is " +
+                              std::to_string(steps * A));
+    const size_t xd = s.x_feature(), yd = s.has_y() ? s.y_feature() : 0, zd = s.has_z() ? s.z_feature() : 0;
+    check_buffer(x_n, steps * xd, "x (floats)");
+    if (y) check_buffer(y_n, steps * yd, "y (floats)");
+    if (z) check_buffer(z_n, steps * zd, "z (floats)");
+    const dn::analysis::Encoding e = dn::analysis::encode_sequence(a.nets->model, obs, actions, static_cast<int64_t>(steps),
+                                                                   p.seed, p.posterior_mean != 0);
+    std::copy(e.x.begin(), e.x.end(), x);
+    if (y) std::copy(e.y.begin(), e.y.end(), y);
+    if (z) std::copy(e.z.begin(), e.z.end(), z);
+  });
+}
+
+DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x_n, const float* y, size_t y_n,
+                                 const float* z, size_t z_n, size_t count, uint8_t* images, size_t images_size) {
+  return guard(__func__, [&] {
+    require(agent, "agent");
+    require(x, "x");
+    require(images, "images");
+    if (count == 0) dn::fail(DN_EINVAL, "count is 0");
+    const auto& a = *agent->impl;
+    const auto& s = a.nets->model.config().sizes;
+    const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
+    check_buffer(x_n, count * s.x_feature(), "x (floats)");
+    if (s.has_y()) {
+      require(y, "y (the agent has a y part)");
+      check_buffer(y_n, count * s.y_feature(), "y (floats)");
+    }
+    if (s.has_z()) {
+      require(z, "z (the agent has a z part)");
+      check_buffer(z_n, count * s.z_feature(), "z (floats)");
+    }
+    check_buffer(images_size, count * frame, "images (bytes)");
+    dn::analysis::decode_features(a.nets->model, x, s.has_y() ? y : nullptr, s.has_z() ? z : nullptr,
+                                  static_cast<int64_t>(count), images);
+  });
+}
+
+DN_API void dn_probe_params_init(dn_probe_params* p) {
+  if (p) *p = dn_probe_params{sizeof(dn_probe_params), nullptr, nullptr, 0};
+}
+
+DN_API dn_status dn_probe_ridge(const float* features, size_t rows, size_t feature_dim, const double* targets,
+                                size_t target_dim, const dn_probe_params* params, dn_probe_result* out, double* r2,
+                                size_t r2_n) {
+  return guard(__func__, [&] {
+    require(features, "features");
+    require(targets, "targets");
+    require(out, "out");
+    check_struct_size(out->struct_size, sizeof(dn_probe_result), "dn_probe_result");
+    dn_probe_params p;
+    dn_probe_params_init(&p);
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_probe_params), "dn_probe_params");
+      p = *params;
+    }
+    if (r2) check_buffer(r2_n, target_dim, "r2 (doubles)");
+    if (p.lambda_count && !p.lambdas) dn::fail(DN_EINVAL, "lambdas is NULL with lambda_count > 0");
+    const dn::analysis::ProbeResult r = dn::analysis::ridge_probe(
+        features, static_cast<int64_t>(rows), static_cast<int64_t>(feature_dim), targets, static_cast<int64_t>(target_dim),
+        p.split ? std::span<const int32_t>(p.split, rows) : std::span<const int32_t>{},
+        std::span<const double>(p.lambdas, p.lambdas ? p.lambda_count : 0));
+    *out = dn_probe_result{sizeof(dn_probe_result), r.r2_mean, r.lambda, r.train_rows, r.val_rows, r.test_rows,
+                           static_cast<int32_t>(r.dims_used)};
+    if (r2) std::copy(r.r2.begin(), r.r2.end(), r2);
+  });
+}
+
+DN_API void dn_plot_params_init(dn_plot_params* p) {
+  if (p) *p = dn_plot_params{sizeof(dn_plot_params), 1200, 800, nullptr};
+}
+
+DN_API dn_status dn_plot_runs(const char* const* run_dirs, size_t run_count, const char* out_png,
+                              const dn_plot_params* params) {
+  return guard(__func__, [&] {
+    require(run_dirs, "run_dirs");
+    require(out_png, "out_png");
+    if (run_count == 0) dn::fail(DN_EINVAL, "run_count is 0");
+    dn_plot_params p;
+    dn_plot_params_init(&p);
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_plot_params), "dn_plot_params");
+      p = *params;
+    }
+    std::vector<dn::analysis::RunCurves> runs;
+    for (size_t i = 0; i < run_count; ++i) {
+      require(run_dirs[i], "run_dirs[i]");
+      const char* label = p.labels && p.labels[i] ? p.labels[i] : run_dirs[i];
+      runs.push_back(dn::analysis::read_run_curves(run_dirs[i], label));
+    }
+    dn::analysis::write_plot(runs, out_png, p.width, p.height);
+  });
+}
+
+}  // extern "C"
