@@ -1,8 +1,17 @@
-// denoise bench: timing of environments (and, later, networks and training), single-threaded.
+// denoise bench: timing of environments (single-threaded), of the network engine and of one training
+// iteration, optionally side by side with the PyTorch reference (torch_ref/) run interleaved with ours.
+#include <unistd.h>
+
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <map>
 #include <memory>
+#include <sstream>
+#include <string>
 #include <vector>
 
 #include "cli/commands.h"
@@ -93,6 +102,369 @@ void run_env_bench(const EnvBenchOptions& o) {
   }
 }
 
+// ---- shared by `bench nn` and `bench train` ----
+
+double median(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// The number after "key": in a one-line JSON object, or NaN.
+double json_number(const std::string& line, const std::string& key) {
+  const auto at = line.find("\"" + key + "\":");
+  if (at == std::string::npos) return std::nan("");
+  return std::strtod(line.c_str() + at + key.size() + 3, nullptr);
+}
+
+// Runs a shell command and returns its stdout; throws with the command on a non-zero exit.
+std::string run_command(const std::string& command) {
+  std::FILE* pipe = popen(command.c_str(), "r");
+  if (!pipe) throw CliError("cannot run: " + command);
+  std::string out;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) out.append(buf.data(), n);
+  const int rc = pclose(pipe);
+  if (rc != 0) throw CliError("command failed (exit " + std::to_string(rc) + "): " + command);
+  return out;
+}
+
+// The last line of `out` that contains `marker`.
+std::string last_line_with(const std::string& out, const std::string& marker, const std::string& what) {
+  std::istringstream in(out);
+  std::string line, found;
+  while (std::getline(in, line))
+    if (line.find(marker) != std::string::npos) found = line;
+  if (found.empty()) throw CliError(what + " printed no result line");
+  return found;
+}
+
+std::string shell_quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// How the PyTorch reference is run: Debian's python3-torch with OpenBLAS, `threads` threads.
+struct TorchRef {
+  bool enabled = false;
+  int repeats = 0;                        // timed torch runs per measurement; 0: the same as ours
+  std::string dir;                        // holds encdec.py, bench_wm.py
+  std::string python = "/usr/bin/python3";
+  std::string blas_dir = "/usr/lib/x86_64-linux-gnu/openblas-pthread";
+
+  std::string resolved_dir() const {
+    if (!dir.empty()) return dir;
+    if (const char* e = std::getenv("DENOISE_TORCH_REF"); e && *e) return e;
+    return "../shared/anchors/torch_ref";
+  }
+  std::string script(const char* name) const {
+    const std::string path = resolved_dir() + "/" + name;
+    if (access(path.c_str(), R_OK) != 0)
+      throw CliError("PyTorch reference " + path + " not found (use --torch-ref DIR or DENOISE_TORCH_REF)");
+    return path;
+  }
+  // Environment prefix: OpenBLAS first on the library path, thread counts for OpenMP and OpenBLAS.
+  std::string env(int threads) const {
+    std::string e = "OMP_NUM_THREADS=" + std::to_string(threads) + " OPENBLAS_NUM_THREADS=" + std::to_string(threads);
+    if (access(blas_dir.c_str(), R_OK) == 0) e += " LD_LIBRARY_PATH=" + shell_quote(blas_dir);
+    return e + " ";
+  }
+  std::string command(int threads, const char* script_name, const std::string& args) const {
+    return env(threads) + shell_quote(python) + " " + shell_quote(script(script_name)) + " " + args + " 2>&1";
+  }
+};
+
+void add_torch_options(CLI::App* cmd, TorchRef& torch, int& rounds) {
+  cmd->add_flag("--torch", torch.enabled, "Also run the PyTorch reference, interleaved with ours, and print ours/torch");
+  cmd->add_option("--torch-repeats", torch.repeats, "Timed torch runs per measurement (default: --repeats)")
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option("--rounds", rounds, "With --torch: alternating rounds of ours and torch (medians over rounds)")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
+  cmd->add_option("--torch-ref", torch.dir,
+                  "Directory of the PyTorch reference scripts (default $DENOISE_TORCH_REF, else ../shared/anchors/torch_ref)");
+  cmd->add_option("--python", torch.python, "Python with torch (Debian python3-torch)")->capture_default_str();
+}
+
+// ---- bench nn ----
+
+struct NnBenchOptions {
+  std::vector<std::string> rows{"encoder_decoder_fwd_bwd", "gru_mlp_fwd_bwd", "matmul_1024"};
+  std::vector<int> threads{2};
+  int repeats = 5;
+  std::vector<int64_t> frames{2500, 512};
+  bool json = false;
+  int rounds = 3;
+  TorchRef torch;
+};
+
+// A row copied out of the row callback (whose name is borrowed for the callback only).
+struct OwnedRow {
+  std::string name;
+  dn_bench_row row;
+};
+
+// Runs our rows (bits of DN_BENCH_NN_*) on `threads` for the given frame counts and collects them.
+std::vector<OwnedRow> run_ours_nn(int threads, int repeats, uint32_t rows, const std::vector<int64_t>& frames) {
+  std::vector<OwnedRow> collected;
+  dn_bench_nn_params p;
+  dn_bench_nn_params_init(&p);
+  p.threads = threads;
+  p.repeats = repeats;
+  p.rows = rows;
+  p.frames = frames.empty() ? nullptr : frames.data();
+  p.frames_count = frames.size();
+  check(dn_bench_nn_run(
+      &p,
+      [](const dn_bench_row* row, void* user) -> int32_t {
+        static_cast<std::vector<OwnedRow>*>(user)->push_back({row->name, *row});
+        return 0;
+      },
+      &collected));
+  for (auto& r : collected) r.row.name = nullptr;  // use OwnedRow::name
+  return collected;
+}
+
+void print_nn_row(const OwnedRow& owned, bool json) {
+  const dn_bench_row& r = owned.row;
+  const char* name = owned.name.c_str();
+  if (json)
+    std::printf("{\"name\": \"%s\", \"frames\": %lld, \"threads\": %d, \"ms\": %.3f, \"ms_min\": %.3f, \"gflops\": %.2f, "
+                "\"repeats\": %d, \"impl\": \"denoise\"}\n",
+                name, static_cast<long long>(r.frames), r.threads, r.ms, r.ms_min, r.gflops, r.repeats);
+  else
+    std::printf("%-26s frames %6lld  threads %d  %10.2f ms (min %.2f)  %7.2f GFLOP/s\n", name,
+                static_cast<long long>(r.frames), r.threads, r.ms, r.ms_min, r.gflops);
+  std::fflush(stdout);
+}
+
+// A row measured by both: per-round medians of ours and torch's.
+struct Comparison {
+  Comparison(std::string row_name, int64_t frame_count, int thread_count, int b = 0, int l = 0)
+      : name(std::move(row_name)), frames(frame_count), threads(thread_count), batch(b), chunk(l) {}
+  std::string name;
+  int64_t frames = 0;
+  int threads = 0;
+  int batch = 0, chunk = 0;
+  std::vector<double> ours, torch, ratios, ours_rss, torch_rss;
+};
+
+void print_comparison(const Comparison& c, bool json, bool train) {
+  const double ours = median(c.ours), torch = median(c.torch), ratio = median(c.ratios);
+  if (json) {
+    std::printf("{\"name\": \"%s\", ", c.name.c_str());
+    if (train)
+      std::printf("\"batch\": %d, \"chunk\": %d, ", c.batch, c.chunk);
+    else
+      std::printf("\"frames\": %lld, ", static_cast<long long>(c.frames));
+    std::printf("\"threads\": %d, \"ms\": %.3f, \"torch_ms\": %.3f, \"ratio\": %.4f, \"ratio_of_medians\": %.4f, "
+                "\"rounds\": %zu",
+                c.threads, ours, torch, ratio, ours / torch, c.ours.size());
+    if (train)
+      std::printf(", \"peak_rss_mb\": %.1f, \"torch_peak_rss_mb\": %.1f", median(c.ours_rss), median(c.torch_rss));
+    std::printf(", \"impl\": \"denoise_vs_pytorch\"}\n");
+  } else {
+    if (train)
+      std::printf("%-24s %3dx%-3d threads %d  ours %10.1f ms  torch %10.1f ms  ours/torch %.3f  peak RSS ours %.0f MiB, torch %.0f MiB\n",
+                  c.name.c_str(), c.batch, c.chunk, c.threads, ours, torch, ratio, median(c.ours_rss), median(c.torch_rss));
+    else
+      std::printf("%-26s frames %6lld  threads %d  ours %10.2f ms  torch %10.2f ms  ours/torch %.3f  (%zu rounds)\n",
+                  c.name.c_str(), static_cast<long long>(c.frames), c.threads, ours, torch, ratio, c.ours.size());
+  }
+  std::fflush(stdout);
+}
+
+uint32_t nn_row_bits(const std::vector<std::string>& names) {
+  uint32_t bits = 0;
+  for (const auto& n : names) {
+    if (n == "encoder_decoder_fwd_bwd")
+      bits |= DN_BENCH_NN_ENCODER_DECODER;
+    else if (n == "gru_mlp_fwd_bwd")
+      bits |= DN_BENCH_NN_GRU_MLP;
+    else if (n == "matmul_1024")
+      bits |= DN_BENCH_NN_MATMUL;
+    else
+      throw CliError("unknown row '" + n + "' (encoder_decoder_fwd_bwd, gru_mlp_fwd_bwd, matmul_1024)");
+  }
+  return bits;
+}
+
+void run_nn_bench(const NnBenchOptions& o) {
+  const uint32_t bits = nn_row_bits(o.rows);
+  if (!o.torch.enabled) {
+    for (int threads : o.threads)
+      for (const auto& r : run_ours_nn(threads, o.repeats, bits, o.frames)) print_nn_row(r, o.json);
+    return;
+  }
+  // Alternate ours and torch on each configuration, round by round, so machine load hits both alike.
+  const int torch_repeats = o.torch.repeats > 0 ? o.torch.repeats : o.repeats;
+  std::vector<Comparison> rows;
+  for (int threads : o.threads) {
+    if (bits & DN_BENCH_NN_ENCODER_DECODER)
+      for (int64_t f : o.frames) rows.emplace_back("encoder_decoder_fwd_bwd", f, threads);
+    if (bits & DN_BENCH_NN_GRU_MLP) rows.emplace_back("gru_mlp_fwd_bwd", 50 * 50, threads);
+    if (bits & DN_BENCH_NN_MATMUL) rows.emplace_back("matmul_1024", 0, threads);
+  }
+  for (int round = 0; round < o.rounds; ++round)
+    for (auto& c : rows) {
+      double ours = 0, torch = 0;
+      if (c.name == "encoder_decoder_fwd_bwd") {
+        ours = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_ENCODER_DECODER, {c.frames}).at(0).row.ms;
+        const std::string out = run_command(o.torch.command(
+            c.threads, "encdec.py",
+            std::to_string(c.frames) + " " + std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
+        torch = json_number(last_line_with(out, "\"ms\"", "encdec.py"), "ms");
+      } else if (c.name == "gru_mlp_fwd_bwd") {
+        ours = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_GRU_MLP, {}).at(0).row.ms;
+        // bench/nn/gru_mlp.py, the twin of our row, lives beside this tool's sources; look next to torch_ref too
+        std::string script = o.torch.resolved_dir() + "/gru_mlp.py";
+        if (access(script.c_str(), R_OK) != 0) script = "bench/nn/gru_mlp.py";
+        if (access(script.c_str(), R_OK) != 0) continue;
+        const std::string out = run_command(o.torch.env(c.threads) + shell_quote(o.torch.python) + " " +
+                                            shell_quote(script) + " " + std::to_string(c.threads) + " " +
+                                            std::to_string(torch_repeats) + " 2>&1");
+        torch = json_number(last_line_with(out, "\"ms\"", "gru_mlp.py"), "ms");
+      } else {
+        ours = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_MATMUL, {}).at(0).row.ms;
+        const std::string out = run_command(o.torch.command(
+            c.threads, "bench_wm.py", "--mode matmul --pin none --threads " + std::to_string(c.threads)));
+        torch = 1000.0 * json_number(last_line_with(out, "RESULT ", "bench_wm.py"), "median_s");
+      }
+      c.ours.push_back(ours);
+      c.torch.push_back(torch);
+      c.ratios.push_back(ours / torch);
+      if (!o.json)
+        std::fprintf(stderr, "round %d: %s frames %lld threads %d: ours %.2f ms, torch %.2f ms (%.3f)\n", round + 1,
+                     c.name.c_str(), static_cast<long long>(c.frames), c.threads, ours, torch, ours / torch);
+    }
+  for (const auto& c : rows)
+    if (!c.ours.empty()) print_comparison(c, o.json, false);
+}
+
+// ---- bench train ----
+
+struct TrainBenchOptions {
+  int batch = 0, chunk = 0;  // 0: both 50 x 50 and the quick preset's
+  std::string preset = "paper";
+  std::string model;
+  std::vector<int> threads{2};
+  int repeats = 3;
+  std::vector<std::string> rows{"model_update", "policy_update"};
+  bool json = false;
+  bool child = false;  // internal: measure in this process (the parent runs one child per row)
+  bool keep_grads = false;
+  int rounds = 1;
+  TorchRef torch;
+};
+
+uint32_t train_row_bit(const std::string& name) {
+  if (name == "model_update") return DN_BENCH_TRAIN_MODEL;
+  if (name == "policy_update") return DN_BENCH_TRAIN_POLICY;
+  throw CliError("unknown row '" + name + "' (model_update, policy_update)");
+}
+
+void print_train_row(const dn_bench_row& r, bool json) {
+  if (json)
+    std::printf("{\"name\": \"%s\", \"batch\": %d, \"chunk\": %d, \"threads\": %d, \"ms\": %.3f, \"ms_min\": %.3f, "
+                "\"repeats\": %d, \"peak_rss_mb\": %.1f, \"impl\": \"denoise\"}\n",
+                r.name, r.batch, r.chunk, r.threads, r.ms, r.ms_min, r.repeats, r.peak_rss_mb);
+  else
+    std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB\n", r.name, r.batch, r.chunk,
+                r.threads, r.ms, r.ms_min, r.peak_rss_mb);
+  std::fflush(stdout);
+}
+
+// Runs the rows in this process and prints them.
+void run_train_rows_here(const TrainBenchOptions& o, int threads, int batch, int chunk, uint32_t rows, bool json) {
+  dn_bench_train_params p;
+  dn_bench_train_params_init(&p);
+  p.preset = o.preset.c_str();
+  p.model = o.model.empty() ? nullptr : o.model.c_str();
+  p.batch = batch;
+  p.chunk = chunk;
+  p.threads = threads;
+  p.repeats = o.repeats;
+  p.rows = rows;
+  p.release_grads = o.keep_grads ? 0 : 1;
+  bool as_json = json;
+  check(dn_bench_train_run(
+      &p,
+      [](const dn_bench_row* row, void* user) -> int32_t {
+        print_train_row(*row, *static_cast<bool*>(user));
+        return 0;
+      },
+      &as_json));
+}
+
+// One row in a fresh child process of this tool, so its peak RSS is the row's alone (as bench_wm.py
+// runs one configuration per process). Returns the child's JSON line.
+std::string run_train_row_child(const TrainBenchOptions& o, int threads, int batch, int chunk, const std::string& row) {
+  std::array<char, 4096> self{};
+  const ssize_t n = readlink("/proc/self/exe", self.data(), self.size() - 1);
+  if (n <= 0) throw CliError("cannot find this executable (/proc/self/exe) to run a child benchmark");
+  std::string cmd = shell_quote(std::string(self.data(), static_cast<size_t>(n))) + " bench train --child --json" +
+                    " --preset " + shell_quote(o.preset) + " --batch " + std::to_string(batch) + " --chunk " +
+                    std::to_string(chunk) + " --threads " + std::to_string(threads) + " --repeats " +
+                    std::to_string(o.repeats) + " --rows " + row;
+  if (!o.model.empty()) cmd += " --model " + shell_quote(o.model);
+  if (o.keep_grads) cmd += " --keep-grads";
+  return last_line_with(run_command(cmd + " 2>&1"), "\"ms\"", "denoise bench train --child");
+}
+
+void run_train_bench(const TrainBenchOptions& o) {
+  uint32_t bits = 0;
+  for (const auto& r : o.rows) bits |= train_row_bit(r);
+  if (o.child) {
+    for (int threads : o.threads) run_train_rows_here(o, threads, o.batch, o.chunk, bits, o.json);
+    return;
+  }
+  // Configurations: the given batch x chunk, or 50 x 50 and the quick preset's (16 x 50).
+  std::vector<std::pair<int, int>> shapes;
+  if (o.batch > 0 || o.chunk > 0)
+    shapes.emplace_back(o.batch > 0 ? o.batch : 50, o.chunk > 0 ? o.chunk : 50);
+  else
+    shapes = {{50, 50}, {16, 50}};
+  std::vector<Comparison> rows;
+  for (int threads : o.threads)
+    for (const auto& [b, l] : shapes)
+      for (const auto& r : o.rows) rows.emplace_back(r, b * l, threads, b, l);
+  const int rounds = o.torch.enabled ? o.rounds : 1;
+  for (int round = 0; round < rounds; ++round)
+    for (auto& c : rows) {
+      const std::string ours = run_train_row_child(o, c.threads, c.batch, c.chunk, c.name);
+      c.ours.push_back(json_number(ours, "ms"));
+      c.ours_rss.push_back(json_number(ours, "peak_rss_mb"));
+      if (!o.torch.enabled) {
+        if (o.json)
+          std::printf("%s\n", ours.c_str());
+        else
+          std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB\n", c.name.c_str(), c.batch,
+                      c.chunk, c.threads, c.ours.back(), json_number(ours, "ms_min"), c.ours_rss.back());
+        std::fflush(stdout);
+        continue;
+      }
+      const std::string mode = c.name == "model_update" ? "wm" : "ac";
+      const std::string out = run_command(o.torch.command(
+          c.threads, "bench_wm.py",
+          "--mode " + mode + " --batch " + std::to_string(c.batch) + " --seq " + std::to_string(c.chunk) +
+              " --threads " + std::to_string(c.threads) + " --steps " +
+              std::to_string(o.torch.repeats > 0 ? o.torch.repeats : o.repeats) + " --pin none"));
+      const std::string line = last_line_with(out, "RESULT ", "bench_wm.py");
+      c.torch.push_back(1000.0 * json_number(line, "median_s"));
+      c.torch_rss.push_back(json_number(line, "peak_rss_mib"));
+      c.ratios.push_back(c.ours.back() / c.torch.back());
+      if (!o.json)
+        std::fprintf(stderr, "round %d: %s %dx%d threads %d: ours %.1f ms (%.0f MiB), torch %.1f ms (%.0f MiB): %.3f\n",
+                     round + 1, c.name.c_str(), c.batch, c.chunk, c.threads, c.ours.back(), c.ours_rss.back(),
+                     c.torch.back(), c.torch_rss.back(), c.ratios.back());
+    }
+  if (o.torch.enabled)
+    for (const auto& c : rows) print_comparison(c, o.json, true);
+}
+
 }  // namespace
 
 void add_bench_command(CLI::App& app) {
@@ -108,6 +480,51 @@ void add_bench_command(CLI::App& app) {
   env->add_option("--seed", opts->seed, "Env and action seed")->capture_default_str();
   env->add_flag("--json", opts->json, "One JSON object per line");
   env->callback([opts] { run_env_bench(*opts); });
+
+  auto nn_opts = std::make_shared<NnBenchOptions>();
+  auto* nn = bench->add_subcommand("nn", "Network engine: conv encoder+decoder, GRU/MLP stack, matmul (forward+backward)");
+  nn->add_option("--threads", nn_opts->threads, "Worker threads (comma-separate to run several)")
+      ->delimiter(',')
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  nn->add_option("--repeats", nn_opts->repeats, "Timed runs per row (the median is reported)")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  nn->add_option("--frames", nn_opts->frames, "Encoder+decoder frame counts")
+      ->delimiter(',')
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 20))
+      ->capture_default_str();
+  nn->add_option("--rows", nn_opts->rows, "Rows to run: encoder_decoder_fwd_bwd, gru_mlp_fwd_bwd, matmul_1024")
+      ->delimiter(',')
+      ->capture_default_str();
+  nn->add_flag("--json", nn_opts->json, "One JSON object per line");
+  add_torch_options(nn, nn_opts->torch, nn_opts->rounds);
+  nn->callback([nn_opts] { run_nn_bench(*nn_opts); });
+
+  auto train_opts = std::make_shared<TrainBenchOptions>();
+  auto* train = bench->add_subcommand(
+      "train", "One world-model update and one policy update (default: at 50x50 and at the quick preset's 16x50)");
+  train->add_option("--batch", train_opts->batch, "Chunks per batch B")->check(CLI::Range(1, 100000));
+  train->add_option("--chunk", train_opts->chunk, "Steps per chunk L")->check(CLI::Range(2, 100000));
+  train->add_option("--preset", train_opts->preset, "Network configuration preset")->capture_default_str();
+  train->add_option("--model", train_opts->model, "denoised or dreamer");
+  train->add_option("--threads", train_opts->threads, "Worker threads (comma-separate to run several)")
+      ->delimiter(',')
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  train->add_option("--repeats", train_opts->repeats, "Timed updates per row (the median is reported)")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  train->add_option("--rows", train_opts->rows, "Rows to run: model_update, policy_update")
+      ->delimiter(',')
+      ->capture_default_str();
+  train->add_flag("--json", train_opts->json, "One JSON object per line");
+  train->add_flag("--keep-grads", train_opts->keep_grads,
+                  "Keep every intermediate gradient until the update ends (default: recycle them, as PyTorch frees them)");
+  train->add_flag("--child", train_opts->child, "Measure in this process only (internal: one row per process)")
+      ->group("");
+  add_torch_options(train, train_opts->torch, train_opts->rounds);
+  train->callback([train_opts] { run_train_bench(*train_opts); });
 }
 
 }  // namespace dn::cli

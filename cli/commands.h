@@ -10,5 +10,8 @@ void add_rollout_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_train_command(CLI::App& app);
 void add_eval_command(CLI::App& app);
+void add_visualize_command(CLI::App& app);
+void add_plot_command(CLI::App& app);
+void add_probe_command(CLI::App& app);
 
 }  // namespace dn::cli

@@ -17,6 +17,9 @@ int main(int argc, char** argv) {
   dn::cli::add_rollout_command(app);
   dn::cli::add_train_command(app);
   dn::cli::add_eval_command(app);
+  dn::cli::add_visualize_command(app);
+  dn::cli::add_plot_command(app);
+  dn::cli::add_probe_command(app);
   dn::cli::add_bench_command(app);
   try {
     app.parse(argc, argv);

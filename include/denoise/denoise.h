@@ -17,5 +17,7 @@
 #include "env.h"
 #include "trainer.h"
 #include "agent.h"
+#include "bench.h"
+#include "analysis.h"
 
 #endif /* DENOISE_DENOISE_H */

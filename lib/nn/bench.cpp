@@ -15,8 +15,13 @@ namespace dn::nn {
 
 namespace {
 
-// Median milliseconds of `repeats` runs after one warm-up (which also grows the tape arenas).
-double median_ms(int repeats, const std::function<void()>& run) {
+struct Timing {
+  double median, min;
+  int repeats;
+};
+
+// Median and fastest milliseconds of `repeats` runs after one warm-up (which also grows the tape arenas).
+Timing time_runs(int repeats, const std::function<void()>& run) {
   run();
   std::vector<double> ms;
   for (int i = 0; i < std::max(1, repeats); ++i) {
@@ -25,7 +30,19 @@ double median_ms(int repeats, const std::function<void()>& run) {
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
   std::sort(ms.begin(), ms.end());
-  return ms[ms.size() / 2];
+  return Timing{ms[ms.size() / 2], ms.front(), static_cast<int>(ms.size())};
+}
+
+BenchRow make_row(const char* name, int64_t frames, int threads, const Timing& t, double flops) {
+  BenchRow row;
+  row.name = name;
+  row.frames = frames;
+  row.threads = threads;
+  row.ms = t.median;
+  row.gflops = flops / t.median * 1e-6;
+  row.repeats = t.repeats;
+  row.ms_min = t.min;
+  return row;
 }
 
 Tensor random_tensor(const Shape& shape, Rng& rng, double lo, double hi) {
@@ -117,27 +134,29 @@ struct SequenceModel : Module {
 
 }  // namespace
 
-std::vector<BenchRow> run_nn_benchmarks(const BenchOptions& options) {
+bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(const BenchRow&)>& on_row) {
   set_num_threads(options.threads);
-  std::vector<BenchRow> rows;
   Rng rng(derive_seed(0, 1));
 
   // Analytic forward FLOPs per frame (torch_ref/README.md): encoder 31.5 M, decoder 48.5 M; backward ~2x forward.
   const double encdec_flops_per_frame = 3.0 * (31.5e6 + 48.5e6);
-  EncoderDecoder net(rng);
   Tape tape;
-  for (const int64_t frames : options.encoder_decoder_frames) {
-    const Tensor obs = random_tensor(Shape{frames, 3, 64, 64}, rng, -0.5, 0.5);
-    const Tensor feat = random_tensor(Shape{frames, 280}, rng, -1.0, 1.0);
-    const double ms = median_ms(options.repeats, [&] {
-      for (Parameter* p : net.parameters()) p->grad.fill(0.0f);
-      tape.clear();
-      tape.backward(net.loss(tape.constant(obs), tape.constant(feat)));
-    });
-    rows.push_back({"encoder_decoder_fwd_bwd", frames, options.threads, ms, encdec_flops_per_frame * frames / ms * 1e-6});
+  if (options.encoder_decoder) {
+    EncoderDecoder net(rng);
+    for (const int64_t frames : options.encoder_decoder_frames) {
+      const Tensor obs = random_tensor(Shape{frames, 3, 64, 64}, rng, -0.5, 0.5);
+      const Tensor feat = random_tensor(Shape{frames, 280}, rng, -1.0, 1.0);
+      const Timing t = time_runs(options.repeats, [&] {
+        for (Parameter* p : net.parameters()) p->grad.fill(0.0f);
+        tape.clear();
+        tape.backward(net.loss(tape.constant(obs), tape.constant(feat)));
+      });
+      if (!on_row(make_row("encoder_decoder_fwd_bwd", frames, options.threads, t, encdec_flops_per_frame * frames)))
+        return false;
+    }
   }
 
-  {
+  if (options.gru_mlp) {
     SequenceModel model(rng);
     const int64_t b = options.sequence_batch, l = options.sequence_length;
     const Tensor embeds = random_tensor(Shape{l, b, 1024}, rng, -1.0, 1.0);
@@ -146,28 +165,40 @@ std::vector<BenchRow> run_nn_benchmarks(const BenchOptions& options) {
     double flops = 0.0;  // 2 * weights per row and step, times 3 for forward + backward
     for (const Parameter* p : model.parameters())
       if (p->value.shape().rank() == 2) flops += 6.0 * static_cast<double>(p->value.numel()) * b * l;
-    const double ms = median_ms(options.repeats, [&] {
+    const Timing t = time_runs(options.repeats, [&] {
       for (Parameter* p : model.parameters()) p->grad.fill(0.0f);
       tape.clear();
       tape.backward(model.loss(tape, embeds, actions, b, l, noise));
     });
-    rows.push_back({"gru_mlp_fwd_bwd", b * l, options.threads, ms, flops / ms * 1e-6});
+    if (!on_row(make_row("gru_mlp_fwd_bwd", b * l, options.threads, t, flops))) return false;
   }
 
-  {
+  if (options.matmul) {
     const int n = 1024;
     const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
     Eigen::MatrixXf c(n, n);
-    const double ms = median_ms(options.repeats, [&] { c.noalias() = a * b; });
-    rows.push_back({"matmul_1024", 0, options.threads, ms, 2.0 * n * n * n / ms * 1e-6});
+    const Timing t = time_runs(options.repeats, [&] { c.noalias() = a * b; });
+    if (!on_row(make_row("matmul_1024", 0, options.threads, t, 2.0 * n * n * n))) return false;
   }
+  return true;
+}
+
+std::vector<BenchRow> run_nn_benchmarks(const BenchOptions& options) {
+  std::vector<BenchRow> rows;
+  run_nn_benchmarks(options, [&](const BenchRow& row) {
+    rows.push_back(row);
+    return true;
+  });
   return rows;
 }
 
 std::string bench_row_json(const BenchRow& row) {
-  char buf[256];
-  std::snprintf(buf, sizeof buf, "{\"name\": \"%s\", \"frames\": %lld, \"threads\": %d, \"ms\": %.3f, \"gflops\": %.2f}",
-                row.name.c_str(), static_cast<long long>(row.frames), row.threads, row.ms, row.gflops);
+  char buf[320];
+  std::snprintf(buf, sizeof buf,
+                "{\"name\": \"%s\", \"frames\": %lld, \"threads\": %d, \"ms\": %.3f, \"gflops\": %.2f, "
+                "\"ms_min\": %.3f, \"repeats\": %d}",
+                row.name.c_str(), static_cast<long long>(row.frames), row.threads, row.ms, row.gflops, row.ms_min,
+                row.repeats);
   return buf;
 }
 

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,8 @@ struct BenchRow {
   int threads = 0;
   double ms = 0.0;      // median over repeats, after one warm-up run
   double gflops = 0.0;  // analytic FLOPs / median time
+  int repeats = 0;      // timed runs behind the median
+  double ms_min = 0.0;  // fastest timed run
 };
 
 struct BenchOptions {
@@ -22,10 +25,14 @@ struct BenchOptions {
   std::vector<int64_t> encoder_decoder_frames = {2500, 512};
   int64_t sequence_batch = 50;   // GRU/MLP stack: batch x length
   int64_t sequence_length = 50;
+  bool encoder_decoder = true, gru_mlp = true, matmul = true;  // which rows to run
 };
 
 // Row names: "encoder_decoder_fwd_bwd" (one per frame count), "gru_mlp_fwd_bwd", "matmul_1024".
 std::vector<BenchRow> run_nn_benchmarks(const BenchOptions& options);
+// The same, handing each row to on_row as soon as it is measured; stops when on_row returns false.
+// Returns false if stopped.
+bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(const BenchRow&)>& on_row);
 // {"name": ..., "frames": ..., "threads": ..., "ms": ..., "gflops": ...}
 std::string bench_row_json(const BenchRow& row);
 

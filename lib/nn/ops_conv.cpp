@@ -228,20 +228,26 @@ void deconv_backward(Tape& t, int32_t id) {
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * cin * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(threads * g.channels) : nullptr;
-  const float* mask = c.relu ? c.y : nullptr;
 #pragma omp parallel for schedule(static)
   for (int64_t ci = 0; ci < chunks; ++ci) {
     const int tid = thread_id();
     const int64_t f0 = ci * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* gcols = thread_scratch(0, K * ld);
+    float* masked = c.relu ? thread_scratch(2, g.image_size()) : nullptr;
     for (int64_t f = 0; f < nf; ++f) {
       const int64_t at = (f0 + f) * g.image_size();
-      im2col(g, c.gy + at, mask ? mask + at : nullptr, gcols + f * P, ld);
+      // the output gradient through the ReLU, once per frame (im2col then copies it k*k/stride^2 times)
+      const float* gy = c.gy + at;
+      if (masked) {
+        const float* y = c.y + at;
+        for (int64_t i = 0; i < g.image_size(); ++i) masked[i] = y[i] > 0.0f ? gy[i] : 0.0f;
+        gy = masked;
+      }
+      im2col(g, gy, nullptr, gcols + f * P, ld);
       if (gb_part)
         for (int64_t ch = 0; ch < g.channels; ++ch) {
           float s = 0.0f;
-          for (int64_t i = ch * plane; i < (ch + 1) * plane; ++i)
-            s += !mask || mask[at + i] > 0.0f ? c.gy[at + i] : 0.0f;
+          for (int64_t i = ch * plane; i < (ch + 1) * plane; ++i) s += gy[i];
           gb_part[tid * g.channels + ch] += s;
         }
     }

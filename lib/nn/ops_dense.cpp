@@ -3,6 +3,7 @@
 
 #include "core/error.h"
 #include "nn/ops.h"
+#include "nn/threads.h"
 
 namespace dn::nn {
 
@@ -20,6 +21,7 @@ void matmul_backward(Tape& t, int32_t id) {
   const int64_t m = n.ints[0], k = n.ints[1], nn = n.ints[2];
   const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
   const CMap g(n.grad, m, nn), a(t.node(ia).value, m, k), b(t.node(ib).value, k, nn);
+  const GemmThreads threads(m, k, nn);
   if (float* ga = t.grad_of(ia)) Map(ga, m, k).noalias() += g * b.transpose();
   if (float* gb = t.grad_of(ib)) Map(gb, k, nn).noalias() += a.transpose() * g;
 }
@@ -30,6 +32,7 @@ void linear_backward(Tape& t, int32_t id) {
   const int64_t rows = n.ints[0], in = n.ints[1], out = n.ints[2];
   const int32_t ix = t.input(n, 0), iw = t.input(n, 1);
   const CMap g(n.grad, rows, out), x(t.node(ix).value, rows, in), w(t.node(iw).value, out, in);
+  const GemmThreads threads(rows, in, out);
   if (float* gx = t.grad_of(ix)) Map(gx, rows, in).noalias() += g * w;
   if (float* gw = t.grad_of(iw)) Map(gw, out, in).noalias() += g.transpose() * x;
   if (n.input_count == 3)
@@ -46,6 +49,7 @@ Var matmul(Var a, Var b) {
   const Var y = a.tape->record(Shape{as[0], bs[1]}, &matmul_backward, {a, b});
   Node& n = a.tape->node(y.id);
   n.ints = {as[0], as[1], bs[1], 0};
+  const GemmThreads threads(as[0], as[1], bs[1]);
   Map(n.value, as[0], bs[1]).noalias() = CMap(a.data(), as[0], as[1]) * CMap(b.data(), bs[0], bs[1]);
   return y;
 }
@@ -66,6 +70,7 @@ Var linear(Var x, Var w, Var b) {
   Node& n = x.tape->node(y.id);
   n.ints = {rows, in, out, 0};
   Map yv(n.value, rows, out);
+  const GemmThreads threads(rows, in, out);
   yv.noalias() = CMap(x.data(), rows, in) * CMap(w.data(), out, in).transpose();
   if (b.valid()) yv.rowwise() += CVec(b.data(), out);
   return y;

@@ -1,10 +1,12 @@
 // Fused torch.nn.GRUCell: two GEMMs for the gate pre-activations, then one pass for the gates.
 // Saved per row: r, z, n and the hidden candidate term W_hn h + b_hn, which the backward pass needs.
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
 #include "nn/ops.h"
+#include "nn/threads.h"
 
 namespace dn::nn {
 
@@ -49,6 +51,7 @@ void gru_backward(Tape& t, int32_t id) {
     }
   }
   const CMap Di(dgi, rows, 3 * H), Dh(dgh, rows, 3 * H);
+  const GemmThreads threads(rows, 3 * H, std::max(in, H));
   if (float* gx = t.grad_of(ix)) Map(gx, rows, in).noalias() += Di * CMap(t.node(iwi).value, 3 * H, in);
   if (gh_prev) Map(gh_prev, rows, H).noalias() += Dh * CMap(t.node(iwh).value, 3 * H, H);
   if (float* g = t.grad_of(iwi)) Map(g, 3 * H, in).noalias() += Di.transpose() * CMap(t.node(ix).value, rows, in);
@@ -77,6 +80,7 @@ Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh) {
   float* gi = t.alloc(rows * 3 * H);
   float* gh = t.alloc(rows * 3 * H);
   Map Gi(gi, rows, 3 * H), Gh(gh, rows, 3 * H);
+  const GemmThreads threads(rows, 3 * H, std::max(in, H));
   Gi.noalias() = CMap(x.data(), rows, in) * CMap(w_ih.data(), 3 * H, in).transpose();
   Gi.rowwise() += CVec(b_ih.data(), 3 * H);
   Gh.noalias() = CMap(h.data(), rows, H) * CMap(w_hh.data(), 3 * H, H).transpose();

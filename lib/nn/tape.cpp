@@ -40,6 +40,7 @@ void Tape::clear() {
   edges_.clear();
   values_.reset();
   grads_.reset();
+  for (auto& list : free_grads_) list.clear();
   param_nodes_.clear();
 }
 
@@ -106,7 +107,25 @@ float* Tape::grad_of(int32_t id) {
       if (!(p.grad.shape() == p.value.shape())) p.grad = Tensor(p.value.shape());
       n.grad = p.grad.data();
     } else {
-      n.grad = grads_.alloc_zeroed(n.shape.numel());
+      const int64_t count = n.shape.numel();
+      if (!release_grads_) {
+        n.grad = grads_.alloc_zeroed(count);
+      } else {
+        // buffers of 2^k floats: a released one of the same class fits (the pages beyond `count` stay
+        // untouched, so rounding up costs address space, not resident memory)
+        int k = 4;
+        while ((int64_t{1} << k) < count) ++k;
+        n.grad_class = static_cast<int8_t>(k);
+        auto& list = free_grads_[static_cast<size_t>(k)];
+        if (!list.empty()) {
+          n.grad = list.back();
+          list.pop_back();
+          std::memset(n.grad, 0, static_cast<size_t>(count) * sizeof(float));
+        } else {
+          n.grad = grads_.alloc(int64_t{1} << k);
+          std::memset(n.grad, 0, static_cast<size_t>(count) * sizeof(float));
+        }
+      }
     }
   }
   return n.grad;
@@ -116,6 +135,7 @@ void Tape::backward(Var loss) {
   if (loss.tape != this) fail(DN_EINVAL, "backward: the loss belongs to another tape");
   if (loss.numel() != 1) fail(DN_EINVAL, "backward: the loss must have one element, got " + loss.shape().str());
   grads_.reset();
+  for (auto& list : free_grads_) list.clear();
   // Forward sweep: which nodes lead to an unfrozen parameter.
   for (int32_t i = 0; i <= loss.id; ++i) {
     Node& n = nodes_[i];
@@ -132,8 +152,14 @@ void Tape::backward(Var loss) {
   if (!seed) return;
   seed[0] += 1.0f;
   for (int32_t i = loss.id; i >= 0; --i) {
-    const Node& n = nodes_[i];
-    if (n.backward && n.grad) n.backward(*this, i);
+    if (!nodes_[i].backward || !nodes_[i].grad) continue;
+    nodes_[i].backward(*this, i);
+    // every consumer of node i has a higher id and has run: its gradient is complete and now unused
+    Node& n = nodes_[i];
+    if (release_grads_ && !n.param && n.grad_class >= 0) {
+      free_grads_[static_cast<size_t>(n.grad_class)].push_back(n.grad);
+      n.grad = nullptr;
+    }
   }
 }
 

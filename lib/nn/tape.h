@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <array>
 #include <initializer_list>
 #include <span>
 #include <string>
@@ -68,6 +69,7 @@ struct Node {
   std::array<int64_t, 4> ints{};
   std::array<float, 2> floats{};
   float* saved = nullptr;
+  int8_t grad_class = -1;         // with release_grads: size class of the grad buffer (2^class floats)
 };
 
 class Tape {
@@ -91,6 +93,13 @@ class Tape {
   void backward(Var loss);
 
   size_t node_count() const { return nodes_.size(); }
+
+  // Memory policy of backward(). With release on, the gradient buffer of an intermediate node is recycled
+  // for later nodes as soon as the node's own backward step has run, which lowers peak memory (PyTorch
+  // frees them too); Var::grad() of intermediate nodes is then nullptr after backward(). Parameters'
+  // gradients are never affected. Values are identical either way. Off by default.
+  void set_release_grads(bool on) { release_grads_ = on; }
+  bool release_grads() const { return release_grads_; }
 
   // --- for op implementations ---
   Node& node(int32_t id) { return nodes_[id]; }
@@ -120,6 +129,10 @@ class Tape {
   // The node that already holds each parameter on this tape: one leaf per parameter, and tapes of
   // different threads never write into shared parameters (an agent is shared by many threads).
   std::unordered_map<const Parameter*, int32_t> param_nodes_;
+  // Released gradient buffers (arena memory) by size class: class k holds 2^k floats. The vectors keep
+  // their capacity, so the steady state allocates nothing.
+  std::array<std::vector<float*>, 48> free_grads_;
+  bool release_grads_ = false;
 };
 
 // Throws DN_EINVAL unless `v` is a valid node of `tape`.

@@ -13,9 +13,31 @@ namespace dn::nn {
 
 void set_num_threads(int threads) {
   if (threads < 1) fail(DN_EINVAL, "thread count must be at least 1, got " + std::to_string(threads));
-  Eigen::setNbThreads(threads);
+  // Eigen follows OpenMP's thread count of the calling thread (0 = no override), so GemmThreads can
+  // lower it for one product without touching other threads.
+  Eigen::setNbThreads(0);
 #ifdef _OPENMP
   omp_set_num_threads(threads);
+#endif
+}
+
+GemmThreads::GemmThreads(int64_t m, int64_t n, int64_t k) {
+#ifdef _OPENMP
+  if (static_cast<double>(m) * static_cast<double>(n) * static_cast<double>(k) < kParallelGemmWork) {
+    const int current = omp_get_max_threads();
+    if (current > 1) {
+      saved_ = current;
+      omp_set_num_threads(1);
+    }
+  }
+#else
+  (void)m, (void)n, (void)k;
+#endif
+}
+
+GemmThreads::~GemmThreads() {
+#ifdef _OPENMP
+  if (saved_ > 0) omp_set_num_threads(saved_);
 #endif
 }
 

@@ -182,3 +182,43 @@ TEST_CASE("conv, deconv, linear and GRU forward+backward are bitwise reproducibl
   for (float v : a) norm += v * v;
   CHECK(norm > 0.0);
 }
+
+TEST_CASE("GemmThreads serialises only small products, only in its scope") {
+  set_num_threads(2);
+  const int before = num_threads();
+  {
+    const GemmThreads small(8, 8, 8);
+    CHECK(num_threads() == (before > 1 ? 1 : before));
+  }
+  CHECK(num_threads() == before);
+  {
+    const GemmThreads large(1024, 1024, 1024);
+    CHECK(num_threads() == before);
+  }
+  CHECK(num_threads() == before);
+}
+
+TEST_CASE("deconv with fused ReLU and threaded linear layers are bitwise reproducible") {
+  set_num_threads(2);
+  Rng rng(11);
+  const ConvTranspose2d deconv(16, 8, 5, 2, rng);
+  const Linear wide(256, 512, rng), narrow(512, 16 * 2 * 2, rng);
+  const Tensor in = random_tensor(Shape{96, 256}, rng);
+  const auto run = [&] {
+    std::vector<Parameter*> params = deconv.parameters();
+    for (const Module* m : std::initializer_list<const Module*>{&wide, &narrow})
+      for (Parameter* p : m->parameters()) params.push_back(p);
+    for (Parameter* p : params) p->grad.fill(0.0f);
+    Tape t;
+    // 96 x 256 x 512 multiply-adds: above kParallelGemmWork, so Eigen splits it over the threads
+    const Var h = relu(wide(t.constant(in)));
+    const Var d = deconv(reshape(narrow(h), Shape{96, 16, 2, 2}), Activation::relu);
+    t.backward(mean(square(d)));
+    std::vector<float> bytes;
+    for (Parameter* p : params) bytes.insert(bytes.end(), p->grad.span().begin(), p->grad.span().end());
+    return bytes;
+  };
+  const auto a = run(), b = run();
+  REQUIRE(a.size() == b.size());
+  CHECK(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+}

@@ -1,5 +1,8 @@
 // Tape semantics: backward, detach, frozen parameters, retained graphs, arena reuse, recurrent unrolls.
+#include <cstring>
+
 #include "gradcheck.h"
+#include "nn/modules.h"
 
 using namespace dn;
 using namespace dn::nn;
@@ -77,4 +80,34 @@ TEST_CASE("three-step unrolled recurrent graph") {
     }
     return stack(outs, 0);
   });
+}
+
+TEST_CASE("release_grads recycles intermediate gradient buffers and gives identical parameter gradients") {
+  Rng rng(21);
+  const Linear a(12, 32, rng), b(32, 32, rng);
+  const Tensor x = test::random_tensor(Shape{40, 12}, rng);
+  const auto run = [&](bool release, const float** hidden_grad) {
+    std::vector<Parameter*> params = a.parameters();
+    for (Parameter* p : b.parameters()) params.push_back(p);
+    for (Parameter* p : params) p->grad.fill(0.0f);
+    Tape t;
+    t.set_release_grads(release);
+    Var h = tanh(a(t.constant(x)));
+    const Var first = h;
+    for (int step = 0; step < 4; ++step) h = tanh(b(h)) + h;  // same shapes every step: buffers get reused
+    const Var loss = mean(square(h));
+    t.backward(loss);
+    t.backward(loss);  // twice on one graph, as retain_graph
+    *hidden_grad = first.grad();
+    std::vector<float> bytes;
+    for (Parameter* p : params) bytes.insert(bytes.end(), p->grad.span().begin(), p->grad.span().end());
+    return bytes;
+  };
+  const float* kept = nullptr;
+  const float* released = reinterpret_cast<const float*>(1);
+  const auto off = run(false, &kept), on = run(true, &released);
+  REQUIRE(off.size() == on.size());
+  CHECK(std::memcmp(off.data(), on.data(), off.size() * sizeof(float)) == 0);
+  CHECK(kept != nullptr);
+  CHECK(released == nullptr);
 }

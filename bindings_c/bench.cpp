@@ -1,0 +1,100 @@
+// C functions over the engine and training benchmarks (lib/nn/bench.h, lib/train/bench_train.h).
+#include "denoise/bench.h"
+
+#include "bindings_c/guard.h"
+#include "nn/bench.h"
+#include "train/bench_train.h"
+
+using dn::capi::check_struct_size;
+using dn::capi::guard;
+using dn::capi::require;
+
+extern "C" {
+
+DN_API void dn_bench_nn_params_init(dn_bench_nn_params* params) {
+  if (params) *params = dn_bench_nn_params{sizeof(dn_bench_nn_params), 2, 5, DN_BENCH_NN_ALL, nullptr, 0, 50, 50};
+}
+
+DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_fn on_row, void* user_data) {
+  return guard(__func__, [&]() -> dn_status {
+    require(reinterpret_cast<const void*>(on_row), "on_row");
+    dn_bench_nn_params p;
+    dn_bench_nn_params_init(&p);
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_bench_nn_params), "dn_bench_nn_params");
+      p = *params;
+    }
+    if (p.threads < 1 || p.repeats < 1) dn::fail(DN_EINVAL, "dn_bench_nn_params: threads and repeats must be >= 1");
+    if (p.sequence_batch < 1 || p.sequence_length < 1)
+      dn::fail(DN_EINVAL, "dn_bench_nn_params: sequence_batch and sequence_length must be >= 1");
+    if (p.frames_count > 0) require(p.frames, "dn_bench_nn_params.frames");
+    dn::nn::BenchOptions o;
+    o.threads = p.threads;
+    o.repeats = p.repeats;
+    o.encoder_decoder = (p.rows & DN_BENCH_NN_ENCODER_DECODER) != 0;
+    o.gru_mlp = (p.rows & DN_BENCH_NN_GRU_MLP) != 0;
+    o.matmul = (p.rows & DN_BENCH_NN_MATMUL) != 0;
+    if (p.frames) {
+      o.encoder_decoder_frames.assign(p.frames, p.frames + p.frames_count);
+      for (int64_t f : o.encoder_decoder_frames)
+        if (f < 1) dn::fail(DN_EINVAL, "dn_bench_nn_params.frames: frame counts must be >= 1");
+    }
+    o.sequence_batch = p.sequence_batch;
+    o.sequence_length = p.sequence_length;
+    const bool completed = dn::nn::run_nn_benchmarks(o, [&](const dn::nn::BenchRow& r) {
+      const dn_bench_row row{sizeof(dn_bench_row), r.name.c_str(), r.frames, r.threads, 0, 0, r.repeats,
+                             r.ms,                 r.ms_min,       r.gflops, dn::train::peak_rss_mb()};
+      return on_row(&row, user_data) == 0;
+    });
+    if (!completed) dn::fail(DN_EABORTED, "stopped by the row callback");
+    return DN_OK;
+  });
+}
+
+DN_API void dn_bench_train_params_init(dn_bench_train_params* params) {
+  if (params)
+    *params = dn_bench_train_params{sizeof(dn_bench_train_params), nullptr, nullptr, 0, 0, 6, 2, 3,
+                                    DN_BENCH_TRAIN_ALL, 0, 1};
+}
+
+DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_bench_row_fn on_row, void* user_data) {
+  return guard(__func__, [&]() -> dn_status {
+    require(reinterpret_cast<const void*>(on_row), "on_row");
+    dn_bench_train_params p;
+    dn_bench_train_params_init(&p);
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_bench_train_params), "dn_bench_train_params");
+      p = *params;
+    }
+    dn::train::TrainBenchOptions o;
+    if (p.preset) o.preset = p.preset;
+    if (p.model) o.model = p.model;
+    o.batch = p.batch;
+    o.chunk = p.chunk;
+    o.action_dim = p.action_dim;
+    o.threads = p.threads;
+    o.repeats = p.repeats;
+    o.model_update = (p.rows & DN_BENCH_TRAIN_MODEL) != 0;
+    o.policy_update = (p.rows & DN_BENCH_TRAIN_POLICY) != 0;
+    o.seed = p.seed;
+    o.release_grads = p.release_grads != 0;
+    const bool completed = dn::train::run_train_benchmarks(o, [&](const dn::train::TrainBenchRow& r) {
+      const dn_bench_row row{sizeof(dn_bench_row),
+                             r.name.c_str(),
+                             r.batch * r.chunk,
+                             r.threads,
+                             static_cast<int32_t>(r.batch),
+                             static_cast<int32_t>(r.chunk),
+                             r.repeats,
+                             r.ms,
+                             r.ms_min,
+                             0.0,
+                             r.peak_rss_mb};
+      return on_row(&row, user_data) == 0;
+    });
+    if (!completed) dn::fail(DN_EABORTED, "stopped by the row callback");
+    return DN_OK;
+  });
+}
+
+}  // extern "C"
