@@ -421,12 +421,12 @@ void run_train_bench(const TrainBenchOptions& o) {
     for (int threads : o.threads) run_train_rows_here(o, threads, o.batch, o.chunk, bits, o.json);
     return;
   }
-  // Configurations: the given batch x chunk, or 50 x 50 and the quick preset's (16 x 50).
+  // Configurations: the given batch x chunk, or 50 x 50 and the quick preset's (16 x 32).
   std::vector<std::pair<int, int>> shapes;
   if (o.batch > 0 || o.chunk > 0)
     shapes.emplace_back(o.batch > 0 ? o.batch : 50, o.chunk > 0 ? o.chunk : 50);
   else
-    shapes = {{50, 50}, {16, 50}};
+    shapes = {{50, 50}, {16, 32}};
   std::vector<Comparison> rows;
   for (int threads : o.threads)
     for (const auto& [b, l] : shapes)
@@ -503,7 +503,7 @@ void add_bench_command(CLI::App& app) {
 
   auto train_opts = std::make_shared<TrainBenchOptions>();
   auto* train = bench->add_subcommand(
-      "train", "One world-model update and one policy update (default: at 50x50 and at the quick preset's 16x50)");
+      "train", "One world-model update and one policy update (default: at 50x50 and at the quick preset's 16x32)");
   train->add_option("--batch", train_opts->batch, "Chunks per batch B")->check(CLI::Range(1, 100000));
   train->add_option("--chunk", train_opts->chunk, "Steps per chunk L")->check(CLI::Range(2, 100000));
   train->add_option("--preset", train_opts->preset, "Network configuration preset")->capture_default_str();

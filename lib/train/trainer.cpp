@@ -120,6 +120,9 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
   config_.validate();
   if (threads < 1) fail(DN_EINVAL, "threads must be >= 1");
   nn::set_num_threads(threads);
+  // Intermediate gradients are recycled during backward (parameter gradients are bitwise the same):
+  // it lowers peak memory by about a quarter (bench train).
+  tape_.set_release_grads(true);
   const uint64_t root = static_cast<uint64_t>(config_.get_int("train.seed"));
   env_ = envs::make_env(config_.get_string("env.id"), derive_seed(root, static_cast<uint64_t>(RunStream::CollectEnv)));
   info_ = env_->info();

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include "agent/actor_critic.h"
 #include "core/error.h"
 #include "nn/tape.h"
@@ -22,7 +24,8 @@ using dn::train::Trainer;
 namespace {
 
 std::string fresh_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("denoise_trainer_test_" + name);
+  // Per process, so concurrent runs of this test (two build trees) never share a run directory.
+  const fs::path p = fs::temp_directory_path() / ("denoise_trainer_test_" + std::to_string(::getpid()) + "_" + name);
   fs::remove_all(p);
   return p.string();
 }
