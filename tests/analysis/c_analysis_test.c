@@ -8,17 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static int passed = 0, failed = 0;
-
-#define EXPECT(cond)                                                                                    \
-  do {                                                                                                  \
-    if (cond) {                                                                                         \
-      ++passed;                                                                                         \
-    } else {                                                                                            \
-      ++failed;                                                                                         \
-      fprintf(stderr, "%s:%d: FAILED: %s (last error: %s)\n", __FILE__, __LINE__, #cond, dn_last_error()); \
-    }                                                                                                   \
-  } while (0)
+#include "../api/expect.h"
 
 #define STEPS 60
 

@@ -19,6 +19,6 @@ static int passed = 0, failed = 0;
     }                                                                                                   \
   } while (0)
 
-static int contains(const char* text, const char* part) { return text && strstr(text, part) != NULL; }
+static inline int contains(const char* text, const char* part) { return text && strstr(text, part) != NULL; }
 
 #endif /* DENOISE_TESTS_EXPECT_H */

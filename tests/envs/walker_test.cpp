@@ -7,6 +7,7 @@
 
 #include "core/rng.h"
 #include "envs/environment.h"
+#include "planar_checks.h"
 #include "envs/walker/walker.h"
 
 using namespace dn::envs;
@@ -129,29 +130,8 @@ TEST_CASE("walker: initial states as dm_control; the state is DMC's observation"
 }
 
 TEST_CASE("walker: stable over 20 seeds x 1000 control steps of random actions") {
-  double worst_limit = 0, worst_penetration = 0, worst_drift = 0;
-  bool finite = true;
-  for (uint64_t seed = 0; seed < 20; ++seed) {
-    WalkerWalk task;
-    dn::Rng rng(seed), actions(seed + 77);
-    task.initialize_episode(rng);
-    const auto& m = task.physics().model();
-    double a[6];
-    for (int step = 0; step < 1000; ++step) {
-      if (step % 2 == 0)
-        for (auto& x : a) x = actions.uniform(-1, 1);
-      task.control_step(a);
-      double s[24];
-      task.state(s);
-      for (double x : s) finite = finite && std::isfinite(x);
-      for (int j = 0; j < 6; ++j) {
-        const double q = m.qpos(3 + j);
-        worst_limit = std::max({worst_limit, WalkerPhysics::kRangeLo[j] - q, q - WalkerPhysics::kRangeHi[j]});
-      }
-      if (step >= 40) worst_penetration = std::max(worst_penetration, -m.lowest_point());
-      worst_drift = std::max(worst_drift, m.last_out_of_plane());
-    }
-  }
+  const auto [worst_limit, worst_penetration, worst_drift, finite] =
+      testing::random_action_stability<WalkerWalk, WalkerPhysics, 24>(20, 40);
   MESSAGE("walker 20 seeds: worst limit excess " << worst_limit << " rad, penetration (after 1 s) "
                                                  << worst_penetration << " m, out-of-plane " << worst_drift);
   CHECK(finite);
@@ -177,13 +157,7 @@ TEST_CASE("walker env: frames show sky, the grey floor and the orange body") {
   Environment env(std::make_unique<WalkerWalk>(), EnvConfig{}, 0);
   std::vector<uint8_t> obs(env.observation_size());
   env.reset(obs.data(), obs.size());
-  int orange = 0, grey = 0, sky = 0;
-  for (size_t i = 0; i < obs.size(); i += 3) {
-    const int r = obs[i], g = obs[i + 1], b = obs[i + 2];
-    if (r > 150 && g > 90 && g < r - 30 && b < g - 20) ++orange;
-    if (std::abs(r - g) < 6 && std::abs(g - b) < 6 && r > 20 && r < 90) ++grey;
-    if (b > r + 20 && b > g + 10) ++sky;
-  }
+  const auto [orange, grey, sky] = testing::colour_census(obs, 20, 90);
   CHECK(orange > 30);
   CHECK(grey > 64 * 4);
   CHECK(sky > 64 * 64 / 4);
