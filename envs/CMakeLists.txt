@@ -12,6 +12,10 @@ add_library(dn_envs STATIC
   physics/planar.cpp
   cheetah/cheetah.cpp
   walker/walker.cpp
+  desk/desk_arm.cpp
+  desk/desk_task.cpp
+  desk/desk_noise.cpp
+  desk/desk_image.cpp
   rewards.cpp
   environment.cpp
   registry.cpp)

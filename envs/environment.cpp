@@ -14,7 +14,8 @@ Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, ui
     : task_(std::move(task)),
       config_(config),
       init_rng_(derive_seed(seed, static_cast<uint64_t>(EnvStream::InitialState))),
-      renderer_(config.width, config.height, config.supersample),
+      renderer_(config.render_width > 0 ? config.render_width : config.width,
+                config.render_height > 0 ? config.render_height : config.height, config.supersample),
       clipped_action_(task_->action_dim()) {
   if (config.action_repeat < 1 || config.max_control_steps < config.action_repeat)
     fail(DN_EINVAL, "env config: action_repeat must be >= 1 and <= max_control_steps");
@@ -44,6 +45,11 @@ Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, ui
     layer_noise_dims_.push_back(names.size());
     noise_names_.insert(noise_names_.end(), names.begin(), names.end());
   }
+  layers_noise_dim_ = noise_names_.size();
+  const auto task_names = task_->noise_state_names();
+  noise_names_.insert(noise_names_.end(), task_names.begin(), task_names.end());
+  if (renderer_.width() != config.width || renderer_.height() != config.height)
+    rendered_.resize(static_cast<size_t>(renderer_.width()) * renderer_.height() * 3);
 }
 
 EnvInfo Environment::info() const {
@@ -77,7 +83,12 @@ void Environment::check_obs_buffer(const uint8_t* obs, size_t obs_size) const {
 
 void Environment::render(uint8_t* obs) {
   task_->describe_scene(scene_, camera_);
-  renderer_.render(scene_, camera_, obs);
+  if (rendered_.empty()) {
+    renderer_.render(scene_, camera_, obs);
+  } else {
+    renderer_.render(scene_, camera_, rendered_.data());
+    task_->finish_frame(rendered_.data(), renderer_.width(), renderer_.height(), obs, config_.width, config_.height);
+  }
   for (const auto& layer : layers_) layer->apply(obs, config_.width, config_.height);
 }
 
@@ -140,6 +151,7 @@ void Environment::noise_state(double* out, size_t n) const {
     layers_[i]->noise_state(out);
     out += layer_noise_dims_[i];
   }
+  if (noise_names_.size() > layers_noise_dim_) task_->noise_state(out);
 }
 
 std::vector<uint64_t> Environment::save_random_state() const {
@@ -147,6 +159,7 @@ std::vector<uint64_t> Environment::save_random_state() const {
   std::vector<uint64_t> out{has_reset_ ? 1u : 0u};
   init_rng_.save(out);
   for (const auto& layer : layers_) layer->save_state(out);
+  task_->save_random_state(out);
   return out;
 }
 
@@ -159,6 +172,7 @@ void Environment::load_random_state(const std::vector<uint64_t>& state) {
   has_reset_ = *in++ != 0;
   init_rng_.load(in);
   for (const auto& layer : layers_) layer->load_state(in);
+  task_->load_random_state(in);
 }
 
 }  // namespace dn::envs

@@ -22,6 +22,11 @@ struct EnvConfig {
   int width = 64;
   int height = 64;
   int supersample = 4;           // rendered at (width, height) x supersample, then box-filtered
+  // 0: render at the observation size. Otherwise the scene is rendered at render_width x render_height
+  // (x supersample, box-filtered) and Task::finish_frame maps it to width x height (the desk: 180x180,
+  // cropped and resized to 96x96).
+  int render_width = 0;
+  int render_height = 0;
 };
 
 // Which Denoised MDP distractors wrap the task (the DMC variants of algorithm.md §5.1), in the order
@@ -47,7 +52,7 @@ struct StepOutcome {
 };
 
 // Fixed ids of the env's child random streams (see architecture.md, "Randomness").
-enum class EnvStream : uint64_t { InitialState = 1, VideoBackground = 2, CameraJitter = 3 };
+enum class EnvStream : uint64_t { InitialState = 1, VideoBackground = 2, CameraJitter = 3, DeskNoise = 4 };
 
 class Environment {
  public:
@@ -88,6 +93,8 @@ class Environment {
   std::vector<std::unique_ptr<Distractor>> layers_;  // in application order
   std::vector<std::string> noise_names_;
   std::vector<size_t> layer_noise_dims_;
+  size_t layers_noise_dim_ = 0;  // the layers' share of noise_names_; the task's follows
+  std::vector<uint8_t> rendered_;  // the frame at the render size, when it differs from the observation's
   std::vector<double> clipped_action_;
   bool episode_running_ = false;
   bool has_reset_ = false;

@@ -4,6 +4,7 @@
 
 #include "core/error.h"
 #include "envs/cheetah/cheetah.h"
+#include "envs/desk/desk_task.h"
 #include "envs/reacher/reacher.h"
 #include "envs/walker/walker.h"
 
@@ -41,11 +42,38 @@ const std::vector<TaskEntry>& tasks() {
   return table;
 }
 
+using EnvMaker = std::function<std::unique_ptr<Environment>(uint64_t seed, const EnvParams& params)>;
+
 struct Entry {
   RegisteredEnv info;
-  const TaskEntry* task;
-  const Variant* variant;
+  EnvMaker make;
 };
+
+EnvMaker dmc_maker(const TaskEntry* task, const Variant* variant) {
+  return [task, variant](uint64_t seed, const EnvParams& params) {
+    DistractorConfig d;
+    d.video_background = variant->video_background;
+    d.noisy_sensor = variant->noisy_sensor;
+    d.camera_jitter = variant->camera_jitter;
+    d.video.directory = params.video_dir;
+    d.video.total_frames = params.video_frames;
+    d.video_restart_each_episode = params.video_restart_each_episode;
+    return std::make_unique<Environment>(task->make(), EnvConfig{}, seed, d);
+  };
+}
+
+// RoboDesk with a TV (algorithm.md §5.2): its distractors live in the scene, owned by the task.
+EnvMaker desk_maker(bool noisy) {
+  return [noisy](uint64_t seed, const EnvParams& params) {
+    desk::DeskNoiseConfig noise;
+    noise.enabled = noisy;
+    noise.video.directory = params.video_dir;
+    noise.video.total_frames = params.video_frames;
+    auto task = std::make_unique<desk::DeskTvGreenHue>(
+        noise, Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::DeskNoise))));
+    return std::make_unique<Environment>(std::move(task), desk::DeskTvGreenHue::env_config(), seed);
+  };
+}
 
 const std::vector<Entry>& entries() {
   static const std::vector<Entry> table = [] {
@@ -53,11 +81,21 @@ const std::vector<Entry>& entries() {
     for (const auto& task : tasks()) {
       for (const auto& v : kVariants) {
         const std::string id = task.name + "_" + v.suffix;
-        t.push_back({{id, id, task.description + "; " + v.description}, &task, &v});
+        t.push_back({{id, id, task.description + "; " + v.description}, dmc_maker(&task, &v)});
       }
       // The bare task name is the noiseless variant.
-      t.push_back({{task.name, task.name + "_noiseless", "alias of " + task.name + "_noiseless"}, &task, &kVariants[0]});
+      t.push_back({{task.name, task.name + "_noiseless", "alias of " + task.name + "_noiseless"},
+                   dmc_maker(&task, &kVariants[0])});
     }
+    const std::string desk =
+        "RoboDesk with a TV: Panda arm at a desk, reward for a green TV, nearing and pressing the green button; "
+        "96x96";
+    t.push_back({{"desk_tv_green_hue_noisy", "desk_tv_green_hue_noisy",
+                  desk + "; TV videos hued by a noisy button sensor, swinging flickering lights, camera shake"},
+                 desk_maker(true)});
+    t.push_back({{"desk_tv_green_hue_noiseless", "desk_tv_green_hue_noiseless",
+                  desk + "; no distractor (black TV hued by the true button position)"},
+                 desk_maker(false)});
     return t;
   }();
   return table;
@@ -76,15 +114,7 @@ const std::vector<RegisteredEnv>& registered_envs() {
 
 std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed, const EnvParams& params) {
   for (const auto& e : entries()) {
-    if (e.info.id != id) continue;
-    DistractorConfig d;
-    d.video_background = e.variant->video_background;
-    d.noisy_sensor = e.variant->noisy_sensor;
-    d.camera_jitter = e.variant->camera_jitter;
-    d.video.directory = params.video_dir;
-    d.video.total_frames = params.video_frames;
-    d.video_restart_each_episode = params.video_restart_each_episode;
-    return std::make_unique<Environment>(e.task->make(), EnvConfig{}, seed, d);
+    if (e.info.id == id) return e.make(seed, params);
   }
   std::string valid;
   for (const auto& e : entries()) valid += (valid.empty() ? "" : ", ") + e.info.id;

@@ -3,6 +3,11 @@
 // logic (time limit, action repeat, seeding, pixels) lives in Environment, not here.
 #pragma once
 
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
 #include "core/rng.h"
 #include "envs/render/scene.h"
 
@@ -39,6 +44,21 @@ class Task {
   virtual void state(double* out) const = 0;
   // The current scene and the pixel camera.
   virtual void describe_scene(render::Scene& scene, render::Camera& camera) const = 0;
+
+  // Task-owned noise (distractors that live in the scene, such as the desk's TV, lights and camera;
+  // none by default). Environment appends these after its distractor layers' entries in
+  // noise_state() and in its saved random state.
+  virtual std::vector<std::string> noise_state_names() const { return {}; }
+  virtual void noise_state(double* /*out*/) const {}
+  virtual void save_random_state(std::vector<uint64_t>& /*out*/) const {}
+  virtual void load_random_state(const uint64_t*& /*in*/) {}
+
+  // Maps a frame rendered at EnvConfig's render size to the observation size (a crop and resize).
+  // Environment calls it only when the two sizes differ; a task with such a config must override it.
+  virtual void finish_frame(const uint8_t* /*rendered*/, int /*rendered_width*/, int /*rendered_height*/,
+                            uint8_t* /*out*/, int /*width*/, int /*height*/) const {
+    fail(DN_EINTERNAL, "the env renders at a size other than its observation's, but its task has no finish_frame");
+  }
 };
 
 }  // namespace dn::envs

@@ -6,33 +6,56 @@
 
 namespace dn::envs {
 
-void SmoothRandomWalk::reset() {
-  const double p_std = config_.pull_radius / std::sqrt(2.0);
+namespace {
+
+template <int D>
+double norm(const std::array<double, D>& p) {
+  if constexpr (D == 2) return std::hypot(p[0], p[1]);
+  else if constexpr (D == 3) return std::hypot(p[0], p[1], p[2]);
+  double sum = 0;
+  for (double x : p) sum += x * x;
+  return std::sqrt(sum);
+}
+
+}  // namespace
+
+template <int D>
+void SmoothRandomWalkN<D>::reset() {
+  const double p_std = config_.pull_radius / std::sqrt(static_cast<double>(D));
   for (auto& x : p_) x = rng_.normal() * p_std;
   for (auto& x : v_) x = rng_.normal() * config_.accel_std;
 }
 
-void SmoothRandomWalk::step() {
-  const double norm = std::hypot(p_[0], p_[1]);
-  std::array<double, 2> a;
+template <int D>
+void SmoothRandomWalkN<D>::step() {
+  const double n = norm<D>(p_);
+  Vec a;
   for (auto& x : a) x = rng_.normal() * config_.accel_std;  // drawn every step, as the original does
-  if (norm >= config_.pull_radius) a = {-config_.pull * p_[0], -config_.pull * p_[1]};
+  if (n >= config_.pull_radius)
+    for (int i = 0; i < D; ++i) a[i] = -config_.pull * p_[i];
   const double decay = std::pow(config_.velocity_decay, config_.time_scale);
-  for (int i = 0; i < 2; ++i) {
+  for (int i = 0; i < D; ++i) {
     v_[i] = (v_[i] + config_.time_scale * a[i]) * decay;
     p_[i] += config_.time_scale * v_[i];
   }
 }
 
-void SmoothRandomWalk::save(std::vector<uint64_t>& out) const {
+template <int D>
+void SmoothRandomWalkN<D>::save(std::vector<uint64_t>& out) const {
   rng_.save(out);
-  for (double x : {p_[0], p_[1], v_[0], v_[1]}) out.push_back(std::bit_cast<uint64_t>(x));
+  for (double x : p_) out.push_back(std::bit_cast<uint64_t>(x));
+  for (double x : v_) out.push_back(std::bit_cast<uint64_t>(x));
 }
 
-void SmoothRandomWalk::load(const uint64_t*& in) {
+template <int D>
+void SmoothRandomWalkN<D>::load(const uint64_t*& in) {
   rng_.load(in);
-  for (double* x : {&p_[0], &p_[1], &v_[0], &v_[1]}) *x = std::bit_cast<double>(*in++);
+  for (double& x : p_) x = std::bit_cast<double>(*in++);
+  for (double& x : v_) x = std::bit_cast<double>(*in++);
 }
+
+template class SmoothRandomWalkN<2>;
+template class SmoothRandomWalkN<3>;
 
 void translate_frame(uint8_t* rgb, int width, int height, double dx, double dy) {
   cv::Mat frame(height, width, CV_8UC3, rgb);

@@ -1,10 +1,13 @@
 // Camera jitter (Denoised MDP envs/utils.py SmoothRandomWalker): the observation is translated by a
 // smooth 2-D random walk, 120 px per unit, with a black border. Reset every episode; stepped once per
 // control step. The official code draws the accelerations from torch's global RNG; here every draw
-// comes from the env's own seeded stream.
+// comes from the env's own seeded stream. The same walk in 3-D (SmoothRandomWalk3) shakes the desk
+// camera (envs/desk/desk_noise.h).
 #pragma once
 
 #include <array>
+#include <cstdint>
+#include <vector>
 
 #include "core/rng.h"
 #include "envs/distractors/distractor.h"
@@ -20,23 +23,41 @@ struct SmoothRandomWalkConfig {
   double pixels_per_unit = 120.0;
 };
 
-class SmoothRandomWalk {
+// The walk in D dimensions: p starts at N(0, I) * pull_radius / sqrt(D), v at N(0, I) * accel_std; each
+// step draws a ~ N(0, I) * accel_std (replaced by -pull * p once |p| >= pull_radius), then
+// v <- (v + time_scale * a) * velocity_decay^time_scale and p <- p + time_scale * v.
+// D = 2 is the image-space camera jitter; D = 3 is the desk camera's lookfrom/lookat shake.
+template <int D>
+class SmoothRandomWalkN {
  public:
-  SmoothRandomWalk(const SmoothRandomWalkConfig& config, Rng rng) : config_(config), rng_(rng) {}
+  static_assert(D >= 1);
+  using Vec = std::array<double, D>;
+
+  SmoothRandomWalkN(const SmoothRandomWalkConfig& config, Rng rng) : config_(config), rng_(rng) {}
   void reset();
   void step();
   // Current offset in pixels (x right, y down).
-  std::array<double, 2> offset_pixels() const { return {config_.pixels_per_unit * p_[0], config_.pixels_per_unit * p_[1]}; }
-  const std::array<double, 2>& position() const { return p_; }
-  const std::array<double, 2>& velocity() const { return v_; }
+  std::array<double, 2> offset_pixels() const
+    requires(D == 2)
+  {
+    return {config_.pixels_per_unit * p_[0], config_.pixels_per_unit * p_[1]};
+  }
+  const Vec& position() const { return p_; }
+  const Vec& velocity() const { return v_; }
+  // Rng state, then p, then v.
   void save(std::vector<uint64_t>& out) const;
   void load(const uint64_t*& in);
 
  private:
   SmoothRandomWalkConfig config_;
   Rng rng_;
-  std::array<double, 2> p_{0, 0}, v_{0, 0};
+  Vec p_{}, v_{};
 };
+
+extern template class SmoothRandomWalkN<2>;
+extern template class SmoothRandomWalkN<3>;
+using SmoothRandomWalk = SmoothRandomWalkN<2>;
+using SmoothRandomWalk3 = SmoothRandomWalkN<3>;
 
 // Translate an RGB frame by (dx, dy) pixels with bilinear interpolation and a black border.
 void translate_frame(uint8_t* rgb, int width, int height, double dx, double dy);

@@ -33,7 +33,7 @@ std::map<std::string, CacheEntry>& cache() {
 }
 
 std::shared_ptr<DecodedVideo> decode_prefix(const std::string& path, int width, int height, bool grayscale,
-                                            int max_frames, bool& complete) {
+                                            int max_frames, bool nearest, bool& complete) {
   // FFmpeg only: the other backends (GStreamer, image sequences) print noise and guess at bad files.
   cv::VideoCapture capture(path, cv::CAP_FFMPEG);
   if (!capture.isOpened()) fail(DN_EIO, "cannot open video file " + path);
@@ -49,7 +49,7 @@ std::shared_ptr<DecodedVideo> decode_prefix(const std::string& path, int width, 
       break;
     }
     cv::cvtColor(frame, converted, grayscale ? cv::COLOR_BGR2GRAY : cv::COLOR_BGR2RGB);
-    cv::resize(converted, resized, cv::Size(width, height), 0, 0, cv::INTER_LINEAR);
+    cv::resize(converted, resized, cv::Size(width, height), 0, 0, nearest ? cv::INTER_NEAREST : cv::INTER_LINEAR);
     video->frames.emplace_back(resized.data, resized.data + resized.total() * resized.elemSize());
   }
   if (video->frames.empty()) fail(DN_EIO, "video file " + path + " has no readable frame");
@@ -80,13 +80,14 @@ std::vector<std::string> list_video_files(const std::string& directory) {
 }
 
 std::shared_ptr<const DecodedVideo> decode_video(const std::string& path, int width, int height, bool grayscale,
-                                                 int max_frames) {
-  const std::string key = path + "|" + std::to_string(width) + "x" + std::to_string(height) + (grayscale ? "|gray" : "|rgb");
+                                                 int max_frames, bool nearest) {
+  const std::string key = path + "|" + std::to_string(width) + "x" + std::to_string(height) + (grayscale ? "|gray" : "|rgb") +
+                          (nearest ? "|nearest" : "");
   std::lock_guard<std::mutex> lock(cache_mutex);
   CacheEntry& entry = cache()[key];
   if (!entry.video || (!entry.complete && static_cast<int>(entry.video->frames.size()) < max_frames)) {
     bool complete = false;
-    entry.video = decode_prefix(path, width, height, grayscale, max_frames, complete);
+    entry.video = decode_prefix(path, width, height, grayscale, max_frames, nearest, complete);
     entry.complete = complete;
   }
   return entry.video;
@@ -102,7 +103,7 @@ NaturalVideo::NaturalVideo(const VideoSourceConfig& config, Rng& rng)
     for (const auto& path : order) {
       const int needed = config.total_frames - size();
       if (needed == 0) break;
-      auto video = decode_video(path, config.width, config.height, config.grayscale, needed);
+      auto video = decode_video(path, config.width, config.height, config.grayscale, needed, config.nearest);
       const int take = std::min(needed, static_cast<int>(video->frames.size()));
       for (int f = 0; f < take; ++f) frames_.push_back(video->frames[static_cast<size_t>(f)].data());
       sources_.push_back(std::move(video));

@@ -1,5 +1,5 @@
 // Natural videos for distractors: files found in a directory, decoded once per process (grayscale or
-// colour, resized with INTER_LINEAR) and shared by every env that uses them, and the per-env frame
+// colour, resized with INTER_LINEAR, or INTER_NEAREST on request) and shared by every env that uses them, and the per-env frame
 // sequence that Denoised MDP draws from them.
 #pragma once
 
@@ -20,6 +20,7 @@ struct VideoSourceConfig {
   int height = 64;
   bool grayscale = true;
   int total_frames = 1000;  // frames kept from the shuffled file list
+  bool nearest = false;     // resize with INTER_NEAREST (RoboDesk's TV) instead of INTER_LINEAR
 };
 
 inline constexpr const char* kBuiltinVideoDir = "/usr/share/doc/opencv-doc/examples/data";
@@ -37,10 +38,10 @@ struct DecodedVideo {
   std::vector<std::vector<uint8_t>> frames;
 };
 
-// The first `max_frames` frames of a file, decoded and resized; cached per process, thread-safe.
-// Throws DN_EIO if the file cannot be opened or yields no frame.
+// The first `max_frames` frames of a file, decoded and resized (INTER_LINEAR, or INTER_NEAREST if
+// `nearest`); cached per process, thread-safe. Throws DN_EIO if the file cannot be opened or yields no frame.
 std::shared_ptr<const DecodedVideo> decode_video(const std::string& path, int width, int height, bool grayscale,
-                                                 int max_frames);
+                                                 int max_frames, bool nearest = false);
 
 // A fixed sequence of `total_frames` frames taken from the files in a shuffled order (the list is
 // reshuffled each time it is used up), as Denoised MDP's natural_imgsource does. The shuffles come from rng.

@@ -222,6 +222,29 @@ Mesh unit_box() {
   return mesh.upload();
 }
 
+// The faces of the cube [-1, 1]^3 that carry an image texture: face `face` (MuJoCo's cube order +x,
+// -x, +y, -y, +z, -z) alone with texture coordinates (s to the right, t down, seen from outside, up =
+// +z for the side faces and +y for the z faces), or the other five without.
+Mesh unit_box_image_faces(int face, bool the_image_face) {
+  MeshBuilder mesh;
+  for (int f = 0; f < 6; ++f) {
+    if ((f == face) != the_image_face) continue;
+    const int axis = f / 2;
+    const double side = f % 2 == 0 ? 1 : -1;
+    double n[3] = {0, 0, 0}, up[3] = {0, 0, 0};
+    n[axis] = side;
+    up[axis == 2 ? 1 : 2] = 1;
+    // right = up x n, so that right x up = n: the grid's quads face outwards.
+    const double right[3] = {up[1] * n[2] - up[2] * n[1], up[2] * n[0] - up[0] * n[2], up[0] * n[1] - up[1] * n[0]};
+    mesh.grid(kBoxQuads, kBoxQuads, [&](int r, int c) {
+      const double a = -1 + 2.0 * c / kBoxQuads, b = -1 + 2.0 * r / kBoxQuads;
+      mesh.vertex(n[0] + a * right[0] + b * up[0], n[1] + a * right[1] + b * up[1], n[2] + a * right[2] + b * up[2],
+                  n[0], n[1], n[2], (a + 1) / 2, (1 - b) / 2);
+    });
+  }
+  return mesh.upload();
+}
+
 // A grid of nx x ny cells over [0, 1]^2 facing +z; texture coordinates are the grid coordinates.
 Mesh unit_plane_chunk(int nx, int ny) {
   MeshBuilder mesh;
@@ -294,6 +317,8 @@ struct Renderer::Impl {
   Mesh box;
   std::map<std::pair<int, int>, Mesh> plane_chunks;  // by cells per axis
   std::vector<std::pair<Checker, GLuint>> checker_textures;
+  std::map<int, std::pair<Mesh, Mesh>> image_boxes;     // by image face: (that face, the other five)
+  std::map<std::pair<int, int>, GLuint> image_textures;  // by (width, height); refilled at every draw
   std::array<GLuint, 6> sky_textures{};  // cube faces in GL order +x, -x, +y, -y, +z, -z
   Skybox sky_params;
   float colour_scale = 1;  // material colours are multiplied by it (the reflection pass dims them)
@@ -314,6 +339,7 @@ struct Renderer::Impl {
   size_t detail_level(const Camera& camera, const Vec3& centre, double radius) const;
   void draw_geom(const Scene& scene, const Camera& camera, const Geom& geom);
   void draw_plane(const Scene& scene, const Camera& camera, const Geom& geom);
+  void draw_image_box(const Material& mat);
   void downsample(uint8_t* out_rgb) const;
 };
 
@@ -621,7 +647,8 @@ void Renderer::Impl::draw_geom(const Scene& scene, const Camera& camera, const G
       break;
     case Shape::Box:
       glScaled(geom.size[0], geom.size[1], geom.size[2]);
-      draw_mesh(box);
+      if (mat.image) draw_image_box(mat);
+      else draw_mesh(box);
       break;
   }
   glPopMatrix();
@@ -669,6 +696,50 @@ void Renderer::Impl::draw_plane(const Scene& scene, const Camera& camera, const 
   draw_plane_grid(hx, hy, &mat.checker);
   glDisable(GL_TEXTURE_2D);
   set_light(GL_LIGHT0, scene.headlight_ambient, scene.headlight_diffuse, scene.headlight_specular);
+}
+
+// Called with the box's scaled model matrix loaded and its material set (colour, specular).
+void Renderer::Impl::draw_image_box(const Material& mat) {
+  auto it = image_boxes.find(mat.image_face);
+  if (it == image_boxes.end())
+    it = image_boxes
+             .emplace(mat.image_face, std::pair{unit_box_image_faces(mat.image_face, true),
+                                                unit_box_image_faces(mat.image_face, false)})
+             .first;
+
+  auto [tex, inserted] = image_textures.try_emplace({mat.image_width, mat.image_height}, 0);
+  if (inserted) {
+    glGenTextures(1, &tex->second);
+    glBindTexture(GL_TEXTURE_2D, tex->second);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    // MuJoCo samples textures bilinearly; the screen is magnified, so no mip-maps are needed.
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, mat.image_width, mat.image_height, 0, GL_RGB, GL_UNSIGNED_BYTE, mat.image);
+  } else {
+    glBindTexture(GL_TEXTURE_2D, tex->second);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, mat.image_width, mat.image_height, GL_RGB, GL_UNSIGNED_BYTE, mat.image);
+  }
+  // texel * lit colour, alpha from the material.
+  glTexEnvi(GL_TEXTURE_ENV, GL_TEXTURE_ENV_MODE, GL_COMBINE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_COMBINE_RGB, GL_MODULATE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE0_RGB, GL_TEXTURE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE1_RGB, GL_PRIMARY_COLOR);
+  glTexEnvf(GL_TEXTURE_ENV, GL_RGB_SCALE, 1);
+  glTexEnvi(GL_TEXTURE_ENV, GL_COMBINE_ALPHA, GL_REPLACE);
+  glTexEnvi(GL_TEXTURE_ENV, GL_SOURCE0_ALPHA, GL_PRIMARY_COLOR);
+  glEnable(GL_TEXTURE_2D);
+  draw_mesh(it->second.first);
+  glDisable(GL_TEXTURE_2D);
+
+  // The zeroed faces of the cube texture: black times any light (specular included) stays black.
+  const GLfloat black[4] = {0, 0, 0, 1};
+  glMaterialfv(GL_FRONT_AND_BACK, GL_SPECULAR, black);
+  glColor4f(0, 0, 0, mat.rgba[3]);
+  draw_mesh(it->second.second);
 }
 
 // Draws the mirror image of the opaque scene in `mirror` with colours scaled by its reflectance, and
@@ -739,6 +810,13 @@ void Renderer::render(const Scene& scene, const Camera& camera, uint8_t* out_rgb
   if (!out_rgb) fail(DN_EINVAL, "Renderer::render: out_rgb is null");
   if (!(camera.znear > 0 && camera.zfar > camera.znear && camera.fovy_deg > 0 && camera.fovy_deg < 180))
     fail(DN_EINVAL, "Renderer::render: bad camera (need 0 < znear < zfar, 0 < fovy < 180)");
+  for (const Geom& geom : scene.geoms) {
+    const Material& mat = geom.material;
+    if (!mat.image) continue;
+    if (geom.shape != Shape::Box || mat.image_width <= 0 || mat.image_height <= 0 || mat.image_width > 4096 ||
+        mat.image_height > 4096 || mat.image_face < 0 || mat.image_face > 5)
+      fail(DN_EINVAL, "Renderer::render: an image texture needs a box geom, a size in [1, 4096]^2 and a face in [0, 5]");
+  }
   Impl& r = *impl_;
   r.make_current();  // another Renderer may have been current on this thread
 

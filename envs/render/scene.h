@@ -32,6 +32,16 @@ struct Material {
   float reflectance = 0.0f;  // planar mirror reflection strength (may be ignored by the renderer)
   bool textured = false;     // if true, `checker` modulates the colour (rgba is then white)
   Checker checker;
+  // An RGB image texture on a box (MuJoCo's cube texture with one face filled, the others black):
+  // image_width x image_height texels, 3 bytes each, row-major, row 0 at the top. It covers face
+  // `image_face` (MuJoCo's cube face order: 0 +x, 1 -x, 2 +y, 3 -y, 4 +z, 5 -z, in the box's frame)
+  // upright and unmirrored as seen from outside (up = local +z for the side faces, +y for the
+  // z faces), modulating the lit rgba; the other five faces are black. Sampled bilinearly, uploaded
+  // at every render, so the pixels may change from frame to frame. Not owned: it must stay valid
+  // during Renderer::render. Null: no image (every other field then applies as usual).
+  const uint8_t* image = nullptr;
+  int image_width = 0, image_height = 0;
+  int image_face = 3;
 };
 
 enum class Shape { Plane, Sphere, Capsule, Cylinder, Box };
@@ -78,6 +88,7 @@ struct Camera {
 
 struct Scene {
   std::vector<Geom> geoms;
+  // Applied afresh at every render: positions, directions and colours may change from frame to frame.
   std::vector<Light> lights;
   // MuJoCo's headlight: a directional light along the camera's view direction.
   std::array<float, 3> headlight_ambient{0.4f, 0.4f, 0.4f};

@@ -81,9 +81,10 @@ TEST_CASE("conformance: info, episode order, truncation, finite state, determini
     auto env = make_env(reg.id, 11);
     const EnvInfo info = env->info();
 
-    // Info agrees with the buffers and the DMC episode logic.
-    CHECK(info.obs_height == 64);
-    CHECK(info.obs_width == 64);
+    // Info agrees with the buffers and the DMC episode logic (the desk's images are 96x96).
+    const int size = reg.id.rfind("desk", 0) == 0 ? 96 : 64;
+    CHECK(info.obs_height == size);
+    CHECK(info.obs_width == size);
     CHECK(info.obs_channels == 3);
     CHECK(env->observation_size() == static_cast<size_t>(info.obs_height) * info.obs_width * info.obs_channels);
     CHECK(info.action_dim > 0);
