@@ -52,7 +52,8 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
                          static_cast<int32_t>(s.x_feature()),
                          static_cast<int32_t>(s.y_feature()),
                          static_cast<int32_t>(s.z_feature()),
-                         agent->impl->env_steps};
+                         agent->impl->env_steps,
+                         agent->impl->config.get_string("test.policy") == "mean" ? DN_ACT_MEAN : DN_ACT_MODE};
   });
 }
 
@@ -104,6 +105,7 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
       case DN_ACT_MODE: m = dn::agent::ActionMode::Mode; break;
       case DN_ACT_SAMPLE: m = dn::agent::ActionMode::Sample; break;
       case DN_ACT_EXPLORE: m = dn::agent::ActionMode::Explore; break;
+      case DN_ACT_MEAN: m = dn::agent::ActionMode::Mean; break;
       default: dn::fail(DN_EINVAL, "unknown act mode " + std::to_string(mode));
     }
     dn::agent::act(a.nets->model, a.nets->policy.actor(), state->acting, obs, m,

@@ -97,7 +97,7 @@ DN_API dn_status dn_trainer_evaluate(dn_trainer* t, int32_t episodes, uint64_t s
     if (episodes < 1) dn::fail(DN_EINVAL, "episodes must be >= 1");
     if (n < static_cast<size_t>(episodes))
       dn::fail(DN_EBUFSIZE, "returns holds " + std::to_string(n) + " values, " + std::to_string(episodes) + " needed");
-    const auto r = t->impl->evaluate(episodes, seed);
+    const auto r = t->impl->evaluate(episodes, seed, t->impl->test_mode());
     std::copy(r.returns.begin(), r.returns.end(), returns);
   });
 }

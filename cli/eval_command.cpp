@@ -1,4 +1,4 @@
-// denoise eval: play test episodes with a trained agent (its policy's mode) and report the returns.
+// denoise eval: play test episodes with a trained agent (its run's test policy, or --policy) and report the returns.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -19,7 +19,15 @@ struct EvalOptions {
   bool json = false;
   std::string video_dir;
   std::string env_id;
+  std::string policy;  // empty: the run's test.policy
 };
+
+int32_t act_mode(const std::string& policy, int32_t run_default) {
+  if (policy.empty()) return run_default;
+  if (policy == "mean") return DN_ACT_MEAN;
+  if (policy == "sample") return DN_ACT_SAMPLE;
+  return DN_ACT_MODE;  // "sample_mode" (CLI11 checks the choices)
+}
 
 void run_eval(const EvalOptions& o) {
   dn_agent* agent = nullptr;
@@ -28,6 +36,7 @@ void run_eval(const EvalOptions& o) {
   dn_agent_info ainfo = DN_AGENT_INFO_INIT;
   check(dn_agent_get_info(agent, &ainfo));
   const std::string env_id = o.env_id.empty() ? dn_agent_env_id(agent) : o.env_id;
+  const int32_t mode = act_mode(o.policy, ainfo.test_mode);
   if (!o.video_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(o.video_dir, ec);
@@ -56,7 +65,7 @@ void run_eval(const EvalOptions& o) {
     double total = 0;
     dn_step_result r = DN_STEP_RESULT_INIT;
     do {
-      check(dn_agent_act(agent, state, obs.data(), obs.size(), DN_ACT_MODE, action.data(), action.size()));
+      check(dn_agent_act(agent, state, obs.data(), obs.size(), mode, action.data(), action.size()));
       check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &r));
       total += r.reward;
       if (video) video->write(obs.data());
@@ -91,6 +100,9 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--episodes", o->episodes, "Test episodes")->check(CLI::Range(1, 100000))->capture_default_str();
   cmd->add_option("--seed", o->seed, "Seed of episode 0; episode i uses seed + i")->capture_default_str();
   cmd->add_option("--env", o->env_id, "Evaluate on another env id (same action and image size)");
+  cmd->add_option("--policy", o->policy, "sample_mode (best of 100 samples), mean (tanh of the mean) or sample; "
+                 "default: the run's test.policy")
+      ->check(CLI::IsMember({"sample_mode", "mean", "sample"}));
   cmd->add_flag("--json", o->json, "Print one JSON object");
   cmd->add_option("--video", o->video_dir, "Write eval-NNN.mp4 videos into this directory");
   cmd->callback([o] { run_eval(*o); });

@@ -5,8 +5,11 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
-#include <memory>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -17,7 +20,7 @@ namespace dn::cli {
 namespace {
 
 std::atomic<bool> stop_requested{false};
-extern "C" void request_stop(int) { stop_requested.store(true); }
+void request_stop(int) { stop_requested.store(true); }
 
 struct TrainOptions {
   std::string env_id;
@@ -74,6 +77,21 @@ int32_t on_progress(const dn_metrics* m, void* user) {
   return stop_requested.load() ? 1 : 0;
 }
 
+// On resume the progress line starts from the run's last logged values (RUN/metrics.jsonl), not blanks.
+void seed_from_metrics_file(const std::string& run_dir, Progress& p) {
+  std::ifstream in(run_dir + "/metrics.jsonl");
+  const std::pair<const char*, double*> keys[] = {{"\"episode/return\":", &p.last_return},
+                                                  {"\"eval/return_mean\":", &p.last_eval},
+                                                  {"\"train/loss/obs\":", &p.loss_obs},
+                                                  {"\"train/loss/kl_x\":", &p.kl_x},
+                                                  {"\"train/loss/kl_y\":", &p.kl_y},
+                                                  {"\"train/updates_per_s\":", &p.updates_per_s}};
+  for (std::string line; std::getline(in, line);)
+    for (const auto& [key, value] : keys)
+      if (const size_t at = line.find(key); at != std::string::npos)
+        *value = std::strtod(line.c_str() + at + std::strlen(key), nullptr);
+}
+
 void run_train(const TrainOptions& o) {
   std::vector<const char*> settings;
   for (const auto& s : o.settings) settings.push_back(s.c_str());
@@ -98,6 +116,7 @@ void run_train(const TrainOptions& o) {
   Progress progress;
   progress.total = o.steps;
   progress.tty = ::isatty(STDERR_FILENO) != 0;
+  if (dn_trainer_resumed(trainer)) seed_from_metrics_file(o.out, progress);
   // SIGINT / SIGTERM: finish the current episode, checkpoint, exit 0 (re-run to resume).
   std::signal(SIGINT, request_stop);
   std::signal(SIGTERM, request_stop);

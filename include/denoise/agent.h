@@ -27,6 +27,7 @@ typedef struct dn_agent_state dn_agent_state;
 #define DN_ACT_MODE 0     /* best of 100 policy samples by log-prob (the reference test policy) */
 #define DN_ACT_SAMPLE 1   /* one policy sample */
 #define DN_ACT_EXPLORE 2  /* one sample plus the training exploration noise, clipped to [-1, 1] */
+#define DN_ACT_MEAN 3     /* tanh of the policy's mean: deterministic */
 
 /* Which latent part dn_agent_state_features returns. */
 #define DN_LATENT_X 0  /* signal: [h^x, s^x] */
@@ -39,9 +40,10 @@ typedef struct dn_agent_info {
   int32_t obs_height, obs_width, obs_channels;
   int32_t x_feature_dim, y_feature_dim, z_feature_dim;
   int64_t env_steps;  /* env steps the checkpoint was trained for */
+  int32_t test_mode;  /* the DN_ACT_* mode of the run's test episodes (config test.policy) */
 } dn_agent_info;
 
-#define DN_AGENT_INFO_INIT {sizeof(dn_agent_info), 0, 0, 0, 0, 0, 0, 0, 0}
+#define DN_AGENT_INFO_INIT {sizeof(dn_agent_info), 0, 0, 0, 0, 0, 0, 0, 0, 0}
 
 /* Load from a run directory (its latest checkpoint) or a checkpoint directory. Errors: DN_ENOTFOUND,
  * DN_EFORMAT (corrupt or mismatched files), DN_EVERSION, DN_EINVAL. */

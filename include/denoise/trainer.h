@@ -65,7 +65,8 @@ DN_API void dn_trainer_destroy(dn_trainer* trainer);
  * the callback asked to stop (a checkpoint has been written when the trainer has a run directory). */
 DN_API dn_status dn_trainer_run(dn_trainer* trainer, int64_t total_env_steps, dn_progress_fn progress, void* user_data);
 
-/* Play `episodes` test episodes with the policy's mode (no exploration noise), each env seeded from
+/* Play `episodes` test episodes with the run's test policy (config test.policy: DN_ACT_MODE for
+ * "sample_mode", DN_ACT_MEAN for "mean"; no exploration noise), each env seeded from
  * `seed` and the episode index, and write the returns to returns[0..episodes). Errors: DN_EINVAL,
  * DN_EBUFSIZE (n < episodes). */
 DN_API dn_status dn_trainer_evaluate(dn_trainer* trainer, int32_t episodes, uint64_t seed, double* returns, size_t n);

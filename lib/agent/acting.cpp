@@ -1,6 +1,7 @@
 #include "agent/acting.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 
 namespace dn::agent {
@@ -46,7 +47,9 @@ void act(const model::WorldModel& model, const Actor& actor, ActingState& state,
 
   const model::Gaussian dist = actor.distribution(model::x_feature(post));
   const int64_t A = actor.action_dim();
-  if (mode == ActionMode::Mode)
+  if (mode == ActionMode::Mean)
+    for (int64_t i = 0; i < A; ++i) action[i] = std::tanh(dist.mean.data()[i]);
+  else if (mode == ActionMode::Mode)
     tanh_normal_sample_mode(dist.mean.data(), dist.std.data(), A, 100, rng, action);
   else
     tanh_normal_sample(dist.mean.data(), dist.std.data(), A, rng, action);
@@ -54,6 +57,10 @@ void act(const model::WorldModel& model, const Actor& actor, ActingState& state,
     for (int64_t i = 0; i < A; ++i)
       action[i] = static_cast<float>(std::clamp(action[i] + exploration_noise * rng.normal(), -1.0, 1.0));
   std::memcpy(state.action.data(), action, sizeof(float) * static_cast<size_t>(A));
+}
+
+ActionMode test_action_mode(const std::string& test_policy) {
+  return test_policy == "mean" ? ActionMode::Mean : ActionMode::Mode;
 }
 
 std::vector<float> state_features(const ActingState& s, char part) {

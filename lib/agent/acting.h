@@ -2,6 +2,7 @@
 // state (one sampled step, as the reference agent does), then draw an action from the actor on x.
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "agent/actor_critic.h"
@@ -13,7 +14,11 @@ enum class ActionMode {
   Explore,  // tanh-Normal sample plus Gaussian exploration noise, clipped (training episodes)
   Mode,     // best of 100 samples by log-prob (test episodes, as SampleDist.mode)
   Sample,   // one tanh-Normal sample
+  Mean,     // tanh of the Normal's mean: deterministic, the pre-squash mode (Dreamer v2/v3's test policy)
 };
+
+// The mode that config key test.policy names: "sample_mode" -> Mode, "mean" -> Mean.
+ActionMode test_action_mode(const std::string& test_policy);
 
 // Per-episode acting state: the last posterior (values) and the last action. Cheap; one per env/thread.
 struct ActingState {

@@ -29,11 +29,6 @@ model::Gaussian Actor::distribution(Var x_features) const {
   return {mean, std};
 }
 
-Var Actor::rsample(Var x_features, Rng& rng) const {
-  const model::Gaussian d = distribution(x_features);
-  return nn::tanh(nn::normal_rsample(d.mean, d.std, rng));
-}
-
 namespace {
 // log N(u; m, s) - log|d tanh(u)/du|, summed over dims (constants dropped: only comparisons use it).
 double tanh_normal_log_prob(const double* u, const float* mean, const float* std, int64_t n) {
@@ -106,8 +101,14 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
     nn::FreezeGuard freeze(frozen);
 
     std::vector<Var> imagined;
+    double std_sum = 0, abs_sum = 0;
     for (int64_t k = 0; k < H; ++k) {
-      const Var action = actor_->rsample(tape.detach(nn::concat({h, s}, 1)), rng);  // the actor input is stop-gradient
+      const model::Gaussian d = actor_->distribution(tape.detach(nn::concat({h, s}, 1)));  // the input is stop-gradient
+      const Var action = nn::tanh(nn::normal_rsample(d.mean, d.std, rng));
+      for (int64_t i = 0; i < action.numel(); ++i) {
+        std_sum += d.std.data()[i];
+        abs_sum += std::fabs(action.data()[i]);
+      }
       world_model_.transition().imagine_step(h, s, action, rng);
       imagined.push_back(nn::concat({h, s}, 1));
     }
@@ -126,6 +127,9 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
     terms.actor_loss = actor_loss.item();
     terms.imagined_reward = nn::mean(rewards).item();
     terms.imagined_value = nn::mean(values).item();
+    const double n = static_cast<double>(H) * count * actor_->action_dim();
+    terms.actor_std = std_sum / n;
+    terms.action_abs = abs_sum / n;
   }
   // Value regression onto the (detached) lambda-returns, on detached imagined states.
   const Var v = nn::slice(nn::reshape((*value_)(tape.detach(features)), nn::Shape{H, count}), 0, 0, H - 1);

@@ -28,7 +28,6 @@ class Actor : public nn::Module {
  public:
   Actor(int64_t feature_size, int64_t action_dim, const PolicyConfig& config, Rng& init);
   model::Gaussian distribution(nn::Var x_features) const;  // pre-tanh Gaussian, [N, A] each
-  nn::Var rsample(nn::Var x_features, Rng& rng) const;     // reparameterised action in (-1, 1)
   int64_t action_dim() const { return action_dim_; }
 
  private:
@@ -45,6 +44,8 @@ void tanh_normal_sample(const float* mean, const float* std, int64_t action_dim,
 
 struct PolicyTerms {
   double actor_loss = 0, value_loss = 0, imagined_reward = 0, imagined_value = 0, actor_grad_norm = 0, value_grad_norm = 0;
+  double actor_std = 0;   // mean pre-tanh std over imagined steps (a collapse to min_std shows here)
+  double action_abs = 0;  // mean |a| over imagined steps (near 1: saturated, bang-bang actions)
 };
 
 class DynamicsBackprop {

@@ -74,6 +74,9 @@ const std::vector<KeySpec>& schema() {
       {"test.interval", int64_t{10000}, "env steps between test rounds", 1, 1000000000},
       {"test.episodes", int64_t{10}, "episodes per test round (each with its own seed)", 1, 100000},
       {"test.seed", int64_t{1841}, "root seed of the test envs", 0, 9.0e18},
+      {"test.policy", std::string("sample_mode"),
+       "test action: sample_mode (best of 100 tanh-Normal samples by log-prob, the reference code's) or mean "
+       "(tanh of the mean)", -kInf, kInf, {"sample_mode", "mean"}},
       {"checkpoint.interval", int64_t{250000}, "env steps between checkpoints", 1, 1000000000},
       {"env.id", std::string("reacher_easy"), "environment id"},
       {"model.kind", std::string("denoised"), "denoised (x and y latents) or dreamer (one latent)", -kInf, kInf,
@@ -175,7 +178,8 @@ Config Config::preset(const std::string& name) {
     c.values_["train.interval"] = int64_t{1000};
     c.values_["train.iterations"] = int64_t{20};
     c.values_["test.interval"] = int64_t{10000};
-    c.values_["test.episodes"] = int64_t{5};
+    c.values_["test.episodes"] = int64_t{10};
+    c.values_["test.policy"] = std::string("mean");
     c.values_["checkpoint.interval"] = int64_t{10000};
     return c;
   }

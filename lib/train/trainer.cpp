@@ -193,7 +193,8 @@ void Trainer::train_round(Metrics& metrics) {
            sum.kl_y + t.kl_y, sum.kl_z + t.kl_z, sum.obs_mse + t.obs_mse, sum.reward_mse + t.reward_mse};
     policy_sum = {policy_sum.actor_loss + p.actor_loss, policy_sum.value_loss + p.value_loss,
                   policy_sum.imagined_reward + p.imagined_reward, policy_sum.imagined_value + p.imagined_value,
-                  policy_sum.actor_grad_norm + p.actor_grad_norm, policy_sum.value_grad_norm + p.value_grad_norm};
+                  policy_sum.actor_grad_norm + p.actor_grad_norm, policy_sum.value_grad_norm + p.value_grad_norm,
+                  policy_sum.actor_std + p.actor_std, policy_sum.action_abs + p.action_abs};
   }
   const double seconds = seconds_since(start);
   train_seconds_ += seconds;
@@ -210,6 +211,8 @@ void Trainer::train_round(Metrics& metrics) {
                                  {"train/policy/value_loss", policy_sum.value_loss / n},
                                  {"train/policy/imagined_reward", policy_sum.imagined_reward / n},
                                  {"train/policy/imagined_value", policy_sum.imagined_value / n},
+                                 {"train/policy/actor_std", policy_sum.actor_std / n},
+                                 {"train/policy/action_abs", policy_sum.action_abs / n},
                                  {"train/updates", static_cast<double>(updates_)},
                                  {"train/updates_per_s", n / seconds}});
 }
@@ -249,7 +252,8 @@ EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode
 
 void Trainer::test_round(Metrics& metrics) {
   const EvalResult r = evaluate(static_cast<int>(config_.get_int("test.episodes")),
-                                derive_seed(static_cast<uint64_t>(config_.get_int("test.seed")), static_cast<uint64_t>(test_rounds_)));
+                                derive_seed(static_cast<uint64_t>(config_.get_int("test.seed")), static_cast<uint64_t>(test_rounds_)),
+                                test_mode());
   ++test_rounds_;
   double lo = r.returns.front(), hi = r.returns.front();
   for (double x : r.returns) {

@@ -67,9 +67,11 @@ class Trainer {
   // Train until total_env_steps (the run's total: a larger value continues a finished run).
   // Returns false if stopped early (progress returned false, or *stop became true).
   bool run(int64_t total_env_steps, const ProgressFn& progress, const std::atomic<bool>* stop = nullptr);
-  // Test episodes with the policy's mode; optionally hand every frame (uint8 HWC) to on_frame.
-  EvalResult evaluate(int episodes, uint64_t seed, agent::ActionMode mode = agent::ActionMode::Mode,
+  // Test episodes with the given action mode; optionally hand every frame (uint8 HWC) to on_frame.
+  EvalResult evaluate(int episodes, uint64_t seed, agent::ActionMode mode,
                       const std::function<void(int episode, const uint8_t* frame)>& on_frame = {});
+  // The action mode of test episodes (config key test.policy).
+  agent::ActionMode test_mode() const { return agent::test_action_mode(config_.get_string("test.policy")); }
   // Write a checkpoint now (only between episodes; the run loop does it at episode boundaries).
   void save_checkpoint();
 

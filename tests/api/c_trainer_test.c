@@ -172,6 +172,19 @@ int main(void) {
     EXPECT(dn_agent_act(agent, st, obs, sizeof(obs), DN_ACT_MODE, a, 3) == DN_EINVAL);
     EXPECT(dn_agent_act(agent, st, obs, sizeof(obs), DN_ACT_SAMPLE, a, 2) == DN_OK);
     EXPECT(fabsf(a[0]) <= 1 && fabsf(a[1]) <= 1);
+    {
+      /* DN_ACT_MEAN: tanh of the policy mean, inside (-1, 1); two states with one seed act alike. */
+      dn_agent_state* s2 = NULL;
+      float b[2];
+      EXPECT(ainfo.test_mode == DN_ACT_MODE); /* the debug preset keeps the reference test policy */
+      dn_agent_state_destroy(st);
+      EXPECT(dn_agent_state_create(agent, 1, &st) == DN_OK);
+      EXPECT(dn_agent_state_create(agent, 1, &s2) == DN_OK);
+      EXPECT(dn_agent_act(agent, st, obs, sizeof(obs), DN_ACT_MEAN, a, 2) == DN_OK);
+      EXPECT(dn_agent_act(agent, s2, obs, sizeof(obs), DN_ACT_MEAN, b, 2) == DN_OK);
+      EXPECT(a[0] == b[0] && a[1] == b[1] && fabsf(a[0]) < 1 && fabsf(a[1]) < 1);
+      dn_agent_state_destroy(s2);
+    }
     EXPECT(dn_agent_state_features(st, DN_LATENT_X, features, 19) == DN_EBUFSIZE);
     EXPECT(dn_agent_state_features(st, DN_LATENT_X, features, 64) == DN_OK);
     EXPECT(dn_agent_state_features(st, 5, features, 64) == DN_EINVAL);

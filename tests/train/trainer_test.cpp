@@ -117,7 +117,7 @@ TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed
     CHECK(t.run(total + 1000, {}));
     CHECK(t.env_steps() == total + 1000);
     // Evaluation is deterministic for a seed, and returns lie in reacher's range [0, 500].
-    const auto a = t.evaluate(2, 77), b = t.evaluate(2, 77);
+    const auto a = t.evaluate(2, 77, t.test_mode()), b = t.evaluate(2, 77, t.test_mode());
     REQUIRE(a.returns.size() == 2);
     CHECK(a.returns == b.returns);
     for (double r : a.returns) CHECK((r >= 0 && r <= 500));
@@ -206,4 +206,37 @@ TEST_CASE("policy: actor and value have the paper's sizes (algorithm.md §1.10)"
   for (auto* p : nets.policy.value_net().parameters()) value += p->value.numel();
   CHECK(actor == 542412);  // 140 -> 4 x 400 ELU -> 2 x 6
   CHECK(value == 377601);  // 140 -> 3 x 400 ELU -> 1
+}
+
+TEST_CASE("policy: test action modes: mean is tanh of the actor's mean, sample_mode picks the most likely sample") {
+  Config c = Config::preset("debug");
+  dn::train::Networks nets(c, 2, 64);
+  const auto& sizes = nets.model.config().sizes;
+  std::vector<uint8_t> frame(64 * 64 * 3);
+  for (size_t i = 0; i < frame.size(); ++i) frame[i] = static_cast<uint8_t>(i * 37 % 251);
+  auto act = [&](dn::agent::ActionMode mode, uint64_t seed, std::vector<float>& features) {
+    dn::agent::ActingState s;
+    s.reset(sizes, 2);
+    dn::nn::Tape tape;
+    dn::Rng rng(seed);
+    std::vector<float> a(2);
+    dn::agent::act(nets.model, nets.policy.actor(), s, frame.data(), mode, 0.0, tape, rng, a.data());
+    features = dn::agent::state_features(s, 'x');
+    return a;
+  };
+  std::vector<float> fx;
+  const std::vector<float> mean_action = act(dn::agent::ActionMode::Mean, 5, fx);
+  dn::nn::Tape tape;
+  const auto d = nets.policy.actor().distribution(tape.constant(dn::nn::Shape{1, static_cast<int64_t>(fx.size())}, fx));
+  for (int i = 0; i < 2; ++i) CHECK(mean_action[i] == doctest::Approx(std::tanh(d.mean.data()[i])).epsilon(1e-6));
+  // The best of 100 samples by tanh-Normal log-prob: with the initial std of 5 the density piles up
+  // at the bounds, so this "mode" saturates while the mean action stays inside (why quick uses mean).
+  std::vector<float> fm;
+  const std::vector<float> mode_action = act(dn::agent::ActionMode::Mode, 5, fm);
+  CHECK(fm == fx);  // the same posterior sample: the modes differ only after filtering
+  for (int i = 0; i < 2; ++i) CHECK(std::fabs(mode_action[i]) > 0.99f);
+  CHECK(dn::agent::test_action_mode("mean") == dn::agent::ActionMode::Mean);
+  CHECK(dn::agent::test_action_mode("sample_mode") == dn::agent::ActionMode::Mode);
+  CHECK(Config::preset("paper").get_string("test.policy") == "sample_mode");
+  CHECK(Config::preset("quick").get_string("test.policy") == "mean");
 }
