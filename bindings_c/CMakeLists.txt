@@ -13,3 +13,5 @@ set_target_properties(denoise PROPERTIES
   OUTPUT_NAME denoise)
 target_sources(denoise PRIVATE analysis.cpp)
 target_link_libraries(denoise PRIVATE dn_analysis)
+target_sources(denoise PRIVATE regress.cpp)
+target_link_libraries(denoise PRIVATE dn_regress)

@@ -146,4 +146,31 @@ DN_API dn_status dn_plot_runs(const char* const* run_dirs, size_t run_count, con
   });
 }
 
+DN_API dn_status dn_plot_curves(const dn_plot_curve* curves, size_t curve_count, const char* title, const char* x_label,
+                                int32_t log_y, const char* out_png, const dn_plot_params* params) {
+  return guard(__func__, [&] {
+    require(curves, "curves");
+    require(out_png, "out_png");
+    if (curve_count == 0) dn::fail(DN_EINVAL, "curve_count is 0");
+    int width = 900, height = 600;
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_plot_params), "dn_plot_params");
+      width = params->width;
+      height = params->height;
+    }
+    std::vector<dn::analysis::Curve> list;
+    for (size_t i = 0; i < curve_count; ++i) {
+      const dn_plot_curve& c = curves[i];
+      check_struct_size(c.struct_size, sizeof(dn_plot_curve), "dn_plot_curve");
+      if (c.count > 0 && (!c.x || !c.y))
+        dn::fail(DN_EINVAL, "curves[" + std::to_string(i) + "] has " + std::to_string(c.count) + " points and NULL x or y");
+      dn::analysis::Curve curve;
+      curve.label = c.label ? c.label : "";
+      if (c.count) curve.x.assign(c.x, c.x + c.count), curve.y.assign(c.y, c.y + c.count);
+      list.push_back(std::move(curve));
+    }
+    dn::analysis::write_curves_plot(list, title ? title : "", x_label ? x_label : "", log_y != 0, out_png, width, height);
+  });
+}
+
 }  // extern "C"

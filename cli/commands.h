@@ -13,5 +13,6 @@ void add_eval_command(CLI::App& app);
 void add_visualize_command(CLI::App& app);
 void add_plot_command(CLI::App& app);
 void add_probe_command(CLI::App& app);
+void add_regress_command(CLI::App& app);
 
 }  // namespace dn::cli

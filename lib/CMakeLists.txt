@@ -25,3 +25,7 @@ add_library(dn_analysis STATIC analysis/encode.cpp analysis/probe.cpp analysis/p
 target_include_directories(dn_analysis PUBLIC ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(dn_analysis PUBLIC dn_core dn_model PRIVATE nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_imgcodecs)
 target_link_libraries(dn_train PRIVATE dn_analysis)
+
+# lib/analysis/regress: the joint-position regression experiment (needs runs and envs, so apart from dn_analysis).
+add_library(dn_regress STATIC analysis/regress.cpp)
+target_link_libraries(dn_regress PUBLIC dn_analysis dn_train dn_envs)

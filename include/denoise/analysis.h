@@ -6,7 +6,7 @@
  *   alone: the noise latents frozen at the first step) and Dec(x_0, y_t, z_t) (the noise alone).
  * - dn_probe_ridge: held-out R^2 of a ridge regression from features to targets (how much of the true
  *   agent state or of the noise state a latent holds).
- * - dn_plot_runs: learning curves of run directories as one PNG.
+ * - dn_plot_runs: learning curves of run directories as one PNG; dn_plot_curves: any named (x, y) curves.
  *
  * All buffers are caller-owned; the library keeps no pointer after a call returns. Functions taking a
  * const dn_agent* only read it: any number of threads may call them on one agent at the same time.
@@ -110,6 +110,25 @@ DN_API void dn_plot_params_init(dn_plot_params* params);
  * DN_ENOTFOUND (no metrics.jsonl), DN_EIO (cannot write out_png), DN_EVERSION. */
 DN_API dn_status dn_plot_runs(const char* const* run_dirs, size_t run_count, const char* out_png,
                               const dn_plot_params* params);
+
+/* One named curve of a dn_plot_curves panel: count points (x[i], y[i]), borrowed during the call. */
+typedef struct dn_plot_curve {
+  uint32_t struct_size; /* sizeof(dn_plot_curve) */
+  const char* label;    /* legend entry (NULL: "") */
+  const double* x;
+  const double* y;
+  size_t count;
+} dn_plot_curve;
+
+#define DN_PLOT_CURVE_INIT {sizeof(dn_plot_curve), NULL, NULL, NULL, 0}
+
+/* Draw curve_count curves against a shared x axis in one panel with a legend, as a PNG at out_png: title
+ * over the panel, x_label (NULL: "") under its x axis. log_y non-zero draws y on a log scale (points
+ * with y <= 0 are left out); non-finite points are always left out. params: width and height (labels
+ * unused); NULL means 900 x 600. Errors: DN_EINVAL (NULL, curve_count 0, a curve with count > 0 and NULL
+ * x or y, bad size), DN_EIO (cannot write out_png), DN_EVERSION. */
+DN_API dn_status dn_plot_curves(const dn_plot_curve* curves, size_t curve_count, const char* title, const char* x_label,
+                                int32_t log_y, const char* out_png, const dn_plot_params* params);
 
 DN_END_DECL
 

@@ -19,5 +19,6 @@
 #include "agent.h"
 #include "bench.h"
 #include "analysis.h"
+#include "regress.h"
 
 #endif /* DENOISE_DENOISE_H */

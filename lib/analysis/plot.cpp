@@ -33,16 +33,26 @@ struct Series {
   std::vector<double> x, y, lo, hi;  // lo/hi empty unless a band is drawn
 };
 
-Series series(const RunCurves& run, const std::string& name, const std::string& lo_name, const std::string& hi_name) {
+// How a cell reads and draws its axes: the x entry's name and caption; a log y axis plots log10 of the
+// values (points <= 0 left out) and labels the ticks with the values themselves.
+struct CellStyle {
+  std::string x_name = "env_steps", x_label = "env steps";
+  bool log_y = false;
+};
+
+Series series(const RunCurves& run, const std::string& name, const std::string& lo_name, const std::string& hi_name,
+              const CellStyle& style) {
   Series s;
   for (const MetricsRow& row : run.rows) {
     double x, y, lo, hi;
-    if (!find(row, "env_steps", x) || !find(row, name, y)) continue;
+    if (!find(row, style.x_name, x) || !find(row, name, y)) continue;
+    if (style.log_y && !(y > 0)) continue;
+    const auto ty = [&](double v) { return style.log_y ? std::log10(std::max(v, y * 1e-12)) : v; };
     s.x.push_back(x);
-    s.y.push_back(y);
+    s.y.push_back(ty(y));
     if (!lo_name.empty()) {
-      s.lo.push_back(find(row, lo_name, lo) ? lo : y);
-      s.hi.push_back(find(row, hi_name, hi) ? hi : y);
+      s.lo.push_back(ty(find(row, lo_name, lo) ? lo : y));
+      s.hi.push_back(ty(find(row, hi_name, hi) ? hi : y));
     }
   }
   return s;
@@ -64,7 +74,8 @@ double nice_step(double range) {
 }
 
 void draw_cell(cv::Mat& img, const cv::Rect& cell, const std::string& title, const std::vector<RunCurves>& runs,
-               const std::string& name, const std::string& lo_name = "", const std::string& hi_name = "") {
+               const std::string& name, const std::string& lo_name = "", const std::string& hi_name = "",
+               const CellStyle& style = {}) {
   const int font = cv::FONT_HERSHEY_SIMPLEX;
   cv::putText(img, title, {cell.x + 60, cell.y + 24}, font, 0.55, {0, 0, 0}, 1, cv::LINE_AA);
   const cv::Rect area(cell.x + 60, cell.y + 36, cell.width - 80, cell.height - 76);
@@ -72,7 +83,7 @@ void draw_cell(cv::Mat& img, const cv::Rect& cell, const std::string& title, con
   std::vector<Series> all;
   double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
   for (const RunCurves& r : runs) {
-    all.push_back(series(r, name, lo_name, hi_name));
+    all.push_back(series(r, name, lo_name, hi_name, style));
     const Series& s = all.back();
     for (size_t i = 0; i < s.x.size(); ++i) {
       x0 = std::min(x0, s.x[i]), x1 = std::max(x1, s.x[i]);
@@ -98,7 +109,8 @@ void draw_cell(cv::Mat& img, const cv::Rect& cell, const std::string& title, con
     const double lo = axis ? y0 : x0, hi = axis ? y1 : x1, step = nice_step(hi - lo);
     for (double v = std::ceil(lo / step) * step; v <= hi + 1e-9 * step; v += step) {
       const cv::Point p = axis ? px(x0, v) : px(v, y0);
-      const std::string label = tick_label(std::fabs(v) < 1e-9 * step ? 0.0 : v);
+      const double shown = std::fabs(v) < 1e-9 * step ? 0.0 : v;
+      const std::string label = tick_label(axis && style.log_y ? std::pow(10.0, shown) : shown);
       if (axis) {
         cv::line(img, {area.x, p.y}, {area.x + area.width - 1, p.y}, {225, 225, 225}, 1);
         cv::putText(img, label, {cell.x + 4, p.y + 4}, font, 0.38, {60, 60, 60}, 1, cv::LINE_AA);
@@ -109,7 +121,7 @@ void draw_cell(cv::Mat& img, const cv::Rect& cell, const std::string& title, con
     }
   }
   cv::rectangle(img, area, {0, 0, 0}, 1);
-  cv::putText(img, "env steps", {area.x + area.width / 2 - 30, area.y + area.height + 34}, font, 0.42, {60, 60, 60}, 1,
+  cv::putText(img, style.x_label, {area.x + area.width / 2 - 30, area.y + area.height + 34}, font, 0.42, {60, 60, 60}, 1,
               cv::LINE_AA);
   // spread bands (translucent), then lines and points
   for (size_t r = 0; r < all.size(); ++r) {
@@ -198,6 +210,45 @@ void write_run_plot(const std::string& run_dir, double env_steps, const MetricsR
   } catch (...) {
     // a missing or unwritable plot never stops training
   }
+}
+
+void write_curves_plot(const std::vector<Curve>& curves, const std::string& title, const std::string& x_label,
+                       bool log_y, const std::string& out_path, int width, int height) {
+  if (width < 300 || height < 200 || width > 10000 || height > 10000)
+    fail(DN_EINVAL, "plot: width and height must be in 300..10000 and 200..10000");
+  if (curves.empty()) fail(DN_EINVAL, "plot: no curves");
+  std::vector<RunCurves> runs;
+  for (const Curve& c : curves) {
+    if (c.x.size() != c.y.size()) fail(DN_EINVAL, "plot: curve " + c.label + " has unequal x and y lengths");
+    RunCurves r;
+    r.label = c.label;
+    for (size_t i = 0; i < c.x.size(); ++i) r.rows.push_back(MetricsRow{{"x", c.x[i]}, {"y", c.y[i]}});
+    runs.push_back(std::move(r));
+  }
+  cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
+  const int legend_width = std::min(280, width / 3);
+  CellStyle style;
+  style.x_name = "x";
+  style.x_label = x_label;
+  style.log_y = log_y;
+  draw_cell(img, cv::Rect(0, 0, width - legend_width, height), log_y ? title + " (log scale)" : title, runs, "y", "", "",
+            style);
+  const int lx = width - legend_width;
+  for (size_t r = 0; r < runs.size(); ++r) {
+    const int y = 60 + static_cast<int>(r) * 24;
+    if (y > height - 10) break;
+    cv::line(img, {lx, y - 5}, {lx + 30, y - 5}, kColors[r % kColorCount], 3, cv::LINE_AA);
+    std::string label = runs[r].label;
+    if (label.size() > 28) label = "..." + label.substr(label.size() - 25);
+    cv::putText(img, label, {lx + 40, y}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+  }
+  bool ok = false;
+  try {
+    ok = cv::imwrite(out_path, img);
+  } catch (const cv::Exception& e) {
+    fail(DN_EIO, "cannot write " + out_path + ": " + e.what());
+  }
+  if (!ok) fail(DN_EIO, "cannot write " + out_path);
 }
 
 }  // namespace dn::analysis

@@ -27,16 +27,27 @@ void Adam::step() {
   const float step_size = static_cast<float>(options_.lr / correction1);
   const float fb1 = static_cast<float>(b1), fb2 = static_cast<float>(b2);
   const float inv_c2 = static_cast<float>(1.0 / correction2_sqrt), eps = static_cast<float>(options_.eps);
+  const float wd = static_cast<float>(options_.weight_decay);
   for (size_t k = 0; k < params_.size(); ++k) {
     float* w = params_[k]->value.data();
     const float* g = params_[k]->grad.data();
     float* m = exp_avg_[k].data();
     float* v = exp_avg_sq_[k].data();
     const int64_t n = params_[k]->value.numel();
-    for (int64_t i = 0; i < n; ++i) {
-      m[i] = fb1 * m[i] + (1.0f - fb1) * g[i];
-      v[i] = fb2 * v[i] + (1.0f - fb2) * g[i] * g[i];
-      w[i] -= step_size * m[i] / (std::sqrt(v[i]) * inv_c2 + eps);
+    if (wd == 0.0f) {
+      for (int64_t i = 0; i < n; ++i) {
+        m[i] = fb1 * m[i] + (1.0f - fb1) * g[i];
+        v[i] = fb2 * v[i] + (1.0f - fb2) * g[i] * g[i];
+        w[i] -= step_size * m[i] / (std::sqrt(v[i]) * inv_c2 + eps);
+      }
+    } else {
+      // torch.optim.Adam: grad = grad.add(param, alpha=weight_decay), the param's value before this step
+      for (int64_t i = 0; i < n; ++i) {
+        const float gi = g[i] + wd * w[i];
+        m[i] = fb1 * m[i] + (1.0f - fb1) * gi;
+        v[i] = fb2 * v[i] + (1.0f - fb2) * gi * gi;
+        w[i] -= step_size * m[i] / (std::sqrt(v[i]) * inv_c2 + eps);
+      }
     }
   }
 }

@@ -1,4 +1,4 @@
-// Adam as torch.optim.Adam (bias-corrected, no weight decay) and global-norm gradient clipping.
+// Adam as torch.optim.Adam (bias-corrected, optional L2 weight decay) and global-norm gradient clipping.
 // Parameter groups: give each group (model, actor, value) its own Adam over its own parameters.
 #pragma once
 
@@ -16,6 +16,9 @@ struct AdamOptions {
   double beta1 = 0.9;
   double beta2 = 0.999;
   double eps = 1e-7;  // the Denoised MDP code's value (PyTorch's default is 1e-8)
+  // torch.optim.Adam's weight_decay (L2, not AdamW): grad += weight_decay * param before the moments.
+  // 0 (the default) leaves the update exactly as without it.
+  double weight_decay = 0.0;
 };
 
 class Adam {

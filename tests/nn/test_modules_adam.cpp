@@ -137,6 +137,43 @@ TEST_CASE("Adam matches hand-computed steps") {
   CHECK_THROWS_AS(restored.import_state("model.", copies, meta), dn::Error);
 }
 
+TEST_CASE("Adam weight decay is torch.optim.Adam's L2 term (grad += wd * param); wd = 0 changes nothing") {
+  // One step from w = 2, g = 0.5 with wd = 0.1: g' = 0.5 + 0.1 * 2 = 0.7; m = 0.07, v = 4.9e-4;
+  // m^ = 0.7, sqrt(v^) = 0.7; w = 2 - 0.01 * 0.7 / (0.7 + 1e-8) = 1.99000000001...
+  Parameter w{"w", Tensor(Shape{2}, {2.0f, -4.0f}), Tensor(Shape{2})};
+  Adam adam({&w}, AdamOptions{.lr = 0.01, .eps = 1e-8, .weight_decay = 0.1});
+  w.grad[0] = 0.5f;
+  w.grad[1] = 0.3f;  // g' = 0.3 - 0.4 = -0.1: the decay reverses the step's sign
+  adam.step();
+  CHECK(w.value[0] == doctest::Approx(2.0 - 0.01 * 0.7 / (0.7 + 1e-8)).epsilon(1e-7));
+  CHECK(w.value[1] == doctest::Approx(-4.0 + 0.01 * 0.1 / (0.1 + 1e-8)).epsilon(1e-7));
+  // second step, g = 0 (only the decay pulls): g' = 0.1 * w1
+  const double w1 = w.value[0];
+  w.grad[0] = 0.0f;
+  w.grad[1] = 0.0f;
+  adam.step();
+  const double g2 = 0.1 * w1, m2 = 0.9 * 0.07 + 0.1 * g2, v2 = 0.999 * 4.9e-4 + 0.001 * g2 * g2;
+  const double expected = w1 - 0.01 * (m2 / (1 - 0.81)) / (std::sqrt(v2 / (1 - 0.999 * 0.999)) + 1e-8);
+  CHECK(w.value[0] == doctest::Approx(expected).epsilon(1e-6));
+
+  // wd = 0 gives bitwise the update of the options without the field
+  Parameter a{"a", Tensor(Shape{3}, {1.0f, -2.0f, 0.5f}), Tensor(Shape{3})};
+  Parameter b{"b", a.value, Tensor(Shape{3})};
+  Adam plain({&a}, AdamOptions{.lr = 0.05});
+  Adam zero({&b}, AdamOptions{.lr = 0.05, .weight_decay = 0.0});
+  for (int s = 0; s < 3; ++s) {
+    for (int i = 0; i < 3; ++i) a.grad[i] = b.grad[i] = 0.1f * static_cast<float>(i + 1) - 0.15f * static_cast<float>(s);
+    plain.step();
+    zero.step();
+  }
+  for (int i = 0; i < 3; ++i) CHECK(a.value[i] == b.value[i]);
+  // with decay the same gradient moves another way: g' = 0.2 + 0.5 * (-2) = -0.8, so w rises by lr
+  Parameter c{"c", Tensor(Shape{3}, {1.0f, -2.0f, 0.5f}), Tensor(Shape{3}, {0.1f, 0.2f, 0.3f})};
+  Adam decayed({&c}, AdamOptions{.lr = 0.05, .weight_decay = 0.5});
+  decayed.step();
+  CHECK(c.value[1] == doctest::Approx(-2.0 + 0.05).epsilon(1e-6));
+}
+
 TEST_CASE("global-norm gradient clipping") {
   Parameter a{"a", Tensor(Shape{2}), Tensor(Shape{2}, {3.0f, 0.0f})};
   Parameter b{"b", Tensor(Shape{1}), Tensor(Shape{1}, {4.0f})};
