@@ -79,7 +79,7 @@ TEST_CASE("world model: the loss falls on a small fixed dataset") {
     }
   dn::nn::Adam adam(m.parameters(), {.lr = 1e-3});
   dn::nn::Tape tape;
-  double first = 0, last = 0;
+  double first = 0, last = 0, first_reward = 0, last_reward = 0;
   for (int it = 0; it < 60; ++it) {
     tape.clear();
     adam.zero_grad();
@@ -87,14 +87,17 @@ TEST_CASE("world model: the loss falls on a small fixed dataset") {
     tape.backward(r.loss);
     dn::nn::clip_grad_norm(m.parameters(), 100.0);
     adam.step();
-    if (it == 0) first = r.terms.obs_nll;
+    if (it == 0) first = r.terms.obs_nll, first_reward = r.terms.reward_mse;
     last = r.terms.obs_nll;
+    last_reward = r.terms.reward_mse;
     CHECK(std::isfinite(r.terms.total));
     CHECK(r.terms.kl_x >= 0);
     CHECK(r.terms.kl_y >= 0);
   }
-  MESSAGE("observation NLL: " << first << " -> " << last);
+  MESSAGE("observation NLL: " << first << " -> " << last << "; reward MSE " << first_reward << " -> " << last_reward);
   CHECK(last < first - 5.0);
+  // The reward (blob on the right) is visible in o_t, so the heads on the posterior at t must learn it.
+  CHECK(last_reward < 0.5 * first_reward);
 }
 
 TEST_CASE("world model: free nats clamp KL_x per element, dreamer has no y") {
