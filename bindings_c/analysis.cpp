@@ -11,18 +11,10 @@
 #include "bindings_c/agent_handle.h"
 #include "bindings_c/guard.h"
 
+using dn::capi::check_buffer;
 using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
-
-namespace {
-
-void check_buffer(size_t given, size_t needed, const char* name) {
-  if (given < needed)
-    dn::fail(DN_EBUFSIZE, std::string(name) + " holds " + std::to_string(given) + ", " + std::to_string(needed) + " needed");
-}
-
-}  // namespace
 
 extern "C" {
 

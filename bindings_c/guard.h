@@ -51,4 +51,10 @@ inline void check_struct_size(uint32_t given, size_t known, const char* type) {
                           std::to_string(known) + " (set it to sizeof(" + type + "))");
 }
 
+// A caller-owned buffer of `given` elements must hold `needed`: DN_EBUFSIZE naming it otherwise.
+inline void check_buffer(size_t given, size_t needed, const char* name) {
+  if (given < needed)
+    fail(DN_EBUFSIZE, std::string(name) + " holds " + std::to_string(given) + ", " + std::to_string(needed) + " needed");
+}
+
 }  // namespace dn::capi

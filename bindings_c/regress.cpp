@@ -7,16 +7,12 @@
 #include "analysis/regress.h"
 #include "bindings_c/guard.h"
 
+using dn::capi::check_buffer;
 using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
 
 namespace {
-
-void check_buffer(size_t given, size_t needed, const char* name) {
-  if (given < needed)
-    dn::fail(DN_EBUFSIZE, std::string(name) + " holds " + std::to_string(given) + ", " + std::to_string(needed) + " needed");
-}
 
 dn_regress_params read_params(const dn_regress_params* params) {
   dn_regress_params p;

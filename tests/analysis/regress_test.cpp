@@ -21,9 +21,12 @@
 #include "train/config.h"
 #include "train/loaded_agent.h"
 #include "train/trainer.h"
+#include "tests/common/status_of.h"
 
 namespace fs = std::filesystem;
 using namespace dn::analysis;
+
+using dn::test::status_of;
 
 namespace {
 
@@ -63,16 +66,6 @@ RegressOptions tiny() {
   o.batch = 16;
   o.seed = 3;
   return o;
-}
-
-int status_of(const std::function<void()>& f, std::string* message = nullptr) {
-  try {
-    f();
-  } catch (const dn::Error& e) {
-    if (message) *message = e.what();
-    return e.status();
-  }
-  return DN_OK;
 }
 
 }  // namespace

@@ -16,10 +16,13 @@
 #include "nn/tape.h"
 #include "train/checkpoint.h"
 #include "train/trainer.h"
+#include "tests/common/status_of.h"
 
 namespace fs = std::filesystem;
 using dn::train::Config;
 using dn::train::Trainer;
+
+using dn::test::status_of;
 
 namespace {
 
@@ -55,16 +58,6 @@ std::vector<std::string> deterministic_metrics(const std::string& run) {
     lines.push_back(kept);
   }
   return lines;
-}
-
-int status_of(const std::function<void()>& f, std::string* message = nullptr) {
-  try {
-    f();
-  } catch (const dn::Error& e) {
-    if (message) *message = e.what();
-    return e.status();
-  }
-  return DN_OK;
 }
 
 }  // namespace
