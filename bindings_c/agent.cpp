@@ -53,7 +53,10 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
                          static_cast<int32_t>(s.y_feature()),
                          static_cast<int32_t>(s.z_feature()),
                          agent->impl->env_steps,
-                         agent->impl->config.get_string("test.policy") == "mean" ? DN_ACT_MEAN : DN_ACT_MODE};
+                         dn::agent::test_action_mode(agent->impl->config.get_string("test.policy")) ==
+                                 dn::agent::ActionMode::Mean
+                             ? DN_ACT_MEAN
+                             : DN_ACT_MODE};
   });
 }
 

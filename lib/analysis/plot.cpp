@@ -145,6 +145,17 @@ void draw_cell(cv::Mat& img, const cv::Rect& cell, const std::string& title, con
   }
 }
 
+// imwrite's errors (an exception for some, false for others) as one DN_EIO naming the file.
+void write_png(const cv::Mat& img, const std::string& out_path) {
+  bool ok = false;
+  try {
+    ok = cv::imwrite(out_path, img);
+  } catch (const cv::Exception& e) {
+    fail(DN_EIO, "cannot write " + out_path + ": " + e.what());
+  }
+  if (!ok) fail(DN_EIO, "cannot write " + out_path);
+}
+
 }  // namespace
 
 RunCurves read_run_curves(const std::string& run_dir, const std::string& label) {
@@ -187,13 +198,7 @@ void write_plot(const std::vector<RunCurves>& runs, const std::string& out_path,
     if (label.size() > 40) label = "..." + label.substr(label.size() - 37);
     cv::putText(img, label, {legend.x + 70, y}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
   }
-  bool ok = false;
-  try {
-    ok = cv::imwrite(out_path, img);
-  } catch (const cv::Exception& e) {
-    fail(DN_EIO, "cannot write " + out_path + ": " + e.what());
-  }
-  if (!ok) fail(DN_EIO, "cannot write " + out_path);
+  write_png(img, out_path);
 }
 
 void write_run_plot(const std::string& run_dir, double env_steps, const MetricsRow& pending) noexcept {
@@ -242,13 +247,7 @@ void write_curves_plot(const std::vector<Curve>& curves, const std::string& titl
     if (label.size() > 28) label = "..." + label.substr(label.size() - 25);
     cv::putText(img, label, {lx + 40, y}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
   }
-  bool ok = false;
-  try {
-    ok = cv::imwrite(out_path, img);
-  } catch (const cv::Exception& e) {
-    fail(DN_EIO, "cannot write " + out_path + ": " + e.what());
-  }
-  if (!ok) fail(DN_EIO, "cannot write " + out_path);
+  write_png(img, out_path);
 }
 
 }  // namespace dn::analysis

@@ -13,19 +13,12 @@
 #include "core/error.h"
 #include "core/rng.h"
 #include "envs/registry.h"
+#include "tests/common/status_of.h"
 
 using namespace dn::envs;
+using dn::test::status_of;
 
 namespace {
-
-dn_status status_of(auto&& f) {
-  try {
-    f();
-  } catch (const dn::Error& e) {
-    return e.status();
-  }
-  return DN_OK;
-}
 
 struct Trace {
   std::vector<uint8_t> frames;

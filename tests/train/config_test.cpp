@@ -6,18 +6,12 @@
 
 #include "core/error.h"
 #include "train/config.h"
+#include "tests/common/status_of.h"
 
+using dn::test::status_of;
 using dn::train::Config;
 
 namespace {
-dn_status status_of(auto&& f) {
-  try {
-    f();
-  } catch (const dn::Error& e) {
-    return e.status();
-  }
-  return DN_OK;
-}
 std::string message_of(auto&& f) {
   try {
     f();
