@@ -64,6 +64,7 @@ add_subdirectory(cli)
 if(DENOISE_BUILD_BENCH)
   add_subdirectory(bench/nn)
   add_subdirectory(bench/envs)
+  add_subdirectory(bench/train)
 endif()
 
 if(DENOISE_BUILD_TESTS)

@@ -131,9 +131,14 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
     terms.actor_std = std_sum / n;
     terms.action_abs = abs_sum / n;
   }
-  // Value regression onto the (detached) lambda-returns, on detached imagined states.
-  const Var v = nn::slice(nn::reshape((*value_)(tape.detach(features)), nn::Shape{H, count}), 0, 0, H - 1);
-  const Var value_loss = nn::mean(weights * nn::square(v - tape.detach(returns))) * 0.5f;
+  // Value regression onto the (detached) lambda-returns, on detached imagined states. Only those two
+  // arrays outlive the actor's graph: the tape restarts from copies of them, so the imagination's
+  // activations are freed before the value's forward (PyTorch frees its graph after backward as well).
+  auto copy_of = [](Var x) { return nn::Tensor(x.shape(), std::vector<float>(x.data(), x.data() + x.numel())); };
+  const nn::Tensor feature_copy = copy_of(features), return_copy = copy_of(returns), weight_copy = copy_of(weights);
+  tape.clear();
+  const Var v = nn::slice(nn::reshape((*value_)(tape.constant(feature_copy)), nn::Shape{H, count}), 0, 0, H - 1);
+  const Var value_loss = nn::mean(tape.constant(weight_copy) * nn::square(v - tape.constant(return_copy))) * 0.5f;
   value_opt_->zero_grad();
   tape.backward(value_loss);
   terms.value_grad_norm = nn::clip_grad_norm(value_->parameters(), config_.grad_clip);

@@ -42,7 +42,7 @@ Decoder::Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t d
 
 Var Decoder::operator()(Var features) const {
   // The conv head starts with a ReLU on the Linear's output (unlike Dreamer TF).
-  Var h = nn::reshape(nn::relu((*in_)(features)), nn::Shape{features.shape()[0], hidden_, 1, 1});
+  Var h = nn::reshape((*in_)(features, nn::Activation::relu), nn::Shape{features.shape()[0], hidden_, 1, 1});
   for (size_t i = 0; i < deconvs_.size(); ++i)
     h = (*deconvs_[i])(h, i + 1 < deconvs_.size() ? nn::Activation::relu : nn::Activation::none);
   return h;

@@ -80,12 +80,12 @@ LatentState Transition::initial_state(nn::Tape& tape, int64_t batch) const {
 Gaussian Transition::gaussian(Var mean, Var raw_std) const { return {mean, nn::softplus(raw_std) + min_std_}; }
 
 Gaussian Transition::head(const nn::Linear& hidden, const nn::Linear& out, Var belief) const {
-  const auto halves = nn::chunk(out(nn::elu(hidden(belief))), 2, 1);
+  const auto halves = nn::chunk(out(hidden(belief, nn::Activation::elu)), 2, 1);
   return gaussian(halves[0], halves[1]);
 }
 
 Var Transition::x_prior_belief(Var hx, Var sx, Var action) const {
-  return x_gru_(nn::elu(x_in_(nn::concat({sx, action}, 1))), hx);
+  return x_gru_(x_in_(nn::concat({sx, action}, 1), nn::Activation::elu), hx);
 }
 
 LatentState Transition::observe_step(const LatentState& prev, Var action, Var embedding, Rng& rng,
@@ -95,7 +95,7 @@ LatentState Transition::observe_step(const LatentState& prev, Var action, Var em
   next.hx = x_prior_belief(prev.hx, prev.sx, action);
   d.prior_x = head(x_hidden_, x_out_, next.hx);
   if (sizes_.has_y()) {
-    next.hy = (*y_gru_)(nn::elu((*y_in_)(prev.sy)), prev.hy);
+    next.hy = (*y_gru_)((*y_in_)(prev.sy, nn::Activation::elu), prev.hy);
     d.prior_y = head(*y_hidden_, *y_out_, next.hy);
   }
   // Joint x/y posterior from [h^x_t, h^y_t, h^z_{t-1}, s^z_{t-1}, e_t] (§1.3).
@@ -106,7 +106,7 @@ LatentState Transition::observe_step(const LatentState& prev, Var action, Var em
     inputs.push_back(prev.sz);
   }
   inputs.push_back(embedding);
-  const auto halves = nn::chunk(post_out_(nn::elu(post_hidden_(nn::concat(inputs, 1)))), 2, 1);
+  const auto halves = nn::chunk(post_out_(post_hidden_(nn::concat(inputs, 1), nn::Activation::elu)), 2, 1);
   if (sizes_.has_y()) {
     const int64_t sizes[2] = {sizes_.x_state, sizes_.y_state};
     const auto means = nn::split(halves[0], 1, sizes), stds = nn::split(halves[1], 1, sizes);
@@ -125,7 +125,7 @@ LatentState Transition::observe_step(const LatentState& prev, Var action, Var em
       zin.push_back(next.hy);
       zin.push_back(next.sy);
     }
-    const Var u = nn::elu((*z_in2_)(nn::elu((*z_in_)(nn::concat(zin, 1)))));
+    const Var u = (*z_in2_)((*z_in_)(nn::concat(zin, 1), nn::Activation::elu), nn::Activation::elu);
     next.hz = (*z_gru_)(u, prev.hz);
     d.prior_z = head(*z_hidden_, *z_out_, next.hz);
     std::vector<Var> pin{next.hx, next.sx};

@@ -79,7 +79,7 @@ ObserveResult WorldModel::observe(nn::Tape& tape, const SequenceBatch& batch, Rn
   // -log N(o; mu, 1) summed over pixels, -log N(r; r_x + r_y, 1), averaged over (t, b), constants included.
   const double log_2pi = std::log(2.0 * std::numbers::pi);
   const double pixels = 3.0 * S * S;
-  const Var obs_sq = nn::sum(nn::square(decoded - images));
+  const Var obs_sq = nn::squared_distance(decoded, images);
   const Var obs_nll = obs_sq * static_cast<float>(0.5 / (T * B)) + static_cast<float>(0.5 * pixels * log_2pi);
   const Var rew_sq = nn::mean(nn::square(predicted_reward - rewards));
   const Var reward_nll = rew_sq * 0.5f + static_cast<float>(0.5 * log_2pi);

@@ -49,9 +49,9 @@ Linear::Linear(int64_t in, int64_t out, Rng& rng, bool with_bias)
   if (bias) uniform_fill(bias->value, inv_sqrt(in), rng);
 }
 
-Var Linear::operator()(Var x) const {
+Var Linear::operator()(Var x, Activation act) const {
   Tape& t = *x.tape;
-  return linear(x, t.param(weight), bias ? t.param(*bias) : Var{});
+  return linear(x, t.param(weight), bias ? t.param(*bias) : Var{}, act);
 }
 
 Conv2d::Conv2d(int64_t in_channels, int64_t out_channels, int64_t kernel, int stride_, Rng& rng)
@@ -108,14 +108,12 @@ MLP::MLP(int64_t in, const std::vector<int64_t>& hidden, int64_t out, Rng& rng, 
 }
 
 Var MLP::operator()(Var x) const {
+  // ELU and ReLU are fused into the hidden layers (one stored tensor per layer); tanh is applied apart.
+  const Activation fused = act_ == MlpActivation::elu ? Activation::elu : act_ == MlpActivation::relu ? Activation::relu : Activation::none;
   for (size_t i = 0; i < layers_.size(); ++i) {
-    x = (*layers_[i])(x);
-    if (i + 1 == layers_.size()) break;
-    switch (act_) {
-      case MlpActivation::elu: x = elu(x); break;
-      case MlpActivation::relu: x = relu(x); break;
-      case MlpActivation::tanh: x = tanh(x); break;
-    }
+    const bool last = i + 1 == layers_.size();
+    x = (*layers_[i])(x, last ? Activation::none : fused);
+    if (!last && act_ == MlpActivation::tanh) x = tanh(x);
   }
   return x;
 }

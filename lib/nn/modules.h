@@ -40,7 +40,7 @@ void uniform_fill(Tensor& t, float bound, Rng& rng);
 class Linear : public Module {
  public:
   Linear(int64_t in, int64_t out, Rng& rng, bool bias = true);
-  Var operator()(Var x) const;
+  Var operator()(Var x, Activation act = Activation::none) const;
   Parameter& weight;
   Parameter* bias;
 };

@@ -48,6 +48,9 @@ Var sum(Var x);
 Var mean(Var x);
 Var sum(Var x, int axis, bool keepdim = false);
 Var mean(Var x, int axis, bool keepdim = false);
+// sum((a - b)^2) over all elements of two tensors of one shape, as sum(square(a - b)) gives it bit for bit
+// but without storing the difference or its square (the image loss: two fewer frame-sized tensors).
+Var squared_distance(Var a, Var b);
 
 // Shapes. reshape shares the values; slice/concat/stack copy.
 Var reshape(Var x, const Shape& shape);
@@ -59,11 +62,15 @@ Var stack(std::span<const Var> xs, int axis = 0);
 std::vector<Var> split(Var x, int axis, std::span<const int64_t> sizes);
 std::vector<Var> chunk(Var x, int pieces, int axis);
 
-// Dense algebra. matmul: [M, K] x [K, N]. linear: x [..., in], w [out, in], optional b [out] (pass Var{}).
-Var matmul(Var a, Var b);
-Var linear(Var x, Var w, Var b);
+// Activations fused into linear and the convolutions: only the activated output is stored, and the
+// backward takes the derivative from it (ELU with alpha 1: y + 1 below 0), as PyTorch keeps one tensor
+// per layer where we would otherwise keep two. The convolutions take none or relu.
+enum class Activation { none, relu, elu };
 
-enum class Activation { none, relu };
+// Dense algebra. matmul: [M, K] x [K, N]. linear: x [..., in], w [out, in], optional b [out] (pass Var{}),
+// then `act`.
+Var matmul(Var a, Var b);
+Var linear(Var x, Var w, Var b, Activation act = Activation::none);
 
 // x [N, C, H, W], w [O, C, kh, kw], b [O] or Var{}: VALID padding, output (H - kh) / stride + 1.
 Var conv2d(Var x, Var w, Var b, int stride, Activation act = Activation::none);

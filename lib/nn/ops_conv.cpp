@@ -272,6 +272,7 @@ void deconv_backward(Tape& t, int32_t id) {
 }
 
 Var record_conv(Var x, Var w, Var b, const Shape& out, BackwardFn backward, int stride, Activation act) {
+  if (act == Activation::elu) fail(DN_EINVAL, "convolutions fuse only relu, not elu");
   const Var y = b.valid() ? x.tape->record(out, backward, {x, w, b}) : x.tape->record(out, backward, {x, w});
   x.tape->node(y.id).ints = {stride, act == Activation::relu ? 1 : 0, 0, 0};
   return y;

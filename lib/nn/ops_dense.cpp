@@ -1,5 +1,7 @@
 // Matrix products on Eigen (row-major maps over tape buffers; Eigen threads the GEMMs).
 #include <Eigen/Core>
+#include <cmath>
+#include <vector>
 
 #include "core/error.h"
 #include "nn/ops.h"
@@ -26,12 +28,26 @@ void matmul_backward(Tape& t, int32_t id) {
   if (float* gb = t.grad_of(ib)) Map(gb, k, nn).noalias() += a.transpose() * g;
 }
 
-// ints = {rows, in, out}; inputs x, w[, b]
+// Gradient at the pre-activation, derived from the stored output; grows once per thread and is reused.
+const float* preactivation_grad(const float* g, const float* y, int64_t count, Activation act) {
+  thread_local std::vector<float> buffer;
+  if (static_cast<int64_t>(buffer.size()) < count) buffer.resize(static_cast<size_t>(count));
+  float* out = buffer.data();
+  if (act == Activation::relu)
+    for (int64_t i = 0; i < count; ++i) out[i] = y[i] > 0.0f ? g[i] : 0.0f;
+  else
+    for (int64_t i = 0; i < count; ++i) out[i] = y[i] > 0.0f ? g[i] : g[i] * (y[i] + 1.0f);
+  return out;
+}
+
+// ints = {rows, in, out, activation}; inputs x, w[, b]
 void linear_backward(Tape& t, int32_t id) {
   const Node& n = t.node(id);
   const int64_t rows = n.ints[0], in = n.ints[1], out = n.ints[2];
+  const auto act = static_cast<Activation>(n.ints[3]);
   const int32_t ix = t.input(n, 0), iw = t.input(n, 1);
-  const CMap g(n.grad, rows, out), x(t.node(ix).value, rows, in), w(t.node(iw).value, out, in);
+  const float* gy = act == Activation::none ? n.grad : preactivation_grad(n.grad, n.value, rows * out, act);
+  const CMap g(gy, rows, out), x(t.node(ix).value, rows, in), w(t.node(iw).value, out, in);
   const GemmThreads threads(rows, in, out);
   if (float* gx = t.grad_of(ix)) Map(gx, rows, in).noalias() += g * w;
   if (float* gw = t.grad_of(iw)) Map(gw, out, in).noalias() += g.transpose() * x;
@@ -54,7 +70,7 @@ Var matmul(Var a, Var b) {
   return y;
 }
 
-Var linear(Var x, Var w, Var b) {
+Var linear(Var x, Var w, Var b, Activation act) {
   check_same_tape(x, w, "linear");
   const Shape &xs = x.shape(), &ws = w.shape();
   if (xs.rank() < 1 || ws.rank() != 2 || xs[xs.rank() - 1] != ws[1])
@@ -68,11 +84,18 @@ Var linear(Var x, Var w, Var b) {
   const Var y = b.valid() ? x.tape->record(ys, &linear_backward, {x, w, b})
                           : x.tape->record(ys, &linear_backward, {x, w});
   Node& n = x.tape->node(y.id);
-  n.ints = {rows, in, out, 0};
+  n.ints = {rows, in, out, static_cast<int64_t>(act)};
   Map yv(n.value, rows, out);
   const GemmThreads threads(rows, in, out);
   yv.noalias() = CMap(x.data(), rows, in) * CMap(w.data(), out, in).transpose();
   if (b.valid()) yv.rowwise() += CVec(b.data(), out);
+  float* v = n.value;
+  const int64_t count = rows * out;
+  // The same expressions as the relu and elu ops, so fused and unfused layers give the same bits.
+  if (act == Activation::relu)
+    for (int64_t i = 0; i < count; ++i) v[i] = v[i] > 0.0f ? v[i] : 0.0f;
+  else if (act == Activation::elu)
+    for (int64_t i = 0; i < count; ++i) v[i] = v[i] > 0.0f ? v[i] : std::expm1(v[i]);
   return y;
 }
 

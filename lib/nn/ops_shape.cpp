@@ -14,7 +14,9 @@ namespace {
 // Sums run in fixed blocks of double partials combined in order: the result does not depend on threads.
 constexpr int64_t kSumBlock = 1 << 14;
 
-double block_sum(const float* x, int64_t count) {
+// The sum of term(i) for i < count.
+template <class Term>
+double block_sum(int64_t count, Term term) {
   const int64_t blocks = (count + kSumBlock - 1) / kSumBlock;
   thread_local std::vector<double> partial;  // reused: no allocation per op once grown
   partial.assign(static_cast<size_t>(blocks), 0.0);
@@ -23,12 +25,32 @@ double block_sum(const float* x, int64_t count) {
   for (int64_t b = 0; b < blocks; ++b) {
     const int64_t end = std::min(count, (b + 1) * kSumBlock);
     double s = 0.0;
-    for (int64_t i = b * kSumBlock; i < end; ++i) s += x[i];
+    for (int64_t i = b * kSumBlock; i < end; ++i) s += term(i);
     parts[b] = s;
   }
   double total = 0.0;
   for (double p : partial) total += p;
   return total;
+}
+
+double block_sum(const float* x, int64_t count) {
+  return block_sum(count, [x](int64_t i) { return x[i]; });
+}
+
+// inputs a, b: d/da = 2 (a - b) g, d/db = -2 (a - b) g, in the float order of square(sub(a, b)).
+void squared_distance_backward(Tape& t, int32_t id) {
+  const Node& n = t.node(id);
+  const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
+  const float *a = t.node(ia).value, *b = t.node(ib).value;
+  float *ga = t.grad_of(ia), *gb = t.grad_of(ib);
+  const float g = n.grad[0];
+  const int64_t count = t.node(ia).shape.numel();
+#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
+  for (int64_t i = 0; i < count; ++i) {
+    const float gd = g * (2.0f * (a[i] - b[i]));
+    if (ga) ga[i] += gd;
+    if (gb) gb[i] -= gd;
+  }
 }
 
 // floats[0] is the scale (1 for sum, 1/n for mean).
@@ -165,6 +187,18 @@ void check_inputs(std::span<const Var> xs, const char* op) {
 }  // namespace
 
 Var sum(Var x) { return sum_all(x, 1.0f); }
+Var squared_distance(Var a, Var b) {
+  check_same_tape(a, b, "squared_distance");
+  if (!(a.shape() == b.shape()))
+    fail(DN_EINVAL, "squared_distance: shapes " + a.shape().str() + " and " + b.shape().str() + " differ");
+  const Var y = a.tape->record(Shape{}, &squared_distance_backward, {a, b});
+  const float *av = a.data(), *bv = b.data();
+  a.tape->node(y.id).value[0] = static_cast<float>(block_sum(a.numel(), [av, bv](int64_t i) {
+    const float d = av[i] - bv[i];
+    return d * d;
+  }));
+  return y;
+}
 Var mean(Var x) { return sum_all(x, 1.0f / static_cast<float>(std::max<int64_t>(x.numel(), 1))); }
 Var sum(Var x, int axis, bool keepdim) { return sum_axis(x, axis, keepdim, false); }
 Var mean(Var x, int axis, bool keepdim) { return sum_axis(x, axis, keepdim, true); }

@@ -185,3 +185,53 @@ TEST_CASE("matmul and linear: values and gradients") {
                   [&](Tape& t) { return linear(t.param(*x), t.param(*pw), t.param(*pbias)); });
   check_gradients({x.get(), pw.get()}, [&](Tape& t) { return linear(t.param(*x), t.param(*pw), Var{}); });
 }
+
+TEST_CASE("linear with a fused activation: the unfused values bitwise, and gradients") {
+  Rng rng(16);
+  auto x = random_param(Shape{6, 4}, rng, -1.5, 1.5, "x");
+  auto w = random_param(Shape{5, 4}, rng, -1, 1, "w");
+  auto b = random_param(Shape{5}, rng, -1, 1, "b");
+  for (const Activation act : {Activation::relu, Activation::elu}) {
+    CAPTURE(static_cast<int>(act));
+    Tape fused_tape, plain_tape;
+    const Var fused = linear(fused_tape.param(*x), fused_tape.param(*w), fused_tape.param(*b), act);
+    const Var pre = linear(plain_tape.param(*x), plain_tape.param(*w), plain_tape.param(*b));
+    const Var plain = act == Activation::relu ? relu(pre) : elu(pre);
+    int negative = 0;
+    for (int64_t i = 0; i < fused.numel(); ++i) {
+      CHECK(fused.data()[i] == plain.data()[i]);
+      negative += pre.data()[i] < 0.0f;
+    }
+    CHECK(negative > 3);  // both branches of the activation are exercised
+    // Same parameter gradients as the unfused pair, bit for bit.
+    std::vector<std::vector<float>> grads;
+    for (Tape* t : {&fused_tape, &plain_tape}) {
+      for (Parameter* p : {x.get(), w.get(), b.get()}) p->grad.fill(0.0f);
+      t->backward(sum(square(t == &fused_tape ? fused : plain)));
+      for (Parameter* p : {x.get(), w.get(), b.get()}) grads.emplace_back(p->grad.data(), p->grad.data() + p->grad.numel());
+    }
+    for (int k = 0; k < 3; ++k) CHECK(grads[static_cast<size_t>(k)] == grads[static_cast<size_t>(k + 3)]);
+    check_gradients({x.get(), w.get(), b.get()},
+                    [&](Tape& t) { return linear(t.param(*x), t.param(*w), t.param(*b), act); });
+  }
+  Tape t;
+  const Var img = t.constant(Shape{1, 1, 3, 3}, std::vector<float>(9, 1.0f));
+  const Var k = t.constant(Shape{1, 1, 2, 2}, std::vector<float>(4, 1.0f));
+  CHECK_THROWS_AS(conv2d(img, k, Var{}, 1, Activation::elu), dn::Error);
+}
+
+TEST_CASE("squared_distance: sum(square(a - b)) bit for bit, and gradients") {
+  Rng rng(17);
+  auto a = random_param(Shape{3, 2, 5}, rng, -1, 1, "a");
+  auto b = random_param(Shape{3, 2, 5}, rng, -1, 1, "b");
+  Tape t;
+  const Var fused = squared_distance(t.param(*a), t.param(*b));
+  const Var plain = sum(square(t.param(*a) - t.param(*b)));
+  CHECK(fused.shape() == Shape{});
+  CHECK(fused.item() == plain.item());
+  double expected = 0;
+  for (int64_t i = 0; i < a->value.numel(); ++i) expected += std::pow(a->value.data()[i] - b->value.data()[i], 2);
+  CHECK(fused.item() == doctest::Approx(expected).epsilon(1e-6));
+  check_gradients({a.get(), b.get()}, [&](Tape& t) { return squared_distance(t.param(*a), t.param(*b)); });
+  CHECK_THROWS_AS(squared_distance(t.param(*a), reshape(t.param(*b), Shape{6, 5})), dn::Error);
+}

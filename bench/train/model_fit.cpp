@@ -1,0 +1,156 @@
+// model_fit: train a fresh world model alone on the replay episodes of a run directory, and report how
+// well it predicts rewards on held-out episodes (MSE against the held-out reward variance, the fraction
+// of variance explained). Separates "the world model cannot see the reward" from "the policy cannot use
+// it" when a run does not learn.
+//
+//   model_fit RUN [--batch B] [--chunk L] [--updates N] [--eval-every K] [--holdout E] [--threads T] [--set k=v]...
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "envs/registry.h"
+#include "model/world_model.h"
+#include "nn/adam.h"
+#include "nn/tape.h"
+#include "nn/threads.h"
+#include "train/checkpoint.h"
+#include "train/config.h"
+#include "train/replay.h"
+#include "train/trainer.h"
+
+namespace fs = std::filesystem;
+using namespace dn;
+
+namespace {
+
+struct Options {
+  std::string run;
+  int batch = 16, chunk = 32, updates = 2000, eval_every = 200, holdout = 3, threads = 2;
+  std::vector<std::string> sets;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) throw std::runtime_error("missing value for " + a);
+      return argv[++i];
+    };
+    if (a == "--batch") o.batch = std::stoi(next());
+    else if (a == "--chunk") o.chunk = std::stoi(next());
+    else if (a == "--updates") o.updates = std::stoi(next());
+    else if (a == "--eval-every") o.eval_every = std::stoi(next());
+    else if (a == "--holdout") o.holdout = std::stoi(next());
+    else if (a == "--threads") o.threads = std::stoi(next());
+    else if (a == "--set") o.sets.push_back(next());
+    else if (o.run.empty() && a[0] != '-') o.run = a;
+    else throw std::runtime_error("unknown argument " + a);
+  }
+  if (o.run.empty()) throw std::runtime_error("usage: model_fit RUN [--batch B] [--chunk L] [--updates N] ...");
+  return o;
+}
+
+struct Split {
+  train::ReplayBuffer buffer{1, 1, 1, 1};
+  double reward_mean = 0, reward_var = 0;
+};
+
+void fill_batch(const train::ReplayBatch& rb, int S, model::SequenceBatch& out) {
+  out.time = rb.chunk;
+  out.batch = rb.batch;
+  out.images.resize(static_cast<size_t>(rb.chunk) * rb.batch * 3 * S * S);
+  model::frames_to_model_input(rb.frames.data(), static_cast<int64_t>(rb.chunk) * rb.batch, S, out.images.data());
+  out.actions = rb.actions;
+  out.rewards = rb.rewards;
+}
+
+int run(const Options& o) {
+  train::Config config = train::Config::preset("paper");
+  config.merge_toml_file((fs::path(o.run) / "config.toml").string());
+  for (const auto& s : o.sets) config.set(s);
+  config.validate();
+  nn::set_num_threads(o.threads);
+  auto env = envs::make_env(config.get_string("env.id"), 1);
+  const envs::EnvInfo info = env->info();
+  std::vector<train::ReplayBuffer::Episode> episodes;
+  for (int64_t e = 0;; ++e) {
+    const std::string path = train::episode_path(o.run, e);
+    if (!fs::exists(path)) break;
+    episodes.push_back(train::load_episode(path, info));
+  }
+  if (static_cast<int>(episodes.size()) <= o.holdout) throw std::runtime_error("not enough episodes in " + o.run);
+  Split train_split, test_split;
+  train_split.buffer = train::ReplayBuffer(info.obs_height, info.obs_width, info.obs_channels, info.action_dim);
+  test_split.buffer = train_split.buffer;
+  std::vector<train::ReplayBuffer::Episode> tr(episodes.begin(), episodes.end() - o.holdout),
+      te(episodes.end() - o.holdout, episodes.end());
+  for (auto* part : {&tr, &te}) {
+    double s = 0, s2 = 0, n = 0;
+    for (const auto& e : *part)
+      for (size_t t = 1; t < e.rewards.size(); ++t) s += e.rewards[t], s2 += e.rewards[t] * e.rewards[t], n += 1;
+    Split& sp = part == &tr ? train_split : test_split;
+    sp.reward_mean = s / n;
+    sp.reward_var = s2 / n - (s / n) * (s / n);
+  }
+  std::printf("episodes: %zu train (reward mean %.3f var %.3f), %zu held out (mean %.3f var %.3f)\n", tr.size(),
+              train_split.reward_mean, train_split.reward_var, te.size(), test_split.reward_mean, test_split.reward_var);
+  train_split.buffer.restore(std::move(tr));
+  test_split.buffer.restore(std::move(te));
+
+  train::Networks nets(config, info.action_dim, info.obs_height);
+  nn::Tape tape;
+  tape.set_release_grads(true);
+  Rng replay_rng(11), noise_rng(12), eval_rng(13);
+  train::ReplayBatch rb;
+  model::SequenceBatch batch;
+  const int S = info.obs_height;
+  double reward_mse_sum = 0, obs_sum = 0, klx_sum = 0, kly_sum = 0;
+  int window = 0;
+  for (int u = 1; u <= o.updates; ++u) {
+    train_split.buffer.sample(o.batch, o.chunk, replay_rng, rb);
+    fill_batch(rb, S, batch);
+    tape.clear();
+    nets.model_optimizer.zero_grad();
+    model::ObserveResult r = nets.model.observe(tape, batch, noise_rng);
+    tape.backward(r.loss);
+    nn::clip_grad_norm(nets.model.parameters(), config.get_float("model.grad_clip"));
+    nets.model_optimizer.step();
+    reward_mse_sum += r.terms.reward_mse, obs_sum += r.terms.obs_mse, klx_sum += r.terms.kl_x, kly_sum += r.terms.kl_y;
+    ++window;
+    if (u % o.eval_every == 0 || u == o.updates) {
+      // Held-out reward MSE on fixed batches (the eval RNG restarts, so every eval sees the same chunks).
+      eval_rng.reseed(13);
+      double test_mse = 0;
+      const int eval_batches = 4;
+      for (int k = 0; k < eval_batches; ++k) {
+        test_split.buffer.sample(o.batch, o.chunk, eval_rng, rb);
+        fill_batch(rb, S, batch);
+        tape.clear();
+        test_mse += nets.model.observe(tape, batch, noise_rng).terms.reward_mse / eval_batches;
+      }
+      std::printf("update %5d  train reward mse %.4f (R2 %.3f)  obs mse %.5f  kl_x %.2f kl_y %.2f  | held-out reward mse %.4f (R2 %.3f)\n",
+                  u, reward_mse_sum / window, 1 - reward_mse_sum / window / train_split.reward_var, obs_sum / window,
+                  klx_sum / window, kly_sum / window, test_mse, 1 - test_mse / test_split.reward_var);
+      std::fflush(stdout);
+      reward_mse_sum = obs_sum = klx_sum = kly_sum = 0;
+      window = 0;
+    }
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(parse(argc, argv));
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "model_fit: %s\n", e.what());
+    return 1;
+  }
+}
