@@ -38,10 +38,10 @@ const std::vector<KeySpec>& schema() {
       {"model.decoder_hidden", int64_t{1024}, "width of the decoder's first Linear", 1, 65536},
       {"model.reward_hidden", int64_t{400}, "hidden width of the reward heads", 1, 65536},
       {"model.min_std", 0.1, "std = softplus(raw) + min_std for every latent Gaussian", 0.0, 10.0},
-      {"model.kl.alpha", 1.0, "weight of all KL terms", 0.0, kInf},
+      {"model.kl.alpha", 1.0, "weight of all KL terms (-1: the paper's choice for the env: DMC 1, desk 2)", -1.0, kInf},
       {"model.kl.beta_x", 1.0, "weight of KL_x", 0.0, 1.0},
-      {"model.kl.beta_y", 0.25, "weight of KL_y (the paper's beta)", 0.0, 1.0},
-      {"model.kl.beta_z", 0.25, "weight of KL_z", 0.0, 1.0},
+      {"model.kl.beta_y", 0.25, "weight of KL_y, the paper's beta (-1: the paper's choice for the env, its Table 11)", -1.0, 1.0},
+      {"model.kl.beta_z", 0.25, "weight of KL_z (-1: as beta_y)", -1.0, 1.0},
       {"model.kl.free_nats_x", 3.0, "free nats of KL_x, per (t, b)", 0.0, kInf},
       {"model.kl.free_nats_y", 0.0, "free nats of KL_y", 0.0, kInf},
       {"model.kl.free_nats_z", 0.0, "free nats of KL_z", 0.0, kInf},
@@ -181,6 +181,13 @@ Config Config::preset(const std::string& name) {
     c.values_["test.episodes"] = int64_t{10};
     c.values_["test.policy"] = std::string("mean");
     c.values_["checkpoint.interval"] = int64_t{10000};
+    // The paper's per-environment KL weights (Table 11): beta 1 on noiseless envs. With the official
+    // default 0.25 a noiseless reacher puts its target (static, not controllable) into y, where KL is
+    // cheaper; r_x(x) + r_y(y) cannot then express "finger near target" and the policy, which sees x
+    // only, plays blind (measured: eval stayed at the random policy's level to 58k env steps).
+    c.values_["model.kl.alpha"] = -1.0;
+    c.values_["model.kl.beta_y"] = -1.0;
+    c.values_["model.kl.beta_z"] = -1.0;
     return c;
   }
   if (name == "debug") {
@@ -326,7 +333,57 @@ const std::string& Config::get_string(const std::string& key) const {
   return std::get<std::string>(it->second);
 }
 
+namespace {
+
+// The paper's beta for policy learning by backpropagation through the dynamics (Table 11), and alpha
+// (§B: 1 for DMC, 2 for RoboDesk, which has about twice the pixels). -1 when the env is not in the table.
+struct PaperKl {
+  double alpha = -1, beta = -1;
+};
+
+PaperKl paper_kl(const std::string& env_id) {
+  struct Row {
+    const char* task;
+    double noiseless, video, noisy_sensor, camera_jitter;
+  };
+  static const Row rows[] = {{"cheetah_run", 1, 0.125, 0.25, 0.25},
+                             {"walker_walk", 1, 0.25, 0.25, 0.5},
+                             {"reacher_easy", 1, 0.25, 0.25, 0.25}};
+  for (const Row& r : rows) {
+    const std::string task = r.task;
+    if (env_id == task || env_id == task + "_noiseless") return {1, r.noiseless};
+    if (env_id == task + "_video_background") return {1, r.video};
+    if (env_id == task + "_video_background_noisy_sensor") return {1, r.noisy_sensor};
+    if (env_id == task + "_video_background_camera_jitter") return {1, r.camera_jitter};
+  }
+  // RoboDesk: alpha 2 and beta 0.125 (§B); without its distractors, beta 1 as on every noiseless env.
+  if (env_id == "desk_tv_green_hue_noisy") return {2, 0.125};
+  if (env_id == "desk_tv_green_hue_noiseless") return {2, 1};
+  return {};
+}
+
+}  // namespace
+
+void Config::resolve_env_defaults() {
+  const std::string& env = get_string("env.id");
+  const PaperKl kl = paper_kl(env);
+  auto resolve = [&](const char* key, double value) {
+    if (get_float(key) != -1.0) return;
+    if (value < 0)
+      fail(DN_EINVAL, std::string("config key '") + key + "' is -1 (the paper's choice for the env), but the paper gives none for env '" +
+                          env + "': set a value");
+    values_[key] = value;
+  };
+  resolve("model.kl.alpha", kl.alpha);
+  resolve("model.kl.beta_y", kl.beta);
+  resolve("model.kl.beta_z", kl.beta);
+}
+
 void Config::validate() const {
+  for (const char* key : {"model.kl.alpha", "model.kl.beta_y", "model.kl.beta_z"}) {
+    const double v = get_float(key);
+    if (v < 0 && v != -1.0) fail(DN_EINVAL, std::string("config key '") + key + "' must be -1 (the paper's choice for the env) or >= 0");
+  }
   const double beta_fn = get_float("model.kl.beta_free_nats_x");
   if (beta_fn >= 0 && beta_fn > get_float("model.kl.beta_x"))
     fail(DN_EINVAL, "config key 'model.kl.beta_free_nats_x' must be <= 'model.kl.beta_x'");

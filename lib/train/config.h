@@ -34,6 +34,9 @@ class Config {
   bool get_bool(const std::string& key) const;
   const std::string& get_string(const std::string& key) const;
 
+  // Replace the keys set to -1 ("the paper's choice for the env": model.kl.alpha, beta_y, beta_z) by the
+  // paper's values for env.id. Throws DN_EINVAL naming the key when the paper has no value for the env.
+  void resolve_env_defaults();
   // Cross-key checks (for example beta_free_nats_x <= beta_x). Throws DN_EINVAL naming the keys.
   void validate() const;
 

@@ -117,6 +117,7 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
       run_dir_(run_dir),
       threads_(threads),
       replay_(1, 1, 1, 1) {
+  config_.resolve_env_defaults();
   config_.validate();
   if (threads < 1) fail(DN_EINVAL, "threads must be >= 1");
   nn::set_num_threads(threads);

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "core/error.h"
 #include "train/config.h"
@@ -51,6 +52,39 @@ TEST_CASE("config: presets differ where documented, and unknown presets are erro
   Config::preset("quick").validate();
   CHECK(status_of([] { Config::preset("fast"); }) == DN_EINVAL);
   CHECK(message_of([] { Config::preset("fast"); }).find("paper, quick, debug") != std::string::npos);
+}
+
+TEST_CASE("config: -1 KL weights resolve to the paper's per-environment choice") {
+  auto resolved = [](const std::string& env) {
+    Config c = Config::preset("quick");
+    c.set("env.id", env);
+    c.resolve_env_defaults();
+    c.validate();
+    return std::vector<double>{c.get_float("model.kl.alpha"), c.get_float("model.kl.beta_y"), c.get_float("model.kl.beta_z")};
+  };
+  CHECK(Config::preset("quick").get_float("model.kl.beta_y") == -1.0);
+  CHECK(resolved("reacher_easy") == std::vector<double>{1, 1, 1});  // noiseless: beta 1 (Table 11)
+  CHECK(resolved("reacher_easy_video_background") == std::vector<double>{1, 0.25, 0.25});
+  CHECK(resolved("cheetah_run_video_background") == std::vector<double>{1, 0.125, 0.125});
+  CHECK(resolved("walker_walk_video_background_camera_jitter") == std::vector<double>{1, 0.5, 0.5});
+  CHECK(resolved("cheetah_run_video_background_noisy_sensor") == std::vector<double>{1, 0.25, 0.25});
+  CHECK(resolved("desk_tv_green_hue_noisy") == std::vector<double>{2, 0.125, 0.125});
+  // An explicit value stays; the paper preset keeps the official default 0.25.
+  Config c = Config::preset("quick");
+  c.set("model.kl.beta_y=0.5");
+  c.resolve_env_defaults();
+  CHECK(c.get_float("model.kl.beta_y") == 0.5);
+  CHECK(c.get_float("model.kl.beta_z") == 1.0);
+  Config paper = Config::preset("paper");
+  paper.resolve_env_defaults();
+  CHECK(paper.get_float("model.kl.beta_y") == 0.25);
+  // No paper value for an env, or a negative weight other than -1: errors naming the key.
+  Config unknown = Config::preset("quick");
+  unknown.set("env.id=\"some_new_env\"");
+  CHECK(message_of([&] { unknown.resolve_env_defaults(); }).find("model.kl.alpha") != std::string::npos);
+  Config negative = Config::preset("paper");
+  negative.set("model.kl.beta_y=-0.5");
+  CHECK(message_of([&] { negative.validate(); }).find("model.kl.beta_y") != std::string::npos);
 }
 
 TEST_CASE("config: dreamer variant") {
