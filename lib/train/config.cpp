@@ -168,10 +168,11 @@ Config Config::preset(const std::string& name) {
   for (const auto& s : schema()) c.values_[s.key] = s.paper;
   if (name == "paper") return c;
   if (name == "quick") {
-    // Learning on reacher in about an hour on 2 cores, with the paper's networks: 16 chunks of 32 steps
-    // (512 frames, 1/5 of the paper's 2500) and 20 updates per 1000 env steps (1/5 of 100), so one
-    // update costs about 1/5 of the paper's and the run makes 1/25 of its gradient work. Measured: about
-    // 2-5 s per update on 2 shared cores; eval on reacher_easy rose from 75 (5k steps) to 130 (15k).
+    // The paper's networks at about an hour per 100k env steps on 2 cores: 16 chunks of 32 steps (512
+    // frames, 1/5 of the paper's 2500) and 20 updates per 1000 env steps (1/5 of 100), so one update
+    // costs about 1/5 of the paper's and the run makes 1/25 of its gradient work. Measured on
+    // reacher_easy: 1.7 s per update (model + policy) on 2 idle cores; eval stayed at the random level
+    // to 62k env steps (README, "Status of learning").
     c.values_["train.batch_size"] = int64_t{16};
     c.values_["train.chunk_length"] = int64_t{32};
     c.values_["train.prefill_steps"] = int64_t{5000};
