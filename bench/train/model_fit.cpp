@@ -60,15 +60,6 @@ struct Split {
   double reward_mean = 0, reward_var = 0;
 };
 
-void fill_batch(const train::ReplayBatch& rb, int S, model::SequenceBatch& out) {
-  out.time = rb.chunk;
-  out.batch = rb.batch;
-  out.images.resize(static_cast<size_t>(rb.chunk) * rb.batch * 3 * S * S);
-  model::frames_to_model_input(rb.frames.data(), static_cast<int64_t>(rb.chunk) * rb.batch, S, out.images.data());
-  out.actions = rb.actions;
-  out.rewards = rb.rewards;
-}
-
 int run(const Options& o) {
   train::Config config = train::Config::preset("paper");
   config.merge_toml_file((fs::path(o.run) / "config.toml").string());
@@ -113,13 +104,8 @@ int run(const Options& o) {
   int window = 0;
   for (int u = 1; u <= o.updates; ++u) {
     train_split.buffer.sample(o.batch, o.chunk, replay_rng, rb);
-    fill_batch(rb, S, batch);
-    tape.clear();
-    nets.model_optimizer.zero_grad();
-    model::ObserveResult r = nets.model.observe(tape, batch, noise_rng);
-    tape.backward(r.loss);
-    nn::clip_grad_norm(nets.model.parameters(), config.get_float("model.grad_clip"));
-    nets.model_optimizer.step();
+    train::to_model_batch(rb, S, batch);
+    const model::ObserveResult r = nets.model_step(tape, batch, noise_rng, config.get_float("model.grad_clip"));
     reward_mse_sum += r.terms.reward_mse, obs_sum += r.terms.obs_mse, klx_sum += r.terms.kl_x, kly_sum += r.terms.kl_y;
     ++window;
     if (u % o.eval_every == 0 || u == o.updates) {
@@ -129,7 +115,7 @@ int run(const Options& o) {
       const int eval_batches = 4;
       for (int k = 0; k < eval_batches; ++k) {
         test_split.buffer.sample(o.batch, o.chunk, eval_rng, rb);
-        fill_batch(rb, S, batch);
+        train::to_model_batch(rb, S, batch);
         tape.clear();
         test_mse += nets.model.observe(tape, batch, noise_rng).terms.reward_mse / eval_batches;
       }

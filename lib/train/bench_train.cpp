@@ -98,13 +98,7 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
   };
   auto model_update = [&] {
     model::frames_to_model_input(frames.data(), L * B, S, batch.images.data());
-    tape.clear();
-    nets.model_optimizer.zero_grad();
-    model::ObserveResult r = nets.model.observe(tape, batch, noise_rng);
-    tape.backward(r.loss);
-    nn::clip_grad_norm(nets.model.parameters(), clip);
-    nets.model_optimizer.step();
-    copy_start_features(r);
+    copy_start_features(nets.model_step(tape, batch, noise_rng, clip));
   };
   auto policy_update = [&] { nets.policy.update(tape, start_features, L * B, noise_rng); };
 

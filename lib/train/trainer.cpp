@@ -80,6 +80,26 @@ Networks::Networks(const Config& c, int64_t action_dim, int image_size)
       policy(model, policy_config(c), init_rng_),
       model_optimizer(model.parameters(), nn::AdamOptions{.lr = c.get_float("model.lr"), .eps = c.get_float("model.adam_eps")}) {}
 
+model::ObserveResult Networks::model_step(nn::Tape& tape, const model::SequenceBatch& batch, Rng& rng, double grad_clip) {
+  tape.clear();
+  model_optimizer.zero_grad();
+  model::ObserveResult r = model.observe(tape, batch, rng);
+  tape.backward(r.loss);
+  nn::clip_grad_norm(model.parameters(), grad_clip);
+  model_optimizer.step();
+  return r;
+}
+
+void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBatch& out) {
+  const int64_t frames = static_cast<int64_t>(replay.chunk) * replay.batch;
+  out.time = replay.chunk;
+  out.batch = replay.batch;
+  out.images.resize(static_cast<size_t>(frames) * 3 * image_size * image_size);
+  model::frames_to_model_input(replay.frames.data(), frames, image_size, out.images.data());
+  out.actions = replay.actions;
+  out.rewards = replay.rewards;
+}
+
 nn::TensorRefs Networks::parameter_tensors() const {
   nn::TensorRefs refs;
   add_named(refs, "model.", model.parameters());
@@ -157,27 +177,17 @@ void Trainer::train_round(Metrics& metrics) {
   const int64_t iterations = config_.get_int("train.iterations");
   const int B = static_cast<int>(config_.get_int("train.batch_size"));
   const int L = static_cast<int>(config_.get_int("train.chunk_length"));
-  const int S = info_.obs_height;
   const auto& sizes = nets_->model.config().sizes;
+  const double clip = config_.get_float("model.grad_clip");
   model::LossTerms sum{};
   agent::PolicyTerms policy_sum{};
   std::vector<float> start_features;
   for (int64_t it = 0; it < iterations; ++it) {
     replay_.sample(B, L, replay_rng_, replay_batch_);
-    batch_.time = L;
-    batch_.batch = B;
-    batch_.images.resize(static_cast<size_t>(L) * B * 3 * S * S);
-    model::frames_to_model_input(replay_batch_.frames.data(), static_cast<int64_t>(L) * B, S, batch_.images.data());
-    batch_.actions = replay_batch_.actions;
-    batch_.rewards = replay_batch_.rewards;
+    to_model_batch(replay_batch_, info_.obs_height, batch_);
 
     // World-model step (its optimiser steps before the policy's, as the reference code does).
-    tape_.clear();
-    nets_->model_optimizer.zero_grad();
-    model::ObserveResult r = nets_->model.observe(tape_, batch_, noise_rng_);
-    tape_.backward(r.loss);
-    nn::clip_grad_norm(nets_->model.parameters(), config_.get_float("model.grad_clip"));
-    nets_->model_optimizer.step();
+    model::ObserveResult r = nets_->model_step(tape_, batch_, noise_rng_, clip);
 
     // Policy step from every posterior x state, detached (values copied before the tape is reused).
     start_features.resize(static_cast<size_t>(L) * B * sizes.x_feature());

@@ -36,6 +36,9 @@ struct EvalResult {
   double mean = 0, stddev = 0;
 };
 
+// A sampled replay batch as world-model input (uint8 HWC frames to float CHW in [-0.5, 0.5]).
+void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBatch& out);
+
 // Networks and their optimisers, built from a config: what a checkpoint stores and an agent loads.
 class Networks {
   Rng init_rng_;  // first: the networks below draw their initial weights from it
@@ -52,6 +55,9 @@ class Networks {
   void load_parameters(const nn::SafetensorsContent& content);
   void export_optimizers(nn::TensorRefs& tensors, nn::Metadata& metadata) const;
   void import_optimizers(const nn::SafetensorsContent& content);
+
+  // One world-model gradient step on `batch` (the tape is cleared first); the result keeps the posteriors.
+  model::ObserveResult model_step(nn::Tape& tape, const model::SequenceBatch& batch, Rng& rng, double grad_clip);
 
   static model::WorldModelConfig model_config(const Config& c, int64_t action_dim, int image_size);
   static agent::PolicyConfig policy_config(const Config& c);
