@@ -54,7 +54,7 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
 DN_API void dn_bench_train_params_init(dn_bench_train_params* params) {
   if (params)
     *params = dn_bench_train_params{sizeof(dn_bench_train_params), nullptr, nullptr, 0, 0, 6, 2, 3,
-                                    DN_BENCH_TRAIN_ALL, 0, 1};
+                                    DN_BENCH_TRAIN_ALL, 0, 1, nullptr, 0};
 }
 
 DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_bench_row_fn on_row, void* user_data) {
@@ -78,6 +78,11 @@ DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_benc
     o.policy_update = (p.rows & DN_BENCH_TRAIN_POLICY) != 0;
     o.seed = p.seed;
     o.release_grads = p.release_grads != 0;
+    if (p.settings_count > 0) require(p.settings, "dn_bench_train_params.settings");
+    for (size_t i = 0; i < p.settings_count; ++i) {
+      require(p.settings[i], "dn_bench_train_params.settings[i]");
+      o.settings.emplace_back(p.settings[i]);
+    }
     const bool completed = dn::train::run_train_benchmarks(o, [&](const dn::train::TrainBenchRow& r) {
       const dn_bench_row row{sizeof(dn_bench_row),
                              r.name.c_str(),

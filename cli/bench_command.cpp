@@ -1,5 +1,6 @@
 // denoise bench: timing of environments (single-threaded), of the network engine and of one training
 // iteration, optionally side by side with the PyTorch reference (torch_ref/) run interleaved with ours.
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -127,7 +128,13 @@ std::string run_command(const std::string& command) {
   size_t n;
   while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) out.append(buf.data(), n);
   const int rc = pclose(pipe);
-  if (rc != 0) throw CliError("command failed (exit " + std::to_string(rc) + "): " + command);
+  if (rc != 0) {
+    // The child's own message (its last lines) says what went wrong; the command says where.
+    std::string tail = out.size() > 2000 ? out.substr(out.size() - 2000) : out;
+    while (!tail.empty() && (tail.back() == '\n' || tail.back() == ' ')) tail.pop_back();
+    throw CliError("command failed (exit " + std::to_string(WIFEXITED(rc) ? WEXITSTATUS(rc) : rc) + "): " + command +
+                   (tail.empty() ? "" : "\n" + tail));
+  }
   return out;
 }
 
@@ -356,6 +363,7 @@ struct TrainBenchOptions {
   bool json = false;
   bool child = false;  // internal: measure in this process (the parent runs one child per row)
   bool keep_grads = false;
+  std::vector<std::string> settings;  // --set key=value
   int rounds = 1;
   TorchRef torch;
 };
@@ -389,6 +397,10 @@ void run_train_rows_here(const TrainBenchOptions& o, int threads, int batch, int
   p.repeats = o.repeats;
   p.rows = rows;
   p.release_grads = o.keep_grads ? 0 : 1;
+  std::vector<const char*> settings;
+  for (const auto& s : o.settings) settings.push_back(s.c_str());
+  p.settings = settings.data();
+  p.settings_count = settings.size();
   bool as_json = json;
   check(dn_bench_train_run(
       &p,
@@ -411,12 +423,19 @@ std::string run_train_row_child(const TrainBenchOptions& o, int threads, int bat
                     std::to_string(o.repeats) + " --rows " + row;
   if (!o.model.empty()) cmd += " --model " + shell_quote(o.model);
   if (o.keep_grads) cmd += " --keep-grads";
+  for (const auto& s : o.settings) cmd += " --set " + shell_quote(s);
   return last_line_with(run_command(cmd + " 2>&1"), "\"ms\"", "denoise bench train --child");
 }
 
 void run_train_bench(const TrainBenchOptions& o) {
   uint32_t bits = 0;
   for (const auto& r : o.rows) bits |= train_row_bit(r);
+  if (o.torch.enabled && !o.settings.empty())
+    throw CliError("--set changes the networks or batch, and the PyTorch reference runs the preset's architecture: "
+                   "drop --torch or --set");
+  for (const auto& s : o.settings)
+    if (s.rfind("train.batch_size", 0) == 0 || s.rfind("train.chunk_length", 0) == 0)
+      throw CliError("--set " + s + ": use --batch and --chunk for the batch shape");
   if (o.child) {
     for (int threads : o.threads) run_train_rows_here(o, threads, o.batch, o.chunk, bits, o.json);
     return;
@@ -518,6 +537,7 @@ void add_bench_command(CLI::App& app) {
   train->add_option("--rows", train_opts->rows, "Rows to run: model_update, policy_update")
       ->delimiter(',')
       ->capture_default_str();
+  train->add_option("--set", train_opts->settings, "Config setting key=value on the preset (repeatable; not with --torch)");
   train->add_flag("--json", train_opts->json, "One JSON object per line");
   train->add_flag("--keep-grads", train_opts->keep_grads,
                   "Keep every intermediate gradient until the update ends (default: recycle them, as PyTorch frees them)");

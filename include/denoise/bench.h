@@ -98,6 +98,9 @@ typedef struct dn_bench_train_params {
   uint64_t seed;          /* seed of the weights and the synthetic uint8 batches; default 0 */
   int32_t release_grads;  /* 1 (default): recycle intermediate gradient buffers during backward (lower peak
                              memory, same results); 0: keep every gradient until the next update */
+  const char* const* settings; /* Nullable: settings_count "key=value" config settings (as dn_trainer_params),
+                                  applied after batch and chunk, e.g. "model.cnn_depth=16" */
+  size_t settings_count;
 } dn_bench_train_params;
 
 /* Set params to the defaults (struct_size included). */
@@ -107,7 +110,7 @@ DN_API void dn_bench_train_params_init(dn_bench_train_params* params);
  * timed as in training; one row each through on_row (not NULL). peak_rss_mb is the process's VmHWM after
  * the row, so run one configuration per process to attribute it (a policy row run alone restarts VmHWM
  * after the untimed forward pass that makes its start states). params may be NULL (defaults). Errors:
- * DN_EINVAL (on_row NULL, bad sizes, unknown preset or model), DN_EVERSION, DN_ENOMEM, DN_EABORTED. */
+ * DN_EINVAL (on_row NULL, bad sizes, unknown preset or model, a bad setting: the message names the key), DN_EVERSION, DN_ENOMEM, DN_EABORTED. */
 DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_bench_row_fn on_row, void* user_data);
 
 DN_END_DECL

@@ -59,6 +59,7 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
   if (!o.model.empty()) config.apply_model_variant(o.model);
   if (o.batch > 0) config.set("train.batch_size", std::to_string(o.batch));
   if (o.chunk > 0) config.set("train.chunk_length", std::to_string(o.chunk));
+  for (const auto& s : o.settings) config.set(s);
   config.resolve_env_defaults();
   config.validate();
   const int64_t B = config.get_int("train.batch_size"), L = config.get_int("train.chunk_length");

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace dn::train {
 
@@ -20,6 +21,7 @@ struct TrainBenchOptions {
   bool model_update = true, policy_update = true;
   uint64_t seed = 0;
   bool release_grads = true;  // nn::Tape::set_release_grads on the update tape
+  std::vector<std::string> settings;  // "key=value" config settings applied after batch and chunk
 };
 
 struct TrainBenchRow {

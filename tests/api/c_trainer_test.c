@@ -69,6 +69,12 @@ static void* play_episode(void* arg) {
   return NULL;
 }
 
+static int32_t count_row(const dn_bench_row* row, void* user) {
+  (void)row;
+  ++*(int*)user;
+  return 0;
+}
+
 int main(void) {
   char run_dir[] = "/tmp/denoise_c_trainer_XXXXXX";
   dn_trainer_params params;
@@ -119,6 +125,28 @@ int main(void) {
   params.struct_size = sizeof(params);
   EXPECT(dn_trainer_create(NULL, &params) == DN_EINVAL);
   dn_trainer_destroy(NULL); /* a no-op */
+
+  /* The training benchmark takes the same settings: applied (a bad value is refused naming the key). */
+  {
+    dn_bench_train_params bp;
+    const char* depth_zero[] = {"model.cnn_depth=0"};
+    const char* small_policy[] = {"policy.hidden=8", "policy.horizon=3"};
+    dn_bench_train_params_init(&bp);
+    EXPECT(bp.settings == NULL && bp.settings_count == 0);
+    bp.preset = "debug";
+    bp.threads = 1;
+    bp.repeats = 1;
+    bp.rows = DN_BENCH_TRAIN_POLICY;
+    bp.settings_count = 1;
+    EXPECT(dn_bench_train_run(&bp, count_row, &i) == DN_EINVAL); /* settings NULL with a count */
+    bp.settings = depth_zero;
+    EXPECT(dn_bench_train_run(&bp, count_row, &i) == DN_EINVAL);
+    EXPECT(contains(dn_last_error(), "model.cnn_depth"));
+    bp.settings = small_policy;
+    bp.settings_count = 2;
+    i = 0;
+    EXPECT(dn_bench_train_run(&bp, count_row, &i) == DN_OK && i == 1);
+  }
 
   /* Train with a callback that stops: the run ends at its episode's end (2000) with a checkpoint. */
   params.run_dir = run_dir;
