@@ -100,11 +100,15 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
     for (nn::Parameter* p : value_->parameters()) frozen.push_back(p);
     nn::FreezeGuard freeze(frozen);
 
-    std::vector<Var> imagined;
+    std::vector<Var> imagined, entropies;
+    const bool entropy_bonus = config_.actor_entropy > 0;
     double std_sum = 0, abs_sum = 0;
     for (int64_t k = 0; k < H; ++k) {
       const model::Gaussian d = actor_->distribution(tape.detach(nn::concat({h, s}, 1)));  // the input is stop-gradient
-      const Var action = nn::tanh(nn::normal_rsample(d.mean, d.std, rng));
+      const Var u = nn::normal_rsample(d.mean, d.std, rng);
+      const Var action = nn::tanh(u);
+      // The action that leads to s_{k+1} is weighted with R_k (k < H - 1), as DreamerV2 aligns them.
+      if (entropy_bonus && k < H - 1) entropies.push_back(-nn::tanh_normal_log_prob_sum(u, d.mean, d.std));
       for (int64_t i = 0; i < action.numel(); ++i) {
         std_sum += d.std.data()[i];
         abs_sum += std::fabs(action.data()[i]);
@@ -119,7 +123,13 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
     std::vector<float> w(static_cast<size_t>(H - 1));
     for (int64_t k = 0; k < H - 1; ++k) w[static_cast<size_t>(k)] = static_cast<float>(std::pow(config_.discount, k));
     weights = tape.constant(nn::Shape{H - 1, 1}, w);
-    const Var actor_loss = -nn::mean(weights * returns);
+    Var objective = returns;
+    if (entropy_bonus) {
+      const Var entropy = nn::stack(entropies, 0);  // [H-1, N]
+      terms.entropy = nn::mean(entropy).item();
+      objective = returns + entropy * static_cast<float>(config_.actor_entropy);
+    }
+    const Var actor_loss = -nn::mean(weights * objective);
     actor_opt_->zero_grad();
     tape.backward(actor_loss);
     terms.actor_grad_norm = nn::clip_grad_norm(actor_->parameters(), config_.grad_clip);

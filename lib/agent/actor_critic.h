@@ -20,6 +20,11 @@ struct PolicyConfig {
   double actor_lr = 8e-5, value_lr = 8e-5, grad_clip = 100.0, adam_eps = 1e-7;
   int64_t hidden = 400, actor_layers = 4, value_layers = 3;
   double mean_scale = 5.0, init_std = 5.0, min_std = 1e-4;
+  // Weight eta of an entropy bonus on the imagined actions (0: none, as Dreamer V1 and the paper). The
+  // actor loss becomes -mean(w (R - eta log pi(a))), DreamerV2's form, with -log pi(a) estimated from
+  // the reparameterised sample. At the tanh bounds the return's gradient vanishes (1 - a^2 -> 0) while
+  // this one does not, so it keeps a saturated actor able to move.
+  double actor_entropy = 0.0;
 };
 
 // The actor's tanh-Normal: a = tanh(u), u ~ N(mean, std) with mean = s tanh(m / s) and
@@ -46,6 +51,7 @@ struct PolicyTerms {
   double actor_loss = 0, value_loss = 0, imagined_reward = 0, imagined_value = 0, actor_grad_norm = 0, value_grad_norm = 0;
   double actor_std = 0;   // mean pre-tanh std over imagined steps (a collapse to min_std shows here)
   double action_abs = 0;  // mean |a| over imagined steps (near 1: saturated, bang-bang actions)
+  double entropy = 0;     // mean estimate -log pi(a) over the weighted steps (only when actor_entropy > 0)
 };
 
 class DynamicsBackprop {

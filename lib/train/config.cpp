@@ -63,6 +63,9 @@ const std::vector<KeySpec>& schema() {
       {"policy.mean_scale", 5.0, "actor mean = mean_scale * tanh(m / mean_scale)", 1e-6, kInf},
       {"policy.init_std", 5.0, "actor std at a zero raw output", 1e-6, kInf},
       {"policy.min_std", 1e-4, "actor minimum std", 0.0, kInf},
+      {"policy.actor_entropy", 0.0,
+       "weight of the actor's entropy bonus, -mean(w (R - eta log pi)) (0: none, as the paper; DreamerV2 adds one)", 0.0,
+       kInf},
       // Schedule, replay and exploration (§3).
       {"train.batch_size", int64_t{50}, "chunks per batch B", 1, 100000},
       {"train.chunk_length", int64_t{50}, "steps per chunk L", 2, 100000},

@@ -69,6 +69,7 @@ agent::PolicyConfig Networks::policy_config(const Config& c) {
   p.actor_layers = c.get_int("policy.actor_layers");
   p.value_layers = c.get_int("policy.value_layers");
   p.mean_scale = c.get_float("policy.mean_scale");
+  p.actor_entropy = c.get_float("policy.actor_entropy");
   p.init_std = c.get_float("policy.init_std");
   p.min_std = c.get_float("policy.min_std");
   return p;
@@ -205,7 +206,8 @@ void Trainer::train_round(Metrics& metrics) {
     policy_sum = {policy_sum.actor_loss + p.actor_loss, policy_sum.value_loss + p.value_loss,
                   policy_sum.imagined_reward + p.imagined_reward, policy_sum.imagined_value + p.imagined_value,
                   policy_sum.actor_grad_norm + p.actor_grad_norm, policy_sum.value_grad_norm + p.value_grad_norm,
-                  policy_sum.actor_std + p.actor_std, policy_sum.action_abs + p.action_abs};
+                  policy_sum.actor_std + p.actor_std, policy_sum.action_abs + p.action_abs,
+                  policy_sum.entropy + p.entropy};
   }
   const double seconds = seconds_since(start);
   train_seconds_ += seconds;
@@ -226,6 +228,7 @@ void Trainer::train_round(Metrics& metrics) {
                                  {"train/policy/action_abs", policy_sum.action_abs / n},
                                  {"train/updates", static_cast<double>(updates_)},
                                  {"train/updates_per_s", n / seconds}});
+  if (config_.get_float("policy.actor_entropy") > 0) metrics.push_back({"train/policy/entropy", policy_sum.entropy / n});
 }
 
 EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode,

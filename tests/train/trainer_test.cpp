@@ -233,3 +233,32 @@ TEST_CASE("policy: test action modes: mean is tanh of the actor's mean, sample_m
   CHECK(Config::preset("paper").get_string("test.policy") == "sample_mode");
   CHECK(Config::preset("quick").get_string("test.policy") == "mean");
 }
+
+TEST_CASE("policy: the entropy bonus pulls a saturated actor off the tanh bounds (policy.actor_entropy)") {
+  // The actor starts with std 5: most tanh-Normal samples sit at the bounds (|a| near 1), where the
+  // return's gradient vanishes. A dominant entropy weight must raise the entropy estimate and bring the
+  // actions inside; without it the estimate is not computed at all.
+  auto run = [](double eta, std::vector<dn::agent::PolicyTerms>& log) {
+    Config c = Config::preset("debug");
+    c.set("policy.actor_entropy", std::to_string(eta));
+    c.set("policy.actor_lr", "0.001");
+    dn::train::Networks nets(c, 2, 64);
+    const int64_t n = 32, xf = nets.model.config().sizes.x_feature();
+    std::vector<float> starts(static_cast<size_t>(n * xf));
+    dn::Rng data(3);
+    for (float& v : starts) v = static_cast<float>(data.uniform(-1, 1));
+    dn::nn::Tape tape;
+    dn::Rng rng(4);
+    for (int i = 0; i < 60; ++i) log.push_back(nets.policy.update(tape, starts, n, rng));
+  };
+  std::vector<dn::agent::PolicyTerms> with, without;
+  run(1.0, with);
+  run(0.0, without);
+  CHECK(with.front().action_abs > 0.75);  // saturated at the start
+  CHECK(with.back().action_abs < with.front().action_abs - 0.15);
+  CHECK(with.back().entropy > with.front().entropy + 0.5);  // measured: -8.05 -> 0.75
+  CHECK(with.back().actor_std < with.front().actor_std);  // std 5 saturates; the entropy peaks near std 1
+  CHECK(without.back().entropy == 0.0);
+  CHECK(without.back().action_abs > with.back().action_abs + 0.3);  // measured: 0.93 against 0.40
+  CHECK(std::isfinite(with.back().actor_loss));
+}
