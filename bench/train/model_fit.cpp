@@ -100,13 +100,14 @@ int run(const Options& o) {
   train::ReplayBatch rb;
   model::SequenceBatch batch;
   const int S = info.obs_height;
-  double reward_mse_sum = 0, obs_sum = 0, klx_sum = 0, kly_sum = 0;
+  double reward_mse_sum = 0, obs_sum = 0, klx_sum = 0, kly_sum = 0, norm_sum = 0;
   int window = 0;
   for (int u = 1; u <= o.updates; ++u) {
     train_split.buffer.sample(o.batch, o.chunk, replay_rng, rb);
     train::to_model_batch(rb, S, batch);
     const model::ObserveResult r = nets.model_step(tape, batch, noise_rng, config.get_float("model.grad_clip"));
     reward_mse_sum += r.terms.reward_mse, obs_sum += r.terms.obs_mse, klx_sum += r.terms.kl_x, kly_sum += r.terms.kl_y;
+    norm_sum += r.grad_norm;
     ++window;
     if (u % o.eval_every == 0 || u == o.updates) {
       // Held-out reward MSE on fixed batches (the eval RNG restarts, so every eval sees the same chunks).
@@ -119,11 +120,11 @@ int run(const Options& o) {
         tape.clear();
         test_mse += nets.model.observe(tape, batch, noise_rng).terms.reward_mse / eval_batches;
       }
-      std::printf("update %5d  train reward mse %.4f (R2 %.3f)  obs mse %.5f  kl_x %.2f kl_y %.2f  | held-out reward mse %.4f (R2 %.3f)\n",
+      std::printf("update %5d  train reward mse %.4f (R2 %.3f)  obs mse %.5f  kl_x %.2f kl_y %.2f  grad norm %.0f  | held-out reward mse %.4f (R2 %.3f)\n",
                   u, reward_mse_sum / window, 1 - reward_mse_sum / window / train_split.reward_var, obs_sum / window,
-                  klx_sum / window, kly_sum / window, test_mse, 1 - test_mse / test_split.reward_var);
+                  klx_sum / window, kly_sum / window, norm_sum / window, test_mse, 1 - test_mse / test_split.reward_var);
       std::fflush(stdout);
-      reward_mse_sum = obs_sum = klx_sum = kly_sum = 0;
+      reward_mse_sum = obs_sum = klx_sum = kly_sum = norm_sum = 0;
       window = 0;
     }
   }

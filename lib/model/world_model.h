@@ -42,6 +42,7 @@ struct ObserveResult {
   nn::Var loss;
   LossTerms terms;
   std::vector<LatentState> posteriors;  // one per time step, [B, ...]
+  double grad_norm = 0;                  // global L2 norm of the gradients before clipping (set by a training step)
 };
 
 class WorldModel : public nn::Module {

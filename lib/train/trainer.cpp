@@ -86,7 +86,7 @@ model::ObserveResult Networks::model_step(nn::Tape& tape, const model::SequenceB
   model_optimizer.zero_grad();
   model::ObserveResult r = model.observe(tape, batch, rng);
   tape.backward(r.loss);
-  nn::clip_grad_norm(model.parameters(), grad_clip);
+  r.grad_norm = nn::clip_grad_norm(model.parameters(), grad_clip);
   model_optimizer.step();
   return r;
 }
@@ -182,6 +182,7 @@ void Trainer::train_round(Metrics& metrics) {
   const double clip = config_.get_float("model.grad_clip");
   model::LossTerms sum{};
   agent::PolicyTerms policy_sum{};
+  double model_grad_norm_sum = 0;
   std::vector<float> start_features;
   for (int64_t it = 0; it < iterations; ++it) {
     replay_.sample(B, L, replay_rng_, replay_batch_);
@@ -201,6 +202,7 @@ void Trainer::train_round(Metrics& metrics) {
     const agent::PolicyTerms p = nets_->policy.update(tape_, start_features, static_cast<int64_t>(L) * B, noise_rng_);
     ++updates_;
     const auto& t = r.terms;
+    model_grad_norm_sum += r.grad_norm;
     sum = {sum.total + t.total, sum.obs_nll + t.obs_nll, sum.reward_nll + t.reward_nll, sum.kl_x + t.kl_x,
            sum.kl_y + t.kl_y, sum.kl_z + t.kl_z, sum.obs_mse + t.obs_mse, sum.reward_mse + t.reward_mse};
     policy_sum = {policy_sum.actor_loss + p.actor_loss, policy_sum.value_loss + p.value_loss,
@@ -226,6 +228,9 @@ void Trainer::train_round(Metrics& metrics) {
                                  {"train/policy/imagined_value", policy_sum.imagined_value / n},
                                  {"train/policy/actor_std", policy_sum.actor_std / n},
                                  {"train/policy/action_abs", policy_sum.action_abs / n},
+                                 {"train/grad_norm/model", model_grad_norm_sum / n},
+                                 {"train/grad_norm/actor", policy_sum.actor_grad_norm / n},
+                                 {"train/grad_norm/value", policy_sum.value_grad_norm / n},
                                  {"train/updates", static_cast<double>(updates_)},
                                  {"train/updates_per_s", n / seconds}});
   if (config_.get_float("policy.actor_entropy") > 0) metrics.push_back({"train/policy/entropy", policy_sum.entropy / n});
