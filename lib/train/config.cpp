@@ -171,16 +171,25 @@ Config Config::preset(const std::string& name) {
   for (const auto& s : schema()) c.values_[s.key] = s.paper;
   if (name == "paper") return c;
   if (name == "quick") {
-    // The paper's networks at about an hour per 100k env steps on 2 cores: 16 chunks of 32 steps (512
-    // frames, 1/5 of the paper's 2500) and 20 updates per 1000 env steps (1/5 of 100), so one update
-    // costs about 1/5 of the paper's and the run makes 1/25 of its gradient work. Measured on
-    // reacher_easy: 1.7 s per update (model + policy) on 2 idle cores; eval stayed at the random level
-    // to 62k env steps (README, "Status of learning").
+    // About an hour per 100k env steps on 2 cores, spent on more updates of smaller networks. At the
+    // paper's widths that hour buys about 2000 updates of 16 x 32 (1.5 s each), the actor settles on one
+    // constant action at the tanh bound and no run beat the constant-spin ceiling (eval max <= 467). Here:
+    // conv depth 8 (embedding 256), decoder 256 and reward heads 200 wide, actor and value 100 wide, the
+    // same x/y latents; 60 updates of 16 x 32 per 1000 env steps (about 5700 per 100k, 0.47 s each
+    // measured), and an entropy bonus of 0.01 on the imagined actions. Measured on reacher_easy (seed 1,
+    // 48 min): test episodes that reach and hold the target (returns 909-990) from 45k env steps on; the
+    // mean over 40 episodes at 100k is 129.9 (random 64.5). README, "Status of learning".
+    c.values_["model.cnn_depth"] = int64_t{8};
+    c.values_["model.embedding_size"] = int64_t{256};
+    c.values_["model.decoder_hidden"] = int64_t{256};
+    c.values_["model.reward_hidden"] = int64_t{200};
+    c.values_["policy.hidden"] = int64_t{100};
+    c.values_["policy.actor_entropy"] = 0.01;
     c.values_["train.batch_size"] = int64_t{16};
     c.values_["train.chunk_length"] = int64_t{32};
     c.values_["train.prefill_steps"] = int64_t{5000};
     c.values_["train.interval"] = int64_t{1000};
-    c.values_["train.iterations"] = int64_t{20};
+    c.values_["train.iterations"] = int64_t{60};
     c.values_["test.interval"] = int64_t{10000};
     c.values_["test.episodes"] = int64_t{10};
     c.values_["test.policy"] = std::string("mean");
