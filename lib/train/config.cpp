@@ -177,7 +177,7 @@ Config Config::preset(const std::string& name) {
     // conv depth 8 (embedding 256), decoder 256 and reward heads 200 wide, actor and value 100 wide, the
     // same x/y latents; 60 updates of 16 x 32 per 1000 env steps (about 5700 per 100k, 0.47 s each
     // measured), and an entropy bonus of 0.01 on the imagined actions. Measured on reacher_easy (seed 1,
-    // 48 min): test episodes that reach and hold the target (returns 909-990) from 45k env steps on; the
+    // 51 min): test episodes that reach and hold the target (returns 909-990) from 45k env steps on; the
     // mean over 40 episodes at 100k is 129.9 (random 64.5). README, "Status of learning".
     c.values_["model.cnn_depth"] = int64_t{8};
     c.values_["model.embedding_size"] = int64_t{256};
