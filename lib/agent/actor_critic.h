@@ -52,6 +52,13 @@ struct PolicyTerms {
   double actor_std = 0;   // mean pre-tanh std over imagined steps (a collapse to min_std shows here)
   double action_abs = 0;  // mean |a| over imagined steps (near 1: saturated, bang-bang actions)
   double entropy = 0;     // mean estimate -log pi(a) over the weighted steps (only when actor_entropy > 0)
+
+  PolicyTerms& operator+=(const PolicyTerms& o) {  // sums over a training round's updates
+    actor_loss += o.actor_loss, value_loss += o.value_loss, imagined_reward += o.imagined_reward;
+    imagined_value += o.imagined_value, actor_grad_norm += o.actor_grad_norm, value_grad_norm += o.value_grad_norm;
+    actor_std += o.actor_std, action_abs += o.action_abs, entropy += o.entropy;
+    return *this;
+  }
 };
 
 class DynamicsBackprop {

@@ -36,6 +36,12 @@ struct SequenceBatch {
 // Scalar terms of the loss, for logging (train/loss/<term>).
 struct LossTerms {
   double total = 0, obs_nll = 0, reward_nll = 0, kl_x = 0, kl_y = 0, kl_z = 0, obs_mse = 0, reward_mse = 0;
+
+  LossTerms& operator+=(const LossTerms& o) {  // sums over a training round's updates
+    total += o.total, obs_nll += o.obs_nll, reward_nll += o.reward_nll, kl_x += o.kl_x, kl_y += o.kl_y;
+    kl_z += o.kl_z, obs_mse += o.obs_mse, reward_mse += o.reward_mse;
+    return *this;
+  }
 };
 
 struct ObserveResult {

@@ -201,15 +201,9 @@ void Trainer::train_round(Metrics& metrics) {
       }
     const agent::PolicyTerms p = nets_->policy.update(tape_, start_features, static_cast<int64_t>(L) * B, noise_rng_);
     ++updates_;
-    const auto& t = r.terms;
     model_grad_norm_sum += r.grad_norm;
-    sum = {sum.total + t.total, sum.obs_nll + t.obs_nll, sum.reward_nll + t.reward_nll, sum.kl_x + t.kl_x,
-           sum.kl_y + t.kl_y, sum.kl_z + t.kl_z, sum.obs_mse + t.obs_mse, sum.reward_mse + t.reward_mse};
-    policy_sum = {policy_sum.actor_loss + p.actor_loss, policy_sum.value_loss + p.value_loss,
-                  policy_sum.imagined_reward + p.imagined_reward, policy_sum.imagined_value + p.imagined_value,
-                  policy_sum.actor_grad_norm + p.actor_grad_norm, policy_sum.value_grad_norm + p.value_grad_norm,
-                  policy_sum.actor_std + p.actor_std, policy_sum.action_abs + p.action_abs,
-                  policy_sum.entropy + p.entropy};
+    sum += r.terms;
+    policy_sum += p;
   }
   const double seconds = seconds_since(start);
   train_seconds_ += seconds;
