@@ -56,7 +56,8 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
                          dn::agent::test_action_mode(agent->impl->config.get_string("test.policy")) ==
                                  dn::agent::ActionMode::Mean
                              ? DN_ACT_MEAN
-                             : DN_ACT_MODE};
+                             : DN_ACT_MODE,
+                         i.action_repeat};
   });
 }
 

@@ -1,6 +1,8 @@
 // C handles over dn::envs::Environment.
 #include "denoise/env.h"
 
+#include <cstddef>
+
 #include "bindings_c/guard.h"
 #include "envs/registry.h"
 
@@ -9,6 +11,7 @@ struct dn_env {
 };
 
 using dn::capi::check_struct_size;
+using dn::capi::check_struct_size_since;
 using dn::capi::guard;
 using dn::capi::require;
 
@@ -30,7 +33,7 @@ DN_API const char* dn_env_id(size_t i) {
 }
 
 DN_API void dn_env_params_init(dn_env_params* params) {
-  if (params) *params = dn_env_params{sizeof(dn_env_params), nullptr, 1000, 0};
+  if (params) *params = dn_env_params{sizeof(dn_env_params), nullptr, 1000, 0, 0};
 }
 
 DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uint64_t seed,
@@ -41,11 +44,19 @@ DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uin
     require(env_id, "env_id");
     dn::envs::EnvParams p;
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_env_params), "dn_env_params");
+      // 0.1.0's dn_env_params ended before action_repeat.
+      const bool current = check_struct_size_since(params->struct_size, offsetof(dn_env_params, action_repeat),
+                                                   sizeof(dn_env_params), "dn_env_params");
       if (params->video_dir) p.video_dir = params->video_dir;
       if (params->video_frames < 1) dn::fail(DN_EINVAL, "dn_env_params.video_frames must be >= 1");
       p.video_frames = params->video_frames;
       p.video_restart_each_episode = params->video_restart_each_episode != 0;
+      if (current) {
+        if (params->action_repeat < 0)
+          dn::fail(DN_EINVAL, "dn_env_params.action_repeat is " + std::to_string(params->action_repeat) +
+                                  "; it must be >= 1 (or 0: the env's own)");
+        p.action_repeat = params->action_repeat;
+      }
     }
     auto env = std::make_unique<dn_env>();
     env->impl = dn::envs::make_env(env_id, seed, p);

@@ -45,7 +45,7 @@ void run_eval(const EvalOptions& o) {
   std::vector<double> returns;
   for (int e = 0; e < o.episodes; ++e) {
     const uint64_t seed = o.seed + static_cast<uint64_t>(e);
-    Env env(env_id, seed);
+    Env env(env_id, seed, ainfo.action_repeat);
     if (env.info().action_dim != ainfo.action_dim || env.info().obs_height != ainfo.obs_height)
       throw CliError("env " + env_id + " does not match the agent's action or image size");
     dn_agent_state* state = nullptr;

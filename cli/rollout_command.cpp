@@ -20,6 +20,7 @@ struct RolloutOptions {
   std::string out;
   int scale = 4;
   bool no_video = false;
+  int action_repeat = 0;  // 0: the env's own
 };
 
 void run_rollout(const RolloutOptions& o) {
@@ -33,7 +34,7 @@ void run_rollout(const RolloutOptions& o) {
   for (int episode = 0; episode < o.episodes; ++episode) {
     // Episode i uses env seed (seed + i), so any single episode can be reproduced on its own.
     const uint64_t seed = o.seed + static_cast<uint64_t>(episode);
-    Env env(o.env_id, seed);
+    Env env(o.env_id, seed, o.action_repeat);
     const auto& info = env.info();
     std::vector<uint8_t> obs(env.obs_size());
     std::vector<float> action(info.action_dim, 0.0f);
@@ -90,6 +91,10 @@ void add_rollout_command(CLI::App& app) {
   cmd->add_option("--out", opts->out, "Output directory (episode-NNN.mp4, episode-NNN.png, returns.jsonl)")->required();
   cmd->add_option("--scale", opts->scale, "Integer upscaling of video and PNG frames (1 = raw observation)")
       ->check(CLI::Range(1, 16))
+      ->capture_default_str();
+  cmd->add_option("--action-repeat", opts->action_repeat,
+                  "Control steps per agent step, rewards summed (0: the env's own, 2 for every env here)")
+      ->check(CLI::Range(0, 1000))
       ->capture_default_str();
   cmd->add_flag("--no-video", opts->no_video, "Write only returns.jsonl and skip rendering (physics only)");
   cmd->callback([opts] { run_rollout(*opts); });

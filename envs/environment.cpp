@@ -18,7 +18,8 @@ Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, ui
                 config.render_height > 0 ? config.render_height : config.height, config.supersample),
       clipped_action_(task_->action_dim()) {
   if (config.action_repeat < 1 || config.max_control_steps < config.action_repeat)
-    fail(DN_EINVAL, "env config: action_repeat must be >= 1 and <= max_control_steps");
+    fail(DN_EINVAL, "action_repeat is " + std::to_string(config.action_repeat) + "; it must be in [1, " +
+                        std::to_string(config.max_control_steps) + "] (the episode's control steps)");
   if (distractors.noisy_sensor && !distractors.video_background)
     fail(DN_EINVAL, "the noisy sensor reads the video background, which is off");
   if (distractors.video_background) {
@@ -60,7 +61,7 @@ EnvInfo Environment::info() const {
                  3,
                  task_->state_dim(),
                  static_cast<int>(noise_names_.size()),
-                 config_.max_control_steps / config_.action_repeat,
+                 (config_.max_control_steps + config_.action_repeat - 1) / config_.action_repeat,
                  config_.action_repeat,
                  physics_dt * task_->physics_steps_per_control_step(),
                  physics_dt};
@@ -122,12 +123,13 @@ StepOutcome Environment::step(const float* action, size_t action_dim, uint8_t* o
     task_->control_step(clipped_action_.data());
     out.reward += task_->reward(sensor_noise);
     ++control_steps_;
+    ++out.control_steps;
     out.truncated = control_steps_ >= config_.max_control_steps;
     // As in Denoised MDP, the noise processes do not advance on the control step that ends the episode.
-    if (!out.truncated)
-      for (const auto& layer : layers_) layer->advance();
+    if (out.truncated) break;  // a repeat that does not divide the time limit ends the episode early
+    for (const auto& layer : layers_) layer->advance();
   }
-  out.episode_step = control_steps_ / config_.action_repeat;
+  out.episode_step = (control_steps_ + config_.action_repeat - 1) / config_.action_repeat;
   episode_running_ = !out.truncated;
   if (obs) render(obs);
   return out;

@@ -49,6 +49,7 @@ struct StepOutcome {
   bool terminated = false;
   bool truncated = false;
   int episode_step = 0;  // agent steps so far in this episode
+  int control_steps = 0; // control steps this agent step took: action_repeat, fewer at a time limit it does not divide
 };
 
 // Fixed ids of the env's child random streams (see architecture.md, "Randomness").

@@ -58,7 +58,9 @@ EnvMaker dmc_maker(const TaskEntry* task, const Variant* variant) {
     d.video.directory = params.video_dir;
     d.video.total_frames = params.video_frames;
     d.video_restart_each_episode = params.video_restart_each_episode;
-    return std::make_unique<Environment>(task->make(), EnvConfig{}, seed, d);
+    EnvConfig config;
+    if (params.action_repeat > 0) config.action_repeat = params.action_repeat;
+    return std::make_unique<Environment>(task->make(), config, seed, d);
   };
 }
 
@@ -71,7 +73,9 @@ EnvMaker desk_maker(bool noisy) {
     noise.video.total_frames = params.video_frames;
     auto task = std::make_unique<desk::DeskTvGreenHue>(
         noise, Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::DeskNoise))));
-    return std::make_unique<Environment>(std::move(task), desk::DeskTvGreenHue::env_config(), seed);
+    EnvConfig config = desk::DeskTvGreenHue::env_config();
+    if (params.action_repeat > 0) config.action_repeat = params.action_repeat;
+    return std::make_unique<Environment>(std::move(task), config, seed);
   };
 }
 
@@ -113,6 +117,8 @@ const std::vector<RegisteredEnv>& registered_envs() {
 }
 
 std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed, const EnvParams& params) {
+  if (params.action_repeat < 0)
+    fail(DN_EINVAL, "action_repeat is " + std::to_string(params.action_repeat) + "; it must be >= 1 (or 0: the env's own)");
   for (const auto& e : entries()) {
     if (e.info.id == id) return e.make(seed, params);
   }

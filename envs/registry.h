@@ -21,6 +21,7 @@ struct EnvParams {
   std::string video_dir;            // empty: $DENOISE_VIDEO_DIR, else the built-in opencv-doc videos
   int video_frames = 1000;          // frames kept from the shuffled video list
   bool video_restart_each_episode = false;
+  int action_repeat = 0;            // control steps per agent step; 0: the env's own (2 for every env here)
 };
 
 // All ids in registration order (canonical ids and aliases). Thread-safe (built once).

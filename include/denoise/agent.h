@@ -41,9 +41,12 @@ typedef struct dn_agent_info {
   int32_t x_feature_dim, y_feature_dim, z_feature_dim;
   int64_t env_steps;  /* env steps the checkpoint was trained for */
   int32_t test_mode;  /* the DN_ACT_* mode of the run's test episodes (config test.policy) */
+  /* Control steps per agent step the agent was trained with (config env.action_repeat): create the envs
+   * it acts in with dn_env_params.action_repeat set to it. Added in 0.2.0, in what was tail padding. */
+  int32_t action_repeat;
 } dn_agent_info;
 
-#define DN_AGENT_INFO_INIT {sizeof(dn_agent_info), 0, 0, 0, 0, 0, 0, 0, 0, 0}
+#define DN_AGENT_INFO_INIT {sizeof(dn_agent_info), 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}
 
 /* Load from a run directory (its latest checkpoint) or a checkpoint directory. Errors: DN_ENOTFOUND,
  * DN_EFORMAT (corrupt or mismatched files), DN_EVERSION, DN_EINVAL. */

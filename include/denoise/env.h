@@ -76,6 +76,10 @@ typedef struct dn_env_params {
   const char* video_dir;
   int32_t video_frames;               /* frames kept from the shuffled video list; default 1000 */
   int32_t video_restart_each_episode; /* 1: draw a new start frame at every reset; default 0, as Denoised MDP */
+  /* Control steps per agent step (rewards summed); default 0: the env's own, 2 for every env here (the
+   * paper's). A repeat that does not divide the time limit (1000 control steps) makes the last agent step
+   * shorter. Appended in 0.2.0: the 0.1 struct_size (without it) is accepted and means 0. */
+  int32_t action_repeat;
 } dn_env_params;
 
 /* Set params to the defaults (struct_size included). */
@@ -96,7 +100,7 @@ DN_API dn_status dn_env_create(dn_env** out, const char* env_id, uint64_t seed);
 /* dn_env_create with options. params may be NULL (defaults). The video-background variants decode their
  * videos here (once per process, shared between envs): an empty, missing or unreadable video source is
  * DN_ENOTFOUND or DN_EIO, never a black background. Also DN_EVERSION (unknown params->struct_size),
- * DN_EINVAL (video_frames < 1). */
+ * DN_EINVAL (video_frames < 1, action_repeat < 0 or above the time limit). */
 DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uint64_t seed,
                                            const dn_env_params* params);
 

@@ -144,7 +144,9 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
   dn::agent::ActingState acting;
   for (int64_t e = 0; d.count < count; ++e) {
     const uint64_t env_seed = derive_seed(env_root, static_cast<uint64_t>(e));
-    auto env = envs::make_env(env_id, env_seed);
+    envs::EnvParams params;  // the agent's policy acts at the action repeat it was trained with
+    if (agent) params.action_repeat = agent->env_info.action_repeat;
+    auto env = envs::make_env(env_id, env_seed, params);
     const envs::EnvInfo info = env->info();
     if (e == 0) {
       check_state_size(env_id, info.state_dim, label_offset, label_dims);

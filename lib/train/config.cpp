@@ -82,6 +82,8 @@ const std::vector<KeySpec>& schema() {
        "(tanh of the mean)", -kInf, kInf, {"sample_mode", "mean"}},
       {"checkpoint.interval", int64_t{250000}, "env steps between checkpoints", 1, 1000000000},
       {"env.id", std::string("reacher_easy"), "environment id"},
+      {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env)", 1,
+       1000},
       {"model.kind", std::string("denoised"), "denoised (x and y latents) or dreamer (one latent)", -kInf, kInf,
        {"denoised", "dreamer"}},
   };

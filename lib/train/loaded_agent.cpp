@@ -1,7 +1,7 @@
 #include "train/loaded_agent.h"
 
-#include "envs/registry.h"
 #include "train/checkpoint.h"
+#include "train/run_env.h"
 
 namespace dn::train {
 
@@ -11,7 +11,7 @@ std::unique_ptr<LoadedAgent> LoadedAgent::load(const std::string& path) {
   a->config = read_checkpoint_config(a->checkpoint_dir);
   a->config.validate();
   // The env gives the action and image sizes the networks were built for.
-  a->env_info = envs::make_env(a->config.get_string("env.id"), 0)->info();
+  a->env_info = make_run_env(a->config, 0)->info();
   a->nets = std::make_unique<Networks>(a->config, a->env_info.action_dim, a->env_info.obs_height);
   read_checkpoint_weights(a->checkpoint_dir, *a->nets);
   a->env_steps = read_checkpoint_env_steps(a->checkpoint_dir);

@@ -8,9 +8,9 @@
 
 #include "analysis/plot.h"
 #include "core/error.h"
-#include "envs/registry.h"
 #include "nn/threads.h"
 #include "train/checkpoint.h"
+#include "train/run_env.h"
 
 namespace dn::train {
 namespace fs = std::filesystem;
@@ -146,7 +146,7 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
   // it lowers peak memory by about a quarter (bench train).
   tape_.set_release_grads(true);
   const uint64_t root = static_cast<uint64_t>(config_.get_int("train.seed"));
-  env_ = envs::make_env(config_.get_string("env.id"), derive_seed(root, static_cast<uint64_t>(RunStream::CollectEnv)));
+  env_ = make_run_env(config_, derive_seed(root, static_cast<uint64_t>(RunStream::CollectEnv)));
   info_ = env_->info();
   nets_ = std::make_unique<Networks>(config_, info_.action_dim, info_.obs_height);
   replay_ = ReplayBuffer(info_.obs_height, info_.obs_width, info_.obs_channels, info_.action_dim);
@@ -239,7 +239,7 @@ EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode
   std::vector<float> action(static_cast<size_t>(info_.action_dim));
   for (int e = 0; e < episodes; ++e) {
     // Each test episode has its own env seed (the reference code's identical test seeds are a bug).
-    auto env = envs::make_env(config_.get_string("env.id"), derive_seed(seed, static_cast<uint64_t>(e)));
+    auto env = make_run_env(config_, derive_seed(seed, static_cast<uint64_t>(e)));
     std::vector<uint8_t> obs(env->observation_size());
     agent::ActingState state;
     state.reset(nets_->model.config().sizes, info_.action_dim);
@@ -289,7 +289,7 @@ void Trainer::agent_step() {
   }
   const envs::StepOutcome out = env_->step(action.data(), action.size(), obs_.data(), obs_.size());
   replay_.add_step(action.data(), static_cast<float>(out.reward), obs_.data());
-  env_steps_ += info_.action_repeat;
+  env_steps_ += out.control_steps;  // env steps count after the action repeat, as the paper does
   episode_return_ += out.reward;
   collect_seconds_ += seconds_since(start);
   if (out.truncated || out.terminated) {

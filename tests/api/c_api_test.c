@@ -2,6 +2,7 @@
 #include <denoise/denoise.h>
 
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -145,6 +146,32 @@ int main(void) {
     params.struct_size = 4;
     EXPECT(dn_env_create_with_params(&noisy, "reacher_easy_video_background", 1, &params) == DN_EVERSION);
     params.struct_size = sizeof params;
+    /* The action repeat: 0 is the env's own (2); 4 gives 250 agent steps; negative is refused. */
+    EXPECT(params.action_repeat == 0);
+    params.action_repeat = -1;
+    EXPECT(dn_env_create_with_params(&noisy, "reacher_easy", 1, &params) == DN_EINVAL);
+    EXPECT(contains(dn_last_error(), "action_repeat"));
+    EXPECT(noisy == NULL);
+    params.action_repeat = 4;
+    EXPECT(dn_env_create_with_params(&noisy, "reacher_easy", 1, &params) == DN_OK);
+    if (noisy) {
+      dn_env_info repeat_info = DN_ENV_INFO_INIT;
+      EXPECT(dn_env_get_info(noisy, &repeat_info) == DN_OK);
+      EXPECT(repeat_info.action_repeat == 4 && repeat_info.max_episode_steps == 250);
+    }
+    dn_env_destroy(noisy);
+    noisy = NULL;
+    /* A caller built against 0.1 (its struct ends before action_repeat) gets the env's own repeat. */
+    params.struct_size = (uint32_t)offsetof(dn_env_params, action_repeat);
+    EXPECT(dn_env_create_with_params(&noisy, "reacher_easy", 1, &params) == DN_OK);
+    if (noisy) {
+      dn_env_info repeat_info = DN_ENV_INFO_INIT;
+      EXPECT(dn_env_get_info(noisy, &repeat_info) == DN_OK && repeat_info.action_repeat == 2);
+    }
+    dn_env_destroy(noisy);
+    noisy = NULL;
+    params.struct_size = sizeof params;
+    params.action_repeat = 0;
     EXPECT(dn_env_create_with_params(&noisy, "reacher_easy_video_background_noisy_sensor", 1, &params) == DN_OK);
     if (noisy) {
       dn_env_info noisy_info = DN_ENV_INFO_INIT;

@@ -189,6 +189,7 @@ int main(void) {
   EXPECT(dn_agent_get_info(agent, &ainfo) == DN_OK);
   EXPECT(ainfo.action_dim == 2 && ainfo.obs_height == 64 && ainfo.obs_channels == 3 && ainfo.env_steps == 3000);
   EXPECT(ainfo.x_feature_dim == 20 && ainfo.y_feature_dim == 20 && ainfo.z_feature_dim == 0); /* debug: 16 + 4 */
+  EXPECT(ainfo.action_repeat == 2);
   {
     dn_agent_state* st = NULL;
     uint8_t obs[64 * 64 * 3];

@@ -172,3 +172,64 @@ TEST_CASE("conformance: same seed same bytes, other seed differs, interleaved en
     CHECK(ta.frames != other.frames);
   }
 }
+
+TEST_CASE("action repeat: one agent step of k equals k steps of 1 (rewards summed); the time limit still holds") {
+  for (const char* id : {"reacher_easy", "cheetah_run_video_background_noisy_sensor", "desk_tv_green_hue_noisy"}) {
+    CAPTURE(id);
+    EnvParams one, four, three;
+    one.action_repeat = 1;
+    four.action_repeat = 4;
+    three.action_repeat = 3;
+    auto e1 = make_env(id, 5, one);
+    auto e4 = make_env(id, 5, four);
+    CHECK(e1->info().action_repeat == 1);
+    CHECK(e4->info().action_repeat == 4);
+    CHECK(e1->info().max_episode_steps == 1000);
+    CHECK(e4->info().max_episode_steps == 250);
+    const EnvInfo info = e4->info();
+    std::vector<uint8_t> o1(e1->observation_size()), o4(e4->observation_size());
+    std::vector<double> s1(info.state_dim), s4(info.state_dim), n1(info.noise_state_dim), n4(info.noise_state_dim);
+    e1->reset(o1.data(), o1.size());
+    e4->reset(o4.data(), o4.size());
+    dn::Rng rng(3);
+    std::vector<float> a(info.action_dim);
+    for (int step = 0; step < 3; ++step) {
+      for (auto& x : a) x = static_cast<float>(rng.uniform(-1, 1));
+      double summed = 0;
+      for (int k = 0; k < 4; ++k) summed += e1->step(a.data(), a.size(), o1.data(), o1.size()).reward;
+      const StepOutcome r4 = e4->step(a.data(), a.size(), o4.data(), o4.size());
+      CHECK(r4.episode_step == step + 1);
+      CHECK(r4.control_steps == 4);
+      CHECK(r4.reward == doctest::Approx(summed).epsilon(1e-12));
+      e1->state(s1.data(), s1.size());
+      e4->state(s4.data(), s4.size());
+      CHECK(std::memcmp(s1.data(), s4.data(), s1.size() * sizeof(double)) == 0);
+      if (info.noise_state_dim) {
+        e1->noise_state(n1.data(), n1.size());
+        e4->noise_state(n4.data(), n4.size());
+        CHECK(std::memcmp(n1.data(), n4.data(), n1.size() * sizeof(double)) == 0);
+      }
+      CHECK(o1 == o4);
+    }
+    // 1000 control steps with a repeat of 3: 333 full agent steps, then one of a single control step.
+    auto e3 = make_env(id, 5, three);
+    CHECK(e3->info().max_episode_steps == 334);
+    e3->reset(nullptr, 0);
+    StepOutcome r;
+    for (int i = 0; i < 334; ++i) {
+      r = e3->step(a.data(), a.size(), nullptr, 0);
+      if (i < 333) REQUIRE_FALSE(r.truncated);
+    }
+    CHECK(r.truncated);
+    CHECK(r.episode_step == 334);
+    CHECK(r.control_steps == 1);
+    CHECK(status_of([&] { e3->step(a.data(), a.size(), nullptr, 0); }) == DN_ESTATE);
+  }
+  EnvParams bad;
+  bad.action_repeat = -1;
+  CHECK(status_of([&] { make_env("reacher_easy", 1, bad); }) == DN_EINVAL);
+  bad.action_repeat = 1001;
+  CHECK(status_of([&] { make_env("reacher_easy", 1, bad); }) == DN_EINVAL);
+  bad.action_repeat = 1000;
+  CHECK(make_env("reacher_easy", 1, bad)->info().max_episode_steps == 1);
+}

@@ -15,6 +15,7 @@
 #include "core/error.h"
 #include "nn/tape.h"
 #include "train/checkpoint.h"
+#include "train/loaded_agent.h"
 #include "train/trainer.h"
 #include "tests/common/status_of.h"
 
@@ -154,6 +155,29 @@ TEST_CASE("trainer: a checkpoint made with another config, or a corrupt one, is 
   }
   CHECK(status_of([&] { Trainer t(config, run, 1); }, &message) != DN_OK);
   CHECK(message.find("999") != std::string::npos);
+  fs::remove_all(run);
+}
+
+TEST_CASE("trainer: env.action_repeat sets the control steps per agent step of training, test and agent envs") {
+  const std::string run = fresh_dir("repeat");
+  Config config = debug_config();
+  config.set("env.action_repeat=4");
+  {
+    Trainer t(config, run, 1);
+    t.run(2000, {});
+    CHECK(t.env_steps() == 2000);  // env steps count control steps: 500 agent steps of 4
+    int frames = 0;
+    const auto eval = t.evaluate(1, 7, dn::agent::ActionMode::Mean, [&](int, const uint8_t*) { ++frames; });
+    CHECK(frames == 1 + 250);  // the reset frame and 1000 / 4 agent steps
+    REQUIRE(eval.returns.size() == 1);
+  }
+  CHECK(dn::train::LoadedAgent::load(run)->env_info.action_repeat == 4);
+  CHECK(read_bytes(fs::path(run) / "config.toml").find("env.action_repeat = 4") != std::string::npos);
+  Config paper_repeat = debug_config();
+  std::string message;
+  CHECK(status_of([&] { Trainer t(paper_repeat, run, 1); }, &message) == DN_EINVAL);
+  CHECK(message.find("env.action_repeat") != std::string::npos);
+  CHECK(status_of([] { debug_config().set("env.action_repeat=0"); }) == DN_EINVAL);
   fs::remove_all(run);
 }
 
