@@ -1,9 +1,12 @@
 // model_fit: train a fresh world model alone on the replay episodes of a run directory, and report how
 // well it predicts rewards on held-out episodes (MSE against the held-out reward variance, the fraction
 // of variance explained). Separates "the world model cannot see the reward" from "the policy cannot use
-// it" when a run does not learn.
+// it" when a run does not learn. --init starts from a trained run's world model instead (its config must
+// have the same networks); with --updates 0 it only measures that model on RUN's episodes (for example
+// another run's, whose targets it never saw).
 //
 //   model_fit RUN [--batch B] [--chunk L] [--updates N] [--eval-every K] [--holdout E] [--threads T] [--set k=v]...
+//             [--init RUN_OR_CHECKPOINT]
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -20,6 +23,7 @@
 #include "train/checkpoint.h"
 #include "train/config.h"
 #include "train/replay.h"
+#include "train/run_env.h"
 #include "train/trainer.h"
 
 namespace fs = std::filesystem;
@@ -31,6 +35,7 @@ struct Options {
   std::string run;
   int batch = 16, chunk = 32, updates = 2000, eval_every = 200, holdout = 3, threads = 2;
   std::vector<std::string> sets;
+  std::string init;  // run or checkpoint whose world model to start from; empty: fresh weights
 };
 
 Options parse(int argc, char** argv) {
@@ -48,6 +53,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--holdout") o.holdout = std::stoi(next());
     else if (a == "--threads") o.threads = std::stoi(next());
     else if (a == "--set") o.sets.push_back(next());
+    else if (a == "--init") o.init = next();
     else if (o.run.empty() && a[0] != '-') o.run = a;
     else throw std::runtime_error("unknown argument " + a);
   }
@@ -66,7 +72,7 @@ int run(const Options& o) {
   for (const auto& s : o.sets) config.set(s);
   config.validate();
   nn::set_num_threads(o.threads);
-  auto env = envs::make_env(config.get_string("env.id"), 1);
+  auto env = train::make_run_env(config, 1);
   const envs::EnvInfo info = env->info();
   std::vector<train::ReplayBuffer::Episode> episodes;
   for (int64_t e = 0;; ++e) {
@@ -74,6 +80,7 @@ int run(const Options& o) {
     if (!fs::exists(path)) break;
     episodes.push_back(train::load_episode(path, info));
   }
+  if (o.updates < 0 || o.eval_every < 1) throw std::runtime_error("--updates must be >= 0 and --eval-every >= 1");
   if (static_cast<int>(episodes.size()) <= o.holdout) throw std::runtime_error("not enough episodes in " + o.run);
   Split train_split, test_split;
   train_split.buffer = train::ReplayBuffer(info.obs_height, info.obs_width, info.obs_channels, info.action_dim);
@@ -94,12 +101,37 @@ int run(const Options& o) {
   test_split.buffer.restore(std::move(te));
 
   train::Networks nets(config, info.action_dim, info.obs_height);
+  if (!o.init.empty()) {
+    const std::string dir = train::resolve_checkpoint(o.init);
+    train::read_checkpoint_weights(dir, nets);
+    std::printf("initial weights: %s\n", dir.c_str());
+  }
   nn::Tape tape;
   tape.set_release_grads(true);
   Rng replay_rng(11), noise_rng(12), eval_rng(13);
   train::ReplayBatch rb;
   model::SequenceBatch batch;
   const int S = info.obs_height;
+  // Reward MSE of the posterior on fixed batches of a split (the eval RNG restarts, so every eval sees the
+  // same chunks).
+  auto reward_mse_on = [&](const train::ReplayBuffer& buffer) {
+    eval_rng.reseed(13);
+    double mse = 0;
+    const int eval_batches = 4;
+    for (int k = 0; k < eval_batches; ++k) {
+      buffer.sample(o.batch, o.chunk, eval_rng, rb);
+      train::to_model_batch(rb, S, batch);
+      tape.clear();
+      mse += nets.model.observe(tape, batch, noise_rng).terms.reward_mse / eval_batches;
+    }
+    return mse;
+  };
+  if (!o.init.empty()) {
+    const double train_mse = reward_mse_on(train_split.buffer), test_mse = reward_mse_on(test_split.buffer);
+    std::printf("update     0  train reward mse %.4f (R2 %.3f)  | held-out reward mse %.4f (R2 %.3f)\n", train_mse,
+                1 - train_mse / train_split.reward_var, test_mse, 1 - test_mse / test_split.reward_var);
+    std::fflush(stdout);
+  }
   double reward_mse_sum = 0, obs_sum = 0, klx_sum = 0, kly_sum = 0, norm_sum = 0;
   int window = 0;
   for (int u = 1; u <= o.updates; ++u) {
@@ -110,16 +142,7 @@ int run(const Options& o) {
     norm_sum += r.grad_norm;
     ++window;
     if (u % o.eval_every == 0 || u == o.updates) {
-      // Held-out reward MSE on fixed batches (the eval RNG restarts, so every eval sees the same chunks).
-      eval_rng.reseed(13);
-      double test_mse = 0;
-      const int eval_batches = 4;
-      for (int k = 0; k < eval_batches; ++k) {
-        test_split.buffer.sample(o.batch, o.chunk, eval_rng, rb);
-        train::to_model_batch(rb, S, batch);
-        tape.clear();
-        test_mse += nets.model.observe(tape, batch, noise_rng).terms.reward_mse / eval_batches;
-      }
+      const double test_mse = reward_mse_on(test_split.buffer);
       std::printf("update %5d  train reward mse %.4f (R2 %.3f)  obs mse %.5f  kl_x %.2f kl_y %.2f  grad norm %.0f  | held-out reward mse %.4f (R2 %.3f)\n",
                   u, reward_mse_sum / window, 1 - reward_mse_sum / window / train_split.reward_var, obs_sum / window,
                   klx_sum / window, kly_sum / window, norm_sum / window, test_mse, 1 - test_mse / test_split.reward_var);
