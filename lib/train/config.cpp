@@ -48,6 +48,9 @@ const std::vector<KeySpec>& schema() {
       {"model.kl.beta_free_nats_x", -1.0,
        "alternative free-nats strategy: the part of beta_x that gets free nats (-1: all of beta_x)", -1.0, 1.0},
       {"model.lr", 6e-4, "Adam learning rate of the world model", 0.0, 1.0},
+      {"model.augment_shift", int64_t{0},
+       "random-shift augmentation of the world model's training chunks: each moves by up to this many pixels, edges "
+       "replicated (0: none, as the paper)", 0, 32},
       {"model.grad_clip", 100.0, "global L2 norm clip of the world-model gradients", 0.0, kInf},
       {"model.adam_eps", 1e-7, "Adam epsilon (all optimisers)", 0.0, 1.0},
       // Policy learning by backpropagation through the x dynamics (§4a).

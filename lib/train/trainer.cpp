@@ -9,6 +9,7 @@
 #include "analysis/plot.h"
 #include "core/error.h"
 #include "nn/threads.h"
+#include "train/augment.h"
 #include "train/checkpoint.h"
 #include "train/run_env.h"
 
@@ -180,12 +181,14 @@ void Trainer::train_round(Metrics& metrics) {
   const int L = static_cast<int>(config_.get_int("train.chunk_length"));
   const auto& sizes = nets_->model.config().sizes;
   const double clip = config_.get_float("model.grad_clip");
+  const int augment_shift = static_cast<int>(config_.get_int("model.augment_shift"));
   model::LossTerms sum{};
   agent::PolicyTerms policy_sum{};
   double model_grad_norm_sum = 0;
   std::vector<float> start_features;
   for (int64_t it = 0; it < iterations; ++it) {
     replay_.sample(B, L, replay_rng_, replay_batch_);
+    random_shift_chunks(replay_batch_, info_.obs_height, info_.obs_width, info_.obs_channels, augment_shift, replay_rng_);
     to_model_batch(replay_batch_, info_.obs_height, batch_);
 
     // World-model step (its optimiser steps before the policy's, as the reference code does).

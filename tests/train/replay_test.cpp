@@ -1,10 +1,13 @@
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cstdlib>
 #include <map>
 #include <vector>
 
 #include "core/error.h"
 #include "core/rng.h"
+#include "train/augment.h"
 #include "train/replay.h"
 
 using dn::train::ReplayBatch;
@@ -104,4 +107,68 @@ TEST_CASE("replay: misuse and short buffers are errors") {
   r.end_episode();
   CHECK(r.can_sample(2));
   CHECK_FALSE(r.can_sample(3));
+}
+
+TEST_CASE("augment: shift_frames moves content by (dx, dy) and replicates the edges") {
+  // A 4x3 two-channel frame whose pixel (x, y) holds (10 y + x, 100 + 10 y + x).
+  const int H = 3, W = 4, C = 2;
+  std::vector<uint8_t> frame(H * W * C);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) frame[(y * W + x) * C] = 10 * y + x, frame[(y * W + x) * C + 1] = 100 + 10 * y + x;
+  std::vector<uint8_t> two = frame;
+  two.insert(two.end(), frame.begin(), frame.end());
+  dn::train::shift_frames(two.data(), 2, H, W, C, 1, -1);
+  for (int f = 0; f < 2; ++f)
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const int sx = std::clamp(x - 1, 0, W - 1), sy = std::clamp(y + 1, 0, H - 1);
+        CAPTURE(x);
+        CAPTURE(y);
+        CHECK(two[f * H * W * C + (y * W + x) * C] == 10 * sy + sx);
+        CHECK(two[f * H * W * C + (y * W + x) * C + 1] == 100 + 10 * sy + sx);
+      }
+  std::vector<uint8_t> same = frame;
+  dn::train::shift_frames(same.data(), 1, H, W, C, 0, 0);
+  CHECK(same == frame);
+}
+
+TEST_CASE("augment: random_shift_chunks uses one offset per chunk, within the pad, from the given RNG") {
+  // 64 chunks of 3 identical frames, each a single bright pixel at (4, 4) of a 9x9 image.
+  const int H = 9, W = 9, C = 1, L = 3, B = 64, pad = 2;
+  ReplayBatch batch;
+  batch.chunk = L;
+  batch.batch = B;
+  batch.frames.assign(static_cast<size_t>(L) * B * H * W, 0);
+  for (int i = 0; i < L * B; ++i) batch.frames[static_cast<size_t>(i) * H * W + 4 * W + 4] = 255;
+  ReplayBatch original = batch;
+  dn::Rng rng(5), unused(5);
+  dn::train::random_shift_chunks(original, H, W, C, 0, unused);
+  CHECK(original.frames == batch.frames);  // pad 0: nothing changes
+  CHECK(unused.next_u64() == dn::Rng(5).next_u64());  // and nothing is drawn
+  dn::train::random_shift_chunks(batch, H, W, C, pad, rng);
+  std::map<std::pair<int, int>, int> offsets;
+  for (int b = 0; b < B; ++b) {
+    int where = -1;
+    for (int t = 0; t < L; ++t) {
+      const uint8_t* f = batch.frames.data() + (static_cast<size_t>(t) * B + b) * H * W;
+      const int at = static_cast<int>(std::find(f, f + H * W, 255) - f);
+      CHECK(std::count(f, f + H * W, 255) == 1);
+      if (t == 0) where = at;
+      CHECK(at == where);  // the same offset for every frame of the chunk
+    }
+    const int dx = where % W - 4, dy = where / W - 4;
+    CHECK(std::abs(dx) <= pad);
+    CHECK(std::abs(dy) <= pad);
+    ++offsets[{dx, dy}];
+  }
+  CHECK(offsets.size() > 10);  // 25 possible offsets, 64 draws
+  // The draws come from the RNG in order: the same seed gives the same shifts.
+  ReplayBatch again;
+  again.chunk = L;
+  again.batch = B;
+  again.frames.assign(static_cast<size_t>(L) * B * H * W, 0);
+  for (int i = 0; i < L * B; ++i) again.frames[static_cast<size_t>(i) * H * W + 4 * W + 4] = 255;
+  dn::Rng rng2(5);
+  dn::train::random_shift_chunks(again, H, W, C, pad, rng2);
+  CHECK(again.frames == batch.frames);
 }
