@@ -6,11 +6,15 @@
 // another run's, whose targets it never saw).
 //
 //   model_fit RUN [--batch B] [--chunk L] [--updates N] [--eval-every K] [--holdout E] [--threads T] [--set k=v]...
-//             [--init RUN_OR_CHECKPOINT]
+//             [--init RUN_OR_CHECKPOINT] [--eval-run RUN2]
+// --eval-run holds out RUN2's episodes (all of them) instead of RUN's last E: for example random-action
+// episodes (a run with train.prefill_steps = --steps), whose targets and states no policy chose.
+// model.augment_shift of the config applies to the training batches, as in the trainer.
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -20,6 +24,7 @@
 #include "nn/adam.h"
 #include "nn/tape.h"
 #include "nn/threads.h"
+#include "train/augment.h"
 #include "train/checkpoint.h"
 #include "train/config.h"
 #include "train/replay.h"
@@ -35,7 +40,8 @@ struct Options {
   std::string run;
   int batch = 16, chunk = 32, updates = 2000, eval_every = 200, holdout = 3, threads = 2;
   std::vector<std::string> sets;
-  std::string init;  // run or checkpoint whose world model to start from; empty: fresh weights
+  std::string init;      // run or checkpoint whose world model to start from; empty: fresh weights
+  std::string eval_run;  // run whose episodes are the held-out set; empty: RUN's last `holdout`
 };
 
 Options parse(int argc, char** argv) {
@@ -54,6 +60,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--threads") o.threads = std::stoi(next());
     else if (a == "--set") o.sets.push_back(next());
     else if (a == "--init") o.init = next();
+    else if (a == "--eval-run") o.eval_run = next();
     else if (o.run.empty() && a[0] != '-') o.run = a;
     else throw std::runtime_error("unknown argument " + a);
   }
@@ -74,19 +81,28 @@ int run(const Options& o) {
   nn::set_num_threads(o.threads);
   auto env = train::make_run_env(config, 1);
   const envs::EnvInfo info = env->info();
-  std::vector<train::ReplayBuffer::Episode> episodes;
-  for (int64_t e = 0;; ++e) {
-    const std::string path = train::episode_path(o.run, e);
-    if (!fs::exists(path)) break;
-    episodes.push_back(train::load_episode(path, info));
-  }
+  auto load_all = [&](const std::string& run) {
+    std::vector<train::ReplayBuffer::Episode> episodes;
+    for (int64_t e = 0;; ++e) {
+      const std::string path = train::episode_path(run, e);
+      if (!fs::exists(path)) break;
+      episodes.push_back(train::load_episode(path, info));
+    }
+    return episodes;
+  };
   if (o.updates < 0 || o.eval_every < 1) throw std::runtime_error("--updates must be >= 0 and --eval-every >= 1");
-  if (static_cast<int>(episodes.size()) <= o.holdout) throw std::runtime_error("not enough episodes in " + o.run);
+  std::vector<train::ReplayBuffer::Episode> tr = load_all(o.run), te;
+  if (!o.eval_run.empty()) {
+    te = load_all(o.eval_run);
+    if (tr.empty() || te.empty()) throw std::runtime_error("no episodes in " + (tr.empty() ? o.run : o.eval_run));
+  } else {
+    if (static_cast<int>(tr.size()) <= o.holdout) throw std::runtime_error("not enough episodes in " + o.run);
+    te.assign(std::make_move_iterator(tr.end() - o.holdout), std::make_move_iterator(tr.end()));
+    tr.resize(tr.size() - o.holdout);
+  }
   Split train_split, test_split;
   train_split.buffer = train::ReplayBuffer(info.obs_height, info.obs_width, info.obs_channels, info.action_dim);
   test_split.buffer = train_split.buffer;
-  std::vector<train::ReplayBuffer::Episode> tr(episodes.begin(), episodes.end() - o.holdout),
-      te(episodes.end() - o.holdout, episodes.end());
   for (auto* part : {&tr, &te}) {
     double s = 0, s2 = 0, n = 0;
     for (const auto& e : *part)
@@ -132,10 +148,12 @@ int run(const Options& o) {
                 1 - train_mse / train_split.reward_var, test_mse, 1 - test_mse / test_split.reward_var);
     std::fflush(stdout);
   }
+  const int augment_shift = static_cast<int>(config.get_int("model.augment_shift"));
   double reward_mse_sum = 0, obs_sum = 0, klx_sum = 0, kly_sum = 0, norm_sum = 0;
   int window = 0;
   for (int u = 1; u <= o.updates; ++u) {
     train_split.buffer.sample(o.batch, o.chunk, replay_rng, rb);
+    train::random_shift_chunks(rb, info.obs_height, info.obs_width, info.obs_channels, augment_shift, replay_rng);
     train::to_model_batch(rb, S, batch);
     const model::ObserveResult r = nets.model_step(tape, batch, noise_rng, config.get_float("model.grad_clip"));
     reward_mse_sum += r.terms.reward_mse, obs_sum += r.terms.obs_mse, klx_sum += r.terms.kl_x, kly_sum += r.terms.kl_y;
