@@ -87,7 +87,10 @@ ObserveResult WorldModel::observe(nn::Tape& tape, const SequenceBatch& batch, Rn
   const KlWeights& w = config_.kl;
   const Var klx = nn::stack(kl_x, 0);
   const double beta_fn = w.beta_free_nats_x < 0 ? w.beta_x : w.beta_free_nats_x;
-  Var loss = obs_nll + reward_nll + kl_mean(klx, w.free_nats_x) * static_cast<float>(w.alpha * beta_fn);
+  // A reward scale above 1 makes the shared representation pay for reward-relevant detail (a thin finger
+  // over a small target) that the summed pixel loss alone buys late. At 1 no op is added (same bytes).
+  const Var weighted_reward_nll = config_.reward_scale == 1.0f ? reward_nll : reward_nll * config_.reward_scale;
+  Var loss = obs_nll + weighted_reward_nll + kl_mean(klx, w.free_nats_x) * static_cast<float>(w.alpha * beta_fn);
   if (beta_fn < w.beta_x) loss = loss + nn::mean(klx) * static_cast<float>(w.alpha * (w.beta_x - beta_fn));
   Var kly, klz;
   if (sizes.has_y()) {

@@ -37,6 +37,7 @@ const std::vector<KeySpec>& schema() {
       {"model.cnn_depth", int64_t{32}, "channels of the first conv; doubled per layer", 1, 512},
       {"model.decoder_hidden", int64_t{1024}, "width of the decoder's first Linear", 1, 65536},
       {"model.reward_hidden", int64_t{400}, "hidden width of the reward heads", 1, 65536},
+      {"model.reward_scale", 1.0, "weight of the reward log-likelihood in the world-model loss (1: the paper)", 0.0, 1e6},
       {"model.min_std", 0.1, "std = softplus(raw) + min_std for every latent Gaussian", 0.0, 10.0},
       {"model.kl.alpha", 1.0, "weight of all KL terms (-1: the paper's choice for the env: DMC 1, desk 2)", -1.0, kInf},
       {"model.kl.beta_x", 1.0, "weight of KL_x", 0.0, 1.0},

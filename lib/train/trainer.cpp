@@ -50,6 +50,7 @@ model::WorldModelConfig Networks::model_config(const Config& c, int64_t action_d
   m.cnn_depth = c.get_int("model.cnn_depth");
   m.decoder_hidden = c.get_int("model.decoder_hidden");
   m.reward_hidden = c.get_int("model.reward_hidden");
+  m.reward_scale = static_cast<float>(c.get_float("model.reward_scale"));
   m.min_std = static_cast<float>(c.get_float("model.min_std"));
   m.kl = {c.get_float("model.kl.alpha"),       c.get_float("model.kl.beta_x"),      c.get_float("model.kl.beta_y"),
           c.get_float("model.kl.beta_z"),      c.get_float("model.kl.free_nats_x"), c.get_float("model.kl.free_nats_y"),

@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/rng.h"
@@ -112,4 +113,35 @@ TEST_CASE("world model: free nats clamp KL_x per element, dreamer has no y") {
   CHECK(r.terms.kl_y == 0.0);
   // total = obs + reward + max(KL, 3) per element: at least 3 above the likelihoods.
   CHECK(r.terms.total >= r.terms.obs_nll + r.terms.reward_nll + 3.0 - 1e-3);
+}
+
+TEST_CASE("world model: model.reward_scale weights the reward likelihood in the loss and its gradient") {
+  // Same weights, batch and noise: the loss grows by (s - 1) * reward_nll, and the reward head's
+  // gradient (which only the reward term reaches) scales by s.
+  SequenceBatch batch{2, 2, std::vector<float>(2 * 2 * 3 * 64 * 64, 0.1f), std::vector<float>(8, 0.5f),
+                      {0.0f, 1.0f, 2.0f, 0.5f}};
+  auto run = [&](float scale, std::vector<float>& reward_grad) {
+    WorldModelConfig c = small_config();
+    c.reward_scale = scale;
+    dn::Rng init(4), noise(5);
+    WorldModel m(c, init);
+    dn::nn::Tape tape;
+    const ObserveResult r = m.observe(tape, batch, noise);
+    tape.backward(r.loss);
+    for (const auto* p : m.parameters())
+      if (p->name.rfind("reward_x.", 0) == 0)
+        for (int64_t i = 0; i < p->grad.numel(); ++i) reward_grad.push_back(p->grad.data()[i]);
+    return r.terms;
+  };
+  std::vector<float> g1, g10;
+  const LossTerms one = run(1.0f, g1), ten = run(10.0f, g10);
+  CHECK(ten.reward_nll == doctest::Approx(one.reward_nll).epsilon(1e-6));
+  CHECK(ten.total == doctest::Approx(one.total + 9.0 * one.reward_nll).epsilon(1e-6));
+  REQUIRE(g1.size() == g10.size());
+  REQUIRE(!g1.empty());
+  double largest = 0, worst = 0;  // float sums: compare against the largest element
+  for (size_t i = 0; i < g1.size(); ++i) largest = std::max(largest, std::abs(10.0 * g1[i]));
+  for (size_t i = 0; i < g1.size(); ++i) worst = std::max(worst, std::abs(g10[i] - 10.0 * g1[i]));
+  CHECK(largest > 0);
+  CHECK(worst <= 1e-4 * largest);
 }
