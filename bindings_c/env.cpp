@@ -51,12 +51,7 @@ DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uin
       if (params->video_frames < 1) dn::fail(DN_EINVAL, "dn_env_params.video_frames must be >= 1");
       p.video_frames = params->video_frames;
       p.video_restart_each_episode = params->video_restart_each_episode != 0;
-      if (current) {
-        if (params->action_repeat < 0)
-          dn::fail(DN_EINVAL, "dn_env_params.action_repeat is " + std::to_string(params->action_repeat) +
-                                  "; it must be >= 1 (or 0: the env's own)");
-        p.action_repeat = params->action_repeat;
-      }
+      if (current) p.action_repeat = params->action_repeat;  // make_env checks it
     }
     auto env = std::make_unique<dn_env>();
     env->impl = dn::envs::make_env(env_id, seed, p);

@@ -42,6 +42,12 @@ const std::vector<TaskEntry>& tasks() {
   return table;
 }
 
+// An env's own config with the caller's overrides (an action repeat of 0 keeps the env's).
+EnvConfig with_params(EnvConfig config, const EnvParams& params) {
+  if (params.action_repeat > 0) config.action_repeat = params.action_repeat;
+  return config;
+}
+
 using EnvMaker = std::function<std::unique_ptr<Environment>(uint64_t seed, const EnvParams& params)>;
 
 struct Entry {
@@ -58,9 +64,7 @@ EnvMaker dmc_maker(const TaskEntry* task, const Variant* variant) {
     d.video.directory = params.video_dir;
     d.video.total_frames = params.video_frames;
     d.video_restart_each_episode = params.video_restart_each_episode;
-    EnvConfig config;
-    if (params.action_repeat > 0) config.action_repeat = params.action_repeat;
-    return std::make_unique<Environment>(task->make(), config, seed, d);
+    return std::make_unique<Environment>(task->make(), with_params(EnvConfig{}, params), seed, d);
   };
 }
 
@@ -73,9 +77,7 @@ EnvMaker desk_maker(bool noisy) {
     noise.video.total_frames = params.video_frames;
     auto task = std::make_unique<desk::DeskTvGreenHue>(
         noise, Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::DeskNoise))));
-    EnvConfig config = desk::DeskTvGreenHue::env_config();
-    if (params.action_repeat > 0) config.action_repeat = params.action_repeat;
-    return std::make_unique<Environment>(std::move(task), config, seed);
+    return std::make_unique<Environment>(std::move(task), with_params(desk::DeskTvGreenHue::env_config(), params), seed);
   };
 }
 
