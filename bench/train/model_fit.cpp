@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <iterator>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/error.h"
@@ -130,22 +131,29 @@ int run(const Options& o) {
   const int S = info.obs_height;
   // Reward MSE of the posterior on fixed batches of a split (the eval RNG restarts, so every eval sees the
   // same chunks).
+  // (reward MSE of r_x + r_y, of r_x alone): the policy is trained on r_x only.
   auto reward_mse_on = [&](const train::ReplayBuffer& buffer) {
     eval_rng.reseed(13);
-    double mse = 0;
+    std::pair<double, double> mse{0, 0};
     const int eval_batches = 4;
     for (int k = 0; k < eval_batches; ++k) {
       buffer.sample(o.batch, o.chunk, eval_rng, rb);
       train::to_model_batch(rb, S, batch);
       tape.clear();
-      mse += nets.model.observe(tape, batch, noise_rng).terms.reward_mse / eval_batches;
+      const model::LossTerms terms = nets.model.observe(tape, batch, noise_rng).terms;
+      mse.first += terms.reward_mse / eval_batches;
+      mse.second += terms.reward_x_mse / eval_batches;
     }
     return mse;
   };
+  auto print_r2 = [](const char* what, std::pair<double, double> mse, double var) {
+    std::printf("%s reward mse %.4f (R2 %.3f, r_x alone %.3f)", what, mse.first, 1 - mse.first / var, 1 - mse.second / var);
+  };
   if (!o.init.empty()) {
-    const double train_mse = reward_mse_on(train_split.buffer), test_mse = reward_mse_on(test_split.buffer);
-    std::printf("update     0  train reward mse %.4f (R2 %.3f)  | held-out reward mse %.4f (R2 %.3f)\n", train_mse,
-                1 - train_mse / train_split.reward_var, test_mse, 1 - test_mse / test_split.reward_var);
+    std::printf("update     0  ");
+    print_r2("train", reward_mse_on(train_split.buffer), train_split.reward_var);
+    print_r2("  | held-out", reward_mse_on(test_split.buffer), test_split.reward_var);
+    std::printf("\n");
     std::fflush(stdout);
   }
   const int augment_shift = static_cast<int>(config.get_int("model.augment_shift"));
@@ -160,10 +168,11 @@ int run(const Options& o) {
     norm_sum += r.grad_norm;
     ++window;
     if (u % o.eval_every == 0 || u == o.updates) {
-      const double test_mse = reward_mse_on(test_split.buffer);
-      std::printf("update %5d  train reward mse %.4f (R2 %.3f)  obs mse %.5f  kl_x %.2f kl_y %.2f  grad norm %.0f  | held-out reward mse %.4f (R2 %.3f)\n",
-                  u, reward_mse_sum / window, 1 - reward_mse_sum / window / train_split.reward_var, obs_sum / window,
-                  klx_sum / window, kly_sum / window, norm_sum / window, test_mse, 1 - test_mse / test_split.reward_var);
+      std::printf("update %5d  train reward mse %.4f (R2 %.3f)  obs mse %.5f  kl_x %.2f kl_y %.2f  grad norm %.0f  |", u,
+                  reward_mse_sum / window, 1 - reward_mse_sum / window / train_split.reward_var, obs_sum / window,
+                  klx_sum / window, kly_sum / window, norm_sum / window);
+      print_r2(" held-out", reward_mse_on(test_split.buffer), test_split.reward_var);
+      std::printf("\n");
       std::fflush(stdout);
       reward_mse_sum = obs_sum = klx_sum = kly_sum = norm_sum = 0;
       window = 0;

@@ -73,7 +73,8 @@ ObserveResult WorldModel::observe(nn::Tape& tape, const SequenceBatch& batch, Rn
     if (sizes.has_y()) yf.push_back(y_feature(s));
   }
   const Var decoded = (*decoder_)(nn::concat(full, 0));
-  Var predicted_reward = (*reward_x_)(nn::concat(xf, 0));
+  const Var reward_x_part = (*reward_x_)(nn::concat(xf, 0));
+  Var predicted_reward = reward_x_part;
   if (sizes.has_y()) predicted_reward = predicted_reward + (*reward_y_)(nn::concat(yf, 0));
 
   // -log N(o; mu, 1) summed over pixels, -log N(r; r_x + r_y, 1), averaged over (t, b), constants included.
@@ -107,6 +108,12 @@ ObserveResult WorldModel::observe(nn::Tape& tape, const SequenceBatch& batch, Rn
   out.terms.reward_nll = reward_nll.item();
   out.terms.obs_mse = obs_sq.item() / (T * B * pixels);
   out.terms.reward_mse = rew_sq.item();
+  double x_sq = 0;
+  for (int64_t i = 0; i < T * B; ++i) {
+    const double e = reward_x_part.data()[i] - batch.rewards[static_cast<size_t>(i)];
+    x_sq += e * e;
+  }
+  out.terms.reward_x_mse = x_sq / static_cast<double>(T * B);
   out.terms.kl_x = nn::mean(klx).item();
   if (sizes.has_y()) out.terms.kl_y = nn::mean(kly).item();
   if (sizes.has_z()) out.terms.kl_z = nn::mean(klz).item();

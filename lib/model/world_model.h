@@ -37,10 +37,13 @@ struct SequenceBatch {
 // Scalar terms of the loss, for logging (train/loss/<term>).
 struct LossTerms {
   double total = 0, obs_nll = 0, reward_nll = 0, kl_x = 0, kl_y = 0, kl_z = 0, obs_mse = 0, reward_mse = 0;
+  // MSE of r_x alone against the reward: the part of the reward the policy (which sees x only) is trained
+  // on. Equals reward_mse without y.
+  double reward_x_mse = 0;
 
   LossTerms& operator+=(const LossTerms& o) {  // sums over a training round's updates
     total += o.total, obs_nll += o.obs_nll, reward_nll += o.reward_nll, kl_x += o.kl_x, kl_y += o.kl_y;
-    kl_z += o.kl_z, obs_mse += o.obs_mse, reward_mse += o.reward_mse;
+    kl_z += o.kl_z, obs_mse += o.obs_mse, reward_mse += o.reward_mse, reward_x_mse += o.reward_x_mse;
     return *this;
   }
 };

@@ -220,6 +220,7 @@ void Trainer::train_round(Metrics& metrics) {
                                  {"train/loss/kl_z", sum.kl_z / n},
                                  {"train/mse/obs", sum.obs_mse / n},
                                  {"train/mse/reward", sum.reward_mse / n},
+                                 {"train/mse/reward_x", sum.reward_x_mse / n},
                                  {"train/policy/actor_loss", policy_sum.actor_loss / n},
                                  {"train/policy/value_loss", policy_sum.value_loss / n},
                                  {"train/policy/imagined_reward", policy_sum.imagined_reward / n},

@@ -145,3 +145,23 @@ TEST_CASE("world model: model.reward_scale weights the reward likelihood in the 
   CHECK(largest > 0);
   CHECK(worst <= 1e-4 * largest);
 }
+
+TEST_CASE("world model: reward_x_mse measures r_x alone, the reward the policy is trained on") {
+  SequenceBatch batch{2, 2, std::vector<float>(2 * 2 * 3 * 64 * 64, 0.1f), std::vector<float>(8, 0.5f),
+                      {0.0f, 1.0f, 2.0f, 0.5f}};
+  auto terms_with_zeroed = [&](const std::string& head) {
+    dn::Rng init(4), noise(5);
+    WorldModel m(small_config(), init);
+    for (auto* p : m.parameters())
+      if (p->name.rfind(head, 0) == 0) std::fill(p->value.data(), p->value.data() + p->value.numel(), 0.0f);
+    dn::nn::Tape tape;
+    return m.observe(tape, batch, noise).terms;
+  };
+  const LossTerms both = terms_with_zeroed("none");
+  CHECK(both.reward_x_mse != doctest::Approx(both.reward_mse));  // r_y contributes
+  // r_x = 0: its error is the mean squared reward, (0 + 1 + 4 + 0.25) / 4.
+  CHECK(terms_with_zeroed("reward_x.").reward_x_mse == doctest::Approx(1.3125).epsilon(1e-6));
+  // r_y = 0: the whole prediction is r_x.
+  const LossTerms x_only = terms_with_zeroed("reward_y.");
+  CHECK(x_only.reward_x_mse == doctest::Approx(x_only.reward_mse).epsilon(1e-5));
+}
