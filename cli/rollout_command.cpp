@@ -70,9 +70,12 @@ void run_rollout(const RolloutOptions& o) {
             << ", \"length\": " << result.episode_step << ", \"env\": \"" << json_escape(o.env_id)
             << "\", \"policy\": \"" << o.policy << "\"}\n";
     returns.flush();
-    std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f over %d steps%s%s/%s.mp4 [%s]\n", episode + 1,
-                 o.episodes, static_cast<unsigned long long>(seed), episode_return, result.episode_step,
-                 video ? " -> " : "", video ? o.out.c_str() : "", video ? name : "", video ? video->codec().c_str() : "no video");
+    std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f over %d steps", episode + 1, o.episodes,
+                 static_cast<unsigned long long>(seed), episode_return, result.episode_step);
+    if (video)
+      std::fprintf(stderr, " -> %s/%s.mp4 [%s]\n", o.out.c_str(), name, video->codec().c_str());
+    else
+      std::fprintf(stderr, " [no video]\n");
   }
   if (!returns) throw CliError("writing returns.jsonl failed");
 }
