@@ -10,6 +10,7 @@
 // --eval-run holds out RUN2's episodes (all of them) instead of RUN's last E: for example random-action
 // episodes (a run with train.prefill_steps = --steps), whose targets and states no policy chose.
 // model.augment_shift of the config applies to the training batches, as in the trainer.
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -43,6 +44,7 @@ struct Options {
   std::vector<std::string> sets;
   std::string init;      // run or checkpoint whose world model to start from; empty: fresh weights
   std::string eval_run;  // run whose episodes are the held-out set; empty: RUN's last `holdout`
+  bool open_loop = false;  // also measure r_x on x-prior rollouts (what the policy's imagination sees)
 };
 
 Options parse(int argc, char** argv) {
@@ -62,6 +64,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--set") o.sets.push_back(next());
     else if (a == "--init") o.init = next();
     else if (a == "--eval-run") o.eval_run = next();
+    else if (a == "--open-loop") o.open_loop = true;
     else if (o.run.empty() && a[0] != '-') o.run = a;
     else throw std::runtime_error("unknown argument " + a);
   }
@@ -149,7 +152,47 @@ int run(const Options& o) {
   auto print_r2 = [](const char* what, std::pair<double, double> mse, double var) {
     std::printf("%s reward mse %.4f (R2 %.3f, r_x alone %.3f)", what, mse.first, 1 - mse.first / var, 1 - mse.second / var);
   };
+  // Open loop: filter the first kWarmup steps of each chunk, then roll the x prior forward with the
+  // recorded actions (as imagination does, with the policy's actions) and compare r_x with the rewards
+  // k steps later. The policy learns only from these imagined rewards.
+  auto open_loop_r2 = [&](const train::ReplayBuffer& buffer, const Split& split) {
+    constexpr int kWarmup = 8;
+    const std::vector<int> report = {0, 1, 2, 5, 10, 15, 20};
+    const int horizon = std::min(o.chunk - 1 - kWarmup, report.back());
+    std::vector<double> sq(static_cast<size_t>(horizon + 1), 0.0);
+    eval_rng.reseed(13);
+    const int eval_batches = 16, B = o.batch, A = info.action_dim;
+    for (int k = 0; k < eval_batches; ++k) {
+      buffer.sample(o.batch, o.chunk, eval_rng, rb);
+      train::to_model_batch(rb, S, batch);
+      tape.clear();
+      const model::ObserveResult r = nets.model.observe(tape, batch, noise_rng);
+      nn::Var h = r.posteriors[kWarmup].hx, s = r.posteriors[kWarmup].sx;
+      for (int j = 0; j <= horizon; ++j) {
+        const int t = kWarmup + j;
+        if (j > 0) {
+          const float* a = batch.actions.data() + static_cast<size_t>(t) * B * A;  // a_{t-1}
+          nets.model.transition().imagine_step(h, s, tape.constant(nn::Shape{B, A}, std::vector<float>(a, a + B * A)), noise_rng);
+        }
+        const nn::Var predicted = nets.model.reward_x(nn::concat({h, s}, 1));
+        for (int b = 0; b < B; ++b) {
+          const double e = predicted.data()[b] - batch.rewards[static_cast<size_t>(t) * B + b];
+          sq[static_cast<size_t>(j)] += e * e / (eval_batches * B);
+        }
+      }
+    }
+    std::printf("  r_x R2 k steps after the last observed frame:");
+    for (int j : report)
+      if (j <= horizon) std::printf("  k=%d %.3f", j, 1 - sq[static_cast<size_t>(j)] / split.reward_var);
+    std::printf("\n");
+  };
   if (!o.init.empty()) {
+    if (o.open_loop) {
+      std::printf("open loop, train episodes:   ");
+      open_loop_r2(train_split.buffer, train_split);
+      std::printf("open loop, held-out episodes:");
+      open_loop_r2(test_split.buffer, test_split);
+    }
     std::printf("update     0  ");
     print_r2("train", reward_mse_on(train_split.buffer), train_split.reward_var);
     print_r2("  | held-out", reward_mse_on(test_split.buffer), test_split.reward_var);
