@@ -132,21 +132,25 @@ int run(const Options& o) {
   train::ReplayBatch rb;
   model::SequenceBatch batch;
   const int S = info.obs_height;
-  // Reward MSE of the posterior on fixed batches of a split (the eval RNG restarts, so every eval sees the
-  // same chunks).
-  // (reward MSE of r_x + r_y, of r_x alone): the policy is trained on r_x only.
-  auto reward_mse_on = [&](const train::ReplayBuffer& buffer) {
+  // Runs the posterior on `count` fixed batches of a split (the eval RNG restarts, so every eval sees the
+  // same chunks) and hands each result to `use`.
+  auto observe_eval_batches = [&](const train::ReplayBuffer& buffer, int count, auto&& use) {
     eval_rng.reseed(13);
-    std::pair<double, double> mse{0, 0};
-    const int eval_batches = 4;
-    for (int k = 0; k < eval_batches; ++k) {
+    for (int k = 0; k < count; ++k) {
       buffer.sample(o.batch, o.chunk, eval_rng, rb);
       train::to_model_batch(rb, S, batch);
       tape.clear();
-      const model::LossTerms terms = nets.model.observe(tape, batch, noise_rng).terms;
-      mse.first += terms.reward_mse / eval_batches;
-      mse.second += terms.reward_x_mse / eval_batches;
+      use(nets.model.observe(tape, batch, noise_rng));
     }
+  };
+  // (reward MSE of r_x + r_y, of r_x alone): the policy is trained on r_x only.
+  auto reward_mse_on = [&](const train::ReplayBuffer& buffer) {
+    std::pair<double, double> mse{0, 0};
+    const int eval_batches = 4;
+    observe_eval_batches(buffer, eval_batches, [&](const model::ObserveResult& r) {
+      mse.first += r.terms.reward_mse / eval_batches;
+      mse.second += r.terms.reward_x_mse / eval_batches;
+    });
     return mse;
   };
   auto print_r2 = [](const char* what, std::pair<double, double> mse, double var) {
@@ -160,13 +164,8 @@ int run(const Options& o) {
     const std::vector<int> report = {0, 1, 2, 5, 10, 15, 20};
     const int horizon = std::min(o.chunk - 1 - kWarmup, report.back());
     std::vector<double> sq(static_cast<size_t>(horizon + 1), 0.0);
-    eval_rng.reseed(13);
     const int eval_batches = 16, B = o.batch, A = info.action_dim;
-    for (int k = 0; k < eval_batches; ++k) {
-      buffer.sample(o.batch, o.chunk, eval_rng, rb);
-      train::to_model_batch(rb, S, batch);
-      tape.clear();
-      const model::ObserveResult r = nets.model.observe(tape, batch, noise_rng);
+    observe_eval_batches(buffer, eval_batches, [&](const model::ObserveResult& r) {
       nn::Var h = r.posteriors[kWarmup].hx, s = r.posteriors[kWarmup].sx;
       for (int j = 0; j <= horizon; ++j) {
         const int t = kWarmup + j;
@@ -180,7 +179,8 @@ int run(const Options& o) {
           sq[static_cast<size_t>(j)] += e * e / (eval_batches * B);
         }
       }
-    }
+    });
+    // R^2 against the split's reward variance over all steps (not per k).
     std::printf("  r_x R2 k steps after the last observed frame:");
     for (int j : report)
       if (j <= horizon) std::printf("  k=%d %.3f", j, 1 - sq[static_cast<size_t>(j)] / split.reward_var);
