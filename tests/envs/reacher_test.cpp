@@ -38,6 +38,24 @@ Trajectory run(Environment& env, uint64_t action_seed, int steps) {
   return t;
 }
 
+// Inverse kinematics to the target (the elbow branch closer to the current angles), then PD on the joint
+// angles: the controller a learner has to discover, written from the state.
+std::array<float, 2> reach_action(const double* s) {
+  const double L = ReacherPhysics::kArmLength;
+  const double r = std::min(std::hypot(s[6], s[7]), 2 * L - 1e-4);
+  const double c = std::clamp((r * r - 2 * L * L) / (2 * L * L), -1.0, 1.0);
+  const auto wrap = [](double a) { return std::remainder(a, 2 * M_PI); };
+  double best = 1e9, q1 = 0, q2 = 0;
+  for (const double sign : {1.0, -1.0}) {
+    const double w = sign * std::acos(c);
+    const double sh = std::atan2(s[7], s[6]) - std::atan2(L * std::sin(w), L + L * std::cos(w));
+    const double cost = std::abs(wrap(sh - s[0])) + std::abs(w - s[1]);
+    if (cost < best) best = cost, q1 = sh, q2 = w;
+  }
+  const auto pd = [](double error, double rate) { return static_cast<float>(std::clamp(8 * error - 0.8 * rate, -1.0, 1.0)); };
+  return {pd(wrap(q1 - s[0]), s[4]), pd(q2 - s[1], s[5])};
+}
+
 }  // namespace
 
 TEST_CASE("reacher physics: masses equal MuJoCo's compiled model") {
@@ -154,24 +172,6 @@ TEST_CASE("reacher: reward is 1 with the finger on the target, summed over the a
   CHECK(env->step(zero, 2, nullptr, 0).reward == doctest::Approx(2.0));
   reacher.physics().set_configuration(q1, q2, fx + 0.07, fy);
   CHECK(env->step(zero, 2, nullptr, 0).reward == 0.0);
-}
-
-// Inverse kinematics to the target (the elbow branch closer to the current angles), then PD on the joint
-// angles: the controller a learner has to discover, written from the state.
-std::array<float, 2> reach_action(const double* s) {
-  const double L = ReacherPhysics::kArmLength;
-  const double r = std::min(std::hypot(s[6], s[7]), 2 * L - 1e-4);
-  const double c = std::clamp((r * r - 2 * L * L) / (2 * L * L), -1.0, 1.0);
-  const auto wrap = [](double a) { return std::remainder(a, 2 * M_PI); };
-  double best = 1e9, q1 = 0, q2 = 0;
-  for (const double sign : {1.0, -1.0}) {
-    const double w = sign * std::acos(c);
-    const double sh = std::atan2(s[7], s[6]) - std::atan2(L * std::sin(w), L + L * std::cos(w));
-    const double cost = std::abs(wrap(sh - s[0])) + std::abs(w - s[1]);
-    if (cost < best) best = cost, q1 = sh, q2 = w;
-  }
-  const auto pd = [](double error, double rate) { return static_cast<float>(std::clamp(8 * error - 0.8 * rate, -1.0, 1.0)); };
-  return {pd(wrap(q1 - s[0]), s[4]), pd(q2 - s[1], s[5])};
 }
 
 TEST_CASE("reacher env: a scripted reach-and-hold controller scores near 1000 on every target radius") {
