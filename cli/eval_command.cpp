@@ -1,8 +1,13 @@
 // denoise eval: play test episodes with a trained agent (its run's test policy, or --policy) and report the returns.
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <exception>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <vector>
 
 #include "cli/commands.h"
@@ -20,6 +25,7 @@ struct EvalOptions {
   std::string video_dir;
   std::string env_id;
   std::string policy;  // empty: the run's test.policy
+  int threads = 2;
 };
 
 int32_t act_mode(const std::string& policy, int32_t run_default) {
@@ -27,6 +33,34 @@ int32_t act_mode(const std::string& policy, int32_t run_default) {
   if (policy == "mean") return DN_ACT_MEAN;
   if (policy == "sample") return DN_ACT_SAMPLE;
   return DN_ACT_MODE;  // "sample_mode" (CLI11 checks the choices)
+}
+
+// One test episode: a fresh env and agent state, both seeded by `seed`; the return.
+double play_episode(dn_agent* agent, const dn_agent_info& ainfo, const std::string& env_id, int32_t mode, uint64_t seed,
+                    const std::string& video_path) {
+  Env env(env_id, seed, ainfo.action_repeat);
+  if (env.info().action_dim != ainfo.action_dim || env.info().obs_height != ainfo.obs_height)
+    throw CliError("env " + env_id + " does not match the agent's action or image size");
+  dn_agent_state* state = nullptr;
+  check(dn_agent_state_create(agent, seed, &state));
+  std::unique_ptr<dn_agent_state, void (*)(dn_agent_state*)> state_owner(state, dn_agent_state_destroy);
+  std::vector<uint8_t> obs(env.obs_size());
+  std::vector<float> action(static_cast<size_t>(ainfo.action_dim));
+  std::unique_ptr<VideoFile> video;
+  if (!video_path.empty())
+    video = std::make_unique<VideoFile>(video_path, env.info().obs_width, env.info().obs_height,
+                                        1.0 / (env.info().control_timestep * env.info().action_repeat), 4);
+  check(dn_env_reset(env.get(), obs.data(), obs.size()));
+  if (video) video->write(obs.data());
+  double total = 0;
+  dn_step_result r = DN_STEP_RESULT_INIT;
+  do {
+    check(dn_agent_act(agent, state, obs.data(), obs.size(), mode, action.data(), action.size()));
+    check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &r));
+    total += r.reward;
+    if (video) video->write(obs.data());
+  } while (!r.terminated && !r.truncated);
+  return total;
 }
 
 void run_eval(const EvalOptions& o) {
@@ -42,38 +76,43 @@ void run_eval(const EvalOptions& o) {
     std::filesystem::create_directories(o.video_dir, ec);
     if (ec) throw CliError("cannot create " + o.video_dir + ": " + ec.message());
   }
-  std::vector<double> returns;
-  for (int e = 0; e < o.episodes; ++e) {
-    const uint64_t seed = o.seed + static_cast<uint64_t>(e);
-    Env env(env_id, seed, ainfo.action_repeat);
-    if (env.info().action_dim != ainfo.action_dim || env.info().obs_height != ainfo.obs_height)
-      throw CliError("env " + env_id + " does not match the agent's action or image size");
-    dn_agent_state* state = nullptr;
-    check(dn_agent_state_create(agent, seed, &state));
-    std::unique_ptr<dn_agent_state, void (*)(dn_agent_state*)> state_owner(state, dn_agent_state_destroy);
-    std::vector<uint8_t> obs(env.obs_size());
-    std::vector<float> action(static_cast<size_t>(ainfo.action_dim));
-    std::unique_ptr<VideoFile> video;
-    if (!o.video_dir.empty()) {
-      char name[64];
-      std::snprintf(name, sizeof name, "eval-%03d.mp4", e);
-      video = std::make_unique<VideoFile>((std::filesystem::path(o.video_dir) / name).string(), env.info().obs_width,
-                                          env.info().obs_height, 1.0 / (env.info().control_timestep * env.info().action_repeat), 4);
+  // Episodes are independent (own env, own agent state, own seed) and the agent is shared read-only, so
+  // they run on `threads` workers; each return lands in its episode's slot: the same output for any count.
+  std::vector<double> returns(static_cast<size_t>(o.episodes));
+  std::atomic<int> next{0};
+  std::mutex mutex;  // guards `failure` and the progress lines
+  std::exception_ptr failure;
+  auto worker = [&] {
+    for (int e = next++; e < o.episodes; e = next++) {
+      const uint64_t seed = o.seed + static_cast<uint64_t>(e);
+      std::string video_path;
+      if (!o.video_dir.empty()) {
+        char name[64];
+        std::snprintf(name, sizeof name, "eval-%03d.mp4", e);
+        video_path = (std::filesystem::path(o.video_dir) / name).string();
+      }
+      try {
+        returns[static_cast<size_t>(e)] = play_episode(agent, ainfo, env_id, mode, seed, video_path);
+      } catch (...) {
+        const std::lock_guard lock(mutex);
+        if (!failure) failure = std::current_exception();
+        next = o.episodes;  // the others stop after their current episode
+        return;
+      }
+      if (!o.json) {
+        const std::lock_guard lock(mutex);
+        std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f\n", e + 1, o.episodes,
+                     static_cast<unsigned long long>(seed), returns[static_cast<size_t>(e)]);
+      }
     }
-    check(dn_env_reset(env.get(), obs.data(), obs.size()));
-    if (video) video->write(obs.data());
-    double total = 0;
-    dn_step_result r = DN_STEP_RESULT_INIT;
-    do {
-      check(dn_agent_act(agent, state, obs.data(), obs.size(), mode, action.data(), action.size()));
-      check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &r));
-      total += r.reward;
-      if (video) video->write(obs.data());
-    } while (!r.terminated && !r.truncated);
-    returns.push_back(total);
-    if (!o.json) std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f\n", e + 1, o.episodes,
-                              static_cast<unsigned long long>(seed), total);
-  }
+  };
+  const int threads = std::min(o.threads, o.episodes);
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+
   double mean = 0, var = 0;
   for (double r : returns) mean += r / returns.size();
   for (double r : returns) var += (r - mean) * (r - mean) / returns.size();
@@ -105,6 +144,9 @@ void add_eval_command(CLI::App& app) {
       ->check(CLI::IsMember({"sample_mode", "mean", "sample"}));
   cmd->add_flag("--json", o->json, "Print one JSON object");
   cmd->add_option("--video", o->video_dir, "Write eval-NNN.mp4 videos into this directory");
+  cmd->add_option("--threads", o->threads, "Episodes played at once (the returns do not depend on it)")
+      ->check(CLI::Range(1, 256))
+      ->capture_default_str();
   cmd->callback([o] { run_eval(*o); });
 }
 

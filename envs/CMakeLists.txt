@@ -1,5 +1,5 @@
 # envs/: physics (ODE), offscreen rendering (OSMesa), tasks, distractors and the env registry.
-# It knows nothing of learning; it depends on lib/core, ODE, OSMesa and OpenCV only.
+# It knows nothing of learning; it depends on lib/core, ODE, OSMesa, OpenCV and Eigen (small linear solves) only.
 
 add_subdirectory(render)
 
@@ -20,4 +20,4 @@ add_library(dn_envs STATIC
   environment.cpp
   registry.cpp)
 target_include_directories(dn_envs PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(dn_envs PUBLIC dn_core dn_render PRIVATE PkgConfig::ODE opencv_core opencv_imgproc opencv_videoio)
+target_link_libraries(dn_envs PUBLIC dn_core dn_render PRIVATE Eigen3::Eigen PkgConfig::ODE opencv_core opencv_imgproc opencv_videoio)

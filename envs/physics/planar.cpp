@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include <Eigen/Cholesky>
+
 #include "core/error.h"
 
 namespace dn::envs::planar {
@@ -31,22 +33,12 @@ inline P2 rotate(double pitch, P2 p) {
   return {c * p.x + s * p.z, -s * p.x + c * p.z};
 }
 
-// Solves A x = b for a small symmetric positive definite A (row-major n x n) by Gaussian elimination.
-std::vector<double> solve_spd(std::vector<double> a, std::vector<double> b) {
-  const int n = static_cast<int>(b.size());
-  for (int c = 0; c < n; ++c)
-    for (int r = c + 1; r < n; ++r) {
-      const double f = a[r * n + c] / a[c * n + c];
-      for (int j = c; j < n; ++j) a[r * n + j] -= f * a[c * n + j];
-      b[r] -= f * b[c];
-    }
-  std::vector<double> x(n);
-  for (int i = n - 1; i >= 0; --i) {
-    double s = b[i];
-    for (int j = i + 1; j < n; ++j) s -= a[i * n + j] * x[j];
-    x[i] = s / a[i * n + i];
-  }
-  return x;
+// Solves A x = b for a small symmetric positive definite A (row-major n x n; the mass matrix, up to 9 x 9).
+std::vector<double> solve_spd(const std::vector<double>& a, const std::vector<double>& b) {
+  const Eigen::Index n = static_cast<Eigen::Index>(b.size());
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const Eigen::VectorXd x = Eigen::Map<const RowMajor>(a.data(), n, n).ldlt().solve(Eigen::Map<const Eigen::VectorXd>(b.data(), n));
+  return {x.data(), x.data() + n};
 }
 
 double ode_pitch(dBodyID body) {

@@ -4,7 +4,7 @@
  * state (the filtered latent and the last action) lives in a dn_agent_state, one per thread or env.
  *
  *   dn_agent* agent; dn_agent_state* state;
- *   dn_agent_load(&agent, "runs/reacher", 1);
+ *   dn_agent_load(&agent, "runs/reacher");
  *   dn_agent_state_create(agent, 7, &state);
  *   dn_env_reset(env, obs, obs_size);                   (then, each step:)
  *   dn_agent_act(agent, state, obs, obs_size, DN_ACT_MODE, action, action_dim);

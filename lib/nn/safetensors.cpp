@@ -304,7 +304,10 @@ std::string encode_safetensors(const TensorRefs& tensors, const Metadata& metada
     if (header.size() > 1) header += ',';
     append_json_string(header, item.name);
     header += ":{\"dtype\":\"" + std::string(item.dtype) + "\",\"shape\":[";
-    for (int i = 0; i < item.shape->rank(); ++i) header += (i ? "," : "") + std::to_string((*item.shape)[i]);
+    for (int i = 0; i < item.shape->rank(); ++i) {
+      if (i) header += ',';
+      header += std::to_string((*item.shape)[i]);
+    }
     header += "],\"data_offsets\":[" + std::to_string(offset) + "," + std::to_string(offset + item.bytes) + "]}";
     offset += item.bytes;
   }

@@ -1,1 +1,1 @@
-dn_add_test(envs_test SOURCES rewards_test.cpp reacher_test.cpp distractors_test.cpp cheetah_test.cpp walker_test.cpp conformance_test.cpp desk_noise_test.cpp desk_test.cpp LIBS dn_envs opencv_core opencv_videoio)
+dn_add_test(envs_test SOURCES rewards_test.cpp reacher_test.cpp distractors_test.cpp cheetah_test.cpp walker_test.cpp conformance_test.cpp desk_noise_test.cpp desk_test.cpp LIBS dn_envs Eigen3::Eigen opencv_core opencv_videoio)

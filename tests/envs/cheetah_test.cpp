@@ -5,6 +5,8 @@
 #include <memory>
 #include <vector>
 
+#include <Eigen/LU>
+
 #include "core/rng.h"
 #include "envs/cheetah/cheetah.h"
 #include "envs/environment.h"
@@ -60,21 +62,12 @@ std::vector<double> jacobians(planar::PlanarModel& m, const std::vector<double>&
   return jac;
 }
 
-std::vector<double> solve(std::vector<double> a, std::vector<double> b) {
-  const int n = static_cast<int>(b.size());
-  for (int c = 0; c < n; ++c)
-    for (int r = c + 1; r < n; ++r) {
-      const double k = a[r * n + c] / a[c * n + c];
-      for (int j = c; j < n; ++j) a[r * n + j] -= k * a[c * n + j];
-      b[r] -= k * b[c];
-    }
-  std::vector<double> x(n);
-  for (int i = n - 1; i >= 0; --i) {
-    double s = b[i];
-    for (int j = i + 1; j < n; ++j) s -= a[i * n + j] * x[j];
-    x[i] = s / a[i * n + i];
-  }
-  return x;
+// The reference solve of the test, independent of the physics code: Eigen's pivoted LU.
+std::vector<double> solve(const std::vector<double>& a, const std::vector<double>& b) {
+  const Eigen::Index n = static_cast<Eigen::Index>(b.size());
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const Eigen::VectorXd x = Eigen::Map<const RowMajor>(a.data(), n, n).fullPivLu().solve(Eigen::Map<const Eigen::VectorXd>(b.data(), n));
+  return {x.data(), x.data() + n};
 }
 
 }  // namespace

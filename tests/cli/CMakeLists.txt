@@ -1,0 +1,5 @@
+# The CLI as a user runs it, on the run that examples/ trains (the example_run fixture).
+add_test(NAME cli_eval_threads
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_threads_test.sh $<TARGET_FILE:denoise_cli>
+                 ${PROJECT_BINARY_DIR}/examples/example_debug_run)
+set_tests_properties(cli_eval_threads PROPERTIES FIXTURES_REQUIRED example_run)

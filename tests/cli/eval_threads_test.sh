@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# `denoise eval` plays its episodes on --threads workers; the returns must not depend on the count.
+# Usage: eval_threads_test.sh DENOISE RUN   (RUN: a trained run directory, the example_run fixture)
+set -euo pipefail
+denoise=$1 run=$2
+one=$("$denoise" eval --run "$run" --episodes 5 --seed 3 --json --threads 1)
+three=$("$denoise" eval --run "$run" --episodes 5 --seed 3 --json --threads 3)
+echo "threads 1: $one"
+echo "threads 3: $three"
+[ "$one" = "$three" ] || { echo "the returns differ with the thread count"; exit 1; }
+# Five returns, in episode order; episode i is seeded 3 + i, so --seed 4 --episodes 4 is its tail.
+tail=$("$denoise" eval --run "$run" --episodes 4 --seed 4 --json --threads 2)
+returns() { sed -e 's/.*"returns": \[//' -e 's/\]}//'; }
+[ "$(echo "$one" | returns | cut -d, -f2- | sed 's/^ //')" = "$(echo "$tail" | returns)" ] ||
+  { echo "episode order is not kept: $tail"; exit 1; }
+# Bad input names the option and fails.
+if err=$("$denoise" eval --run "$run" --episodes 2 --threads 0 2>&1); then echo "--threads 0 accepted"; exit 1; fi
+echo "$err" | grep -q -- "--threads" || { echo "the error does not name --threads: $err"; exit 1; }
+echo "eval_threads_test: same returns at 1 and 3 threads, order kept"
