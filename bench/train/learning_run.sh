@@ -1,6 +1,6 @@
 #!/bin/sh
 # The learning run of issue 4: `quick` on reacher_easy for 100k env steps (about 50 minutes on 2 cores),
-# then the eval-return curve, 40 test episodes of the final agent and, as the baseline, 100 episodes of
+# then the eval-return curve, 100 test episodes of the final agent and, as the baseline, 100 episodes of
 # the uniform random policy with the run's action repeat. Re-running continues or reuses the run.
 #
 #   bench/train/learning_run.sh RUN [SEED] [--set key=value ...]
@@ -24,9 +24,9 @@ echo "test rounds during training (env steps, mean return over test.episodes epi
 grep -o '"env_steps":[0-9.e+]*\|"eval/return_mean":[-0-9.e+]*' "$run/metrics.jsonl" |
   awk -F: '/env_steps/ { steps = $2 } /return_mean/ { printf "  %8d  %7.1f\n", steps, $2 }'
 
-"$denoise" eval --run "$run" --episodes 40 --seed 1 --json > "$run/eval40.json"
-grep -o '"return_mean": [-0-9.e+]*\|"return_std": [-0-9.e+]*' "$run/eval40.json" |
-  awk '/mean/ { m = $2 } /std/ { s = $2 } END { printf "final agent: %.1f +- %.1f over 40 test episodes (eval --seed 1)\n", m, s }'
+"$denoise" eval --run "$run" --episodes 100 --seed 1 --json --threads "${THREADS:-2}" > "$run/eval100.json"
+grep -o '"return_mean": [-0-9.e+]*\|"return_std": [-0-9.e+]*' "$run/eval100.json" |
+  awk '/mean/ { m = $2 } /std/ { s = $2 } END { printf "final agent: %.1f +- %.1f over 100 test episodes (eval --seed 1)\n", m, s }'
 
 repeat=$(sed -n 's/^env.action_repeat = \([0-9]*\).*/\1/p' "$run/config.toml")
 "$denoise" rollout --env "$env_id" --policy random --episodes 100 --seed 1 --no-video --action-repeat "$repeat" \
