@@ -38,8 +38,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   add_compile_options(-Wall -Wextra)
   if(DENOISE_NATIVE)
     add_compile_options(-march=native)
-    # GCC 12's own avx512fintrin.h trips -Wmaybe-uninitialized (its "__Y = __Y" idiom, GCC bug 105593,
-    # fixed in 13) at every Eigen kernel: hundreds of warnings in GCC's header, none in ours.
+    # GCC 12's own avx512fintrin.h trips -Wmaybe-uninitialized (its "__Y = __Y" idiom)
+    # at every Eigen kernel: hundreds of warnings in GCC's header, none in ours (measured with GCC 12 only).
     if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
       add_compile_options(-Wno-maybe-uninitialized)
     endif()
