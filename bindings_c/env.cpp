@@ -98,6 +98,13 @@ DN_API dn_status dn_env_step(dn_env* env, const float* action, size_t action_dim
   });
 }
 
+DN_API dn_status dn_env_render_noiseless(dn_env* env, uint8_t* obs, size_t obs_size) {
+  return guard(__func__, [&] {
+    require(env, "env");
+    env->impl->render_noiseless(obs, obs_size);
+  });
+}
+
 DN_API dn_status dn_env_get_state(const dn_env* env, double* out, size_t n) {
   return guard(__func__, [&] {
     require(env, "env");

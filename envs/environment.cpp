@@ -82,7 +82,7 @@ void Environment::check_obs_buffer(const uint8_t* obs, size_t obs_size) const {
                           "x" + std::to_string(config_.width) + "x3 uint8)");
 }
 
-void Environment::render(uint8_t* obs) {
+void Environment::render_scene(uint8_t* obs) {
   task_->describe_scene(scene_, camera_);
   if (rendered_.empty()) {
     renderer_.render(scene_, camera_, obs);
@@ -90,7 +90,20 @@ void Environment::render(uint8_t* obs) {
     renderer_.render(scene_, camera_, rendered_.data());
     task_->finish_frame(rendered_.data(), renderer_.width(), renderer_.height(), obs, config_.width, config_.height);
   }
+}
+
+void Environment::render(uint8_t* obs) {
+  render_scene(obs);
   for (const auto& layer : layers_) layer->apply(obs, config_.width, config_.height);
+}
+
+void Environment::render_noiseless(uint8_t* obs, size_t obs_size) {
+  if (!obs) fail(DN_EINVAL, "obs is NULL");
+  check_obs_buffer(obs, obs_size);
+  if (!has_reset_) fail(DN_ESTATE, "render before reset: call dn_env_reset first");
+  if (noise_names_.size() > layers_noise_dim_)
+    fail(DN_EINVAL, "this env's distractors are part of its scene: it has no noiseless twin render");
+  render_scene(obs);
 }
 
 void Environment::reset(uint8_t* obs, size_t obs_size) {

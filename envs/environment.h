@@ -68,6 +68,11 @@ class Environment {
   void reset(uint8_t* obs, size_t obs_size);
   StepOutcome step(const float* action, size_t action_dim, uint8_t* obs, size_t obs_size);
   void state(double* out, size_t n) const;
+  // The noiseless twin of the current observation: the same physics state rendered without the
+  // distractor layers (no video background, no camera jitter), into obs (obs_size checked). It draws
+  // no randomness and changes nothing, so the episode continues as if it had not been called. Throws
+  // DN_EINVAL for an env whose distractors are part of its scene (the desk), DN_ESTATE before a reset.
+  void render_noiseless(uint8_t* obs, size_t obs_size);
   // The true state of every distractor (names from noise_state_names()); empty for noiseless envs.
   void noise_state(double* out, size_t n) const;
   const std::vector<std::string>& noise_state_names() const { return noise_names_; }
@@ -84,6 +89,7 @@ class Environment {
  private:
   void check_obs_buffer(const uint8_t* obs, size_t obs_size) const;
   void render(uint8_t* obs);
+  void render_scene(uint8_t* obs);  // the task's scene at the observation size, before the layers
 
   std::unique_ptr<Task> task_;
   EnvConfig config_;

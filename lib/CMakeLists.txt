@@ -16,12 +16,12 @@ target_link_libraries(dn_model PUBLIC dn_nn)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 find_package(nlohmann_json 3 REQUIRED)
 add_library(dn_train STATIC
-  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/loaded_agent.cpp train/bench_train.cpp)
+  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/loaded_agent.cpp train/bench_train.cpp train/region_eval.cpp)
 target_include_directories(dn_train PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dn_train PUBLIC dn_core dn_model dn_envs PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
 
 # lib/analysis: posterior encoding and decoding of chosen latents, ridge probes, learning-curve plots.
-add_library(dn_analysis STATIC analysis/encode.cpp analysis/probe.cpp analysis/plot.cpp)
+add_library(dn_analysis STATIC analysis/encode.cpp analysis/probe.cpp analysis/plot.cpp analysis/region_error.cpp)
 target_include_directories(dn_analysis PUBLIC ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(dn_analysis PUBLIC dn_core dn_model PRIVATE nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_imgcodecs)
 target_link_libraries(dn_train PRIVATE dn_analysis)

@@ -1,4 +1,4 @@
 # model_fit: a world model trained alone on a run's replay, to check that it can predict the reward.
 add_executable(model_fit model_fit.cpp)
-target_link_libraries(model_fit PRIVATE dn_train)
+target_link_libraries(model_fit PRIVATE dn_train dn_analysis opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_options(model_fit PRIVATE -O3 -DNDEBUG)

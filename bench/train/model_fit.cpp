@@ -6,7 +6,10 @@
 // another run's, whose targets it never saw).
 //
 //   model_fit RUN [--batch B] [--chunk L] [--updates N] [--eval-every K] [--holdout E] [--threads T] [--set k=v]...
-//             [--init RUN_OR_CHECKPOINT] [--eval-run RUN2]
+//             [--init RUN_OR_CHECKPOINT] [--eval-run RUN2] [--dump DIR]
+// On a video-background env every eval also prints the per-region reconstruction error (agent and scene
+// pixels vs background, train/region_eval.h: the trainer's eval/region_mse/* on the same 100 frames);
+// --dump DIR writes DIR/update-N.png at each eval: rows of observation | reconstruction | signal | noise.
 // --eval-run holds out RUN2's episodes (all of them) instead of RUN's last E: for example random-action
 // episodes (a run with train.prefill_steps = --steps), whose targets and states no policy chose.
 // model.augment_shift of the config applies to the training batches, as in the trainer.
@@ -20,8 +23,12 @@
 #include <utility>
 #include <vector>
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
 #include "core/error.h"
 #include "envs/registry.h"
+#include "analysis/encode.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
 #include "nn/tape.h"
@@ -29,6 +36,7 @@
 #include "train/augment.h"
 #include "train/checkpoint.h"
 #include "train/config.h"
+#include "train/region_eval.h"
 #include "train/replay.h"
 #include "train/run_env.h"
 #include "train/trainer.h"
@@ -45,6 +53,7 @@ struct Options {
   std::string init;      // run or checkpoint whose world model to start from; empty: fresh weights
   std::string eval_run;  // run whose episodes are the held-out set; empty: RUN's last `holdout`
   bool open_loop = false;  // also measure r_x on x-prior rollouts (what the policy's imagination sees)
+  std::string dump;        // directory for reconstruction panels at each eval; empty: none
 };
 
 Options parse(int argc, char** argv) {
@@ -65,6 +74,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--init") o.init = next();
     else if (a == "--eval-run") o.eval_run = next();
     else if (a == "--open-loop") o.open_loop = true;
+    else if (a == "--dump") o.dump = next();
     else if (o.run.empty() && a[0] != '-') o.run = a;
     else throw std::runtime_error("unknown argument " + a);
   }
@@ -126,6 +136,54 @@ int run(const Options& o) {
     train::read_checkpoint_weights(dir, nets);
     std::printf("initial weights: %s\n", dir.c_str());
   }
+  // The trainer's region set (same seed derivation), so figures compare with eval/region_mse/*.
+  const bool region = train::has_region_eval(config);
+  const uint64_t region_seed =
+      derive_seed(static_cast<uint64_t>(config.get_int("test.seed")), static_cast<uint64_t>(train::RunStream::RegionEval));
+  const train::RegionSet region_set = region ? train::collect_region_set(config, region_seed, 100) : train::RegionSet{};
+  auto print_region = [&]() {
+    if (!region) return;
+    const analysis::RegionErrors e = train::region_errors(nets.model, region_set, region_seed);
+    std::printf("  | region mse fg %.5f bg %.5f", e.foreground, e.background);
+    if (e.signal_foreground) std::printf(" signal fg %.5f noise bg %.5f", *e.signal_foreground, *e.noise_background);
+  };
+  auto dump_panels = [&](int update) {
+    if (o.dump.empty() || !region) return;
+    fs::create_directories(o.dump);
+    const auto& sz = nets.model.config().sizes;
+    const int S = info.obs_height;
+    const analysis::Encoding e = analysis::encode_sequence(nets.model, region_set.frames.data(), region_set.actions.data(),
+                                                           region_set.steps, region_seed, false);
+    const int64_t n = region_set.steps;
+    std::vector<std::vector<uint8_t>> panels(4, std::vector<uint8_t>(region_set.frames.size()));
+    panels[0] = region_set.frames;
+    auto first = [&](const std::vector<float>& f, int64_t d) {
+      std::vector<float> r(static_cast<size_t>(d * n));
+      for (int64_t t = 0; t < n; ++t) std::copy_n(f.begin(), d, r.begin() + t * d);
+      return r;
+    };
+    const float* y = sz.has_y() ? e.y.data() : nullptr;
+    const float* z = sz.has_z() ? e.z.data() : nullptr;
+    analysis::decode_features(nets.model, e.x.data(), y, z, n, panels[1].data());
+    if (y || z) {
+      const auto y0 = y ? first(e.y, e.y_dim) : std::vector<float>{}, z0 = z ? first(e.z, e.z_dim) : std::vector<float>{};
+      const auto x0 = first(e.x, e.x_dim);
+      analysis::decode_features(nets.model, e.x.data(), y ? y0.data() : nullptr, z ? z0.data() : nullptr, n, panels[2].data());
+      analysis::decode_features(nets.model, x0.data(), y, z, n, panels[3].data());
+    }
+    const int rows = 6, cols = 4;
+    cv::Mat grid(rows * S, cols * S, CV_8UC3);
+    for (int r = 0; r < rows; ++r) {
+      const int64_t t = r * (n - 1) / (rows - 1);
+      for (int c = 0; c < cols; ++c) {
+        cv::Mat frame(S, S, CV_8UC3, panels[c].data() + static_cast<size_t>(t) * S * S * 3);
+        frame.copyTo(grid(cv::Rect(c * S, r * S, S, S)));
+      }
+    }
+    cv::cvtColor(grid, grid, cv::COLOR_RGB2BGR);
+    cv::resize(grid, grid, cv::Size(), 3, 3, cv::INTER_NEAREST);
+    cv::imwrite((fs::path(o.dump) / ("update-" + std::to_string(update) + ".png")).string(), grid);
+  };
   nn::Tape tape;
   tape.set_release_grads(true);
   Rng replay_rng(11), noise_rng(12), eval_rng(13);
@@ -196,8 +254,10 @@ int run(const Options& o) {
     std::printf("update     0  ");
     print_r2("train", reward_mse_on(train_split.buffer), train_split.reward_var);
     print_r2("  | held-out", reward_mse_on(test_split.buffer), test_split.reward_var);
+    print_region();
     std::printf("\n");
     std::fflush(stdout);
+    dump_panels(0);
   }
   const int augment_shift = static_cast<int>(config.get_int("model.augment_shift"));
   double reward_mse_sum = 0, obs_sum = 0, klx_sum = 0, kly_sum = 0, norm_sum = 0;
@@ -215,8 +275,10 @@ int run(const Options& o) {
                   reward_mse_sum / window, 1 - reward_mse_sum / window / train_split.reward_var, obs_sum / window,
                   klx_sum / window, kly_sum / window, norm_sum / window);
       print_r2(" held-out", reward_mse_on(test_split.buffer), test_split.reward_var);
+      print_region();
       std::printf("\n");
       std::fflush(stdout);
+      dump_panels(u);
       reward_mse_sum = obs_sum = klx_sum = kly_sum = norm_sum = 0;
       window = 0;
     }

@@ -125,6 +125,14 @@ DN_API dn_status dn_env_reset(dn_env* env, uint8_t* obs, size_t obs_size);
 DN_API dn_status dn_env_step(dn_env* env, const float* action, size_t action_dim, uint8_t* obs,
                              size_t obs_size, dn_step_result* out);
 
+/* Render the noiseless twin of the current observation into obs (obs_size bytes, as dn_env_reset):
+ * the same physics state without the distractor layers (no video background, no camera jitter), i.e.
+ * the frame the noiseless variant of the task shows in this state. It draws no randomness and changes
+ * nothing. For the per-region reconstruction error: pixels where it equals the observation belong to
+ * the agent and the scene, the others to the background. Errors: DN_EINVAL (NULL, or an env whose
+ * distractors are part of its scene: the desk), DN_EBUFSIZE, DN_ESTATE (no reset yet). */
+DN_API dn_status dn_env_render_noiseless(dn_env* env, uint8_t* obs, size_t obs_size);
+
 /* Copy the true low-dimensional state (state_dim doubles) into out. For reacher: shoulder and wrist
  * angle (rad), finger-to-target x and y (m), shoulder and wrist velocity (rad/s), target x and y (m).
  * Errors: DN_EINVAL, DN_EBUFSIZE (n < state_dim), DN_ESTATE (no reset yet). */

@@ -11,6 +11,7 @@
 #include "nn/threads.h"
 #include "train/augment.h"
 #include "train/checkpoint.h"
+#include "train/region_eval.h"
 #include "train/run_env.h"
 
 namespace dn::train {
@@ -280,6 +281,16 @@ void Trainer::test_round(Metrics& metrics) {
   }
   metrics.insert(metrics.end(), {{"eval/return_mean", r.mean}, {"eval/return_std", r.stddev}, {"eval/return_min", lo},
                                  {"eval/return_max", hi}, {"eval/episodes", static_cast<double>(r.returns.size())}});
+  if (has_region_eval(config_)) {
+    // The same 100 random-action frames every round (made once from the test seed): does the model
+    // reconstruct the agent, and does x hold it (the signal decode)?
+    const uint64_t seed = derive_seed(static_cast<uint64_t>(config_.get_int("test.seed")), static_cast<uint64_t>(RunStream::RegionEval));
+    if (!region_set_) region_set_ = std::make_unique<RegionSet>(collect_region_set(config_, seed, std::min<int64_t>(100, info_.max_episode_steps)));
+    const analysis::RegionErrors e = region_errors(nets_->model, *region_set_, seed);
+    metrics.insert(metrics.end(), {{"eval/region_mse/foreground", e.foreground}, {"eval/region_mse/background", e.background}});
+    if (e.signal_foreground) metrics.push_back({"eval/region_mse/signal_foreground", *e.signal_foreground});
+    if (e.noise_background) metrics.push_back({"eval/region_mse/noise_background", *e.noise_background});
+  }
   analysis::write_run_plot(run_dir_, static_cast<double>(env_steps_), metrics);  // RUN/plot.png; never throws
 }
 

@@ -29,7 +29,7 @@ using Metrics = std::vector<std::pair<std::string, double>>;
 using ProgressFn = std::function<bool(const Metrics& metrics)>;
 
 // Fixed ids of the run's random streams (architecture.md, "Randomness").
-enum class RunStream : uint64_t { ModelInit = 1, Replay = 2, Exploration = 3, TrainNoise = 4, CollectEnv = 5, Eval = 7 };
+enum class RunStream : uint64_t { ModelInit = 1, Replay = 2, Exploration = 3, TrainNoise = 4, CollectEnv = 5, Eval = 7, RegionEval = 8 };
 
 struct EvalResult {
   std::vector<double> returns;
@@ -62,6 +62,8 @@ class Networks {
   static model::WorldModelConfig model_config(const Config& c, int64_t action_dim, int image_size);
   static agent::PolicyConfig policy_config(const Config& c);
 };
+
+struct RegionSet;
 
 class Trainer {
  public:
@@ -113,6 +115,7 @@ class Trainer {
   int64_t last_train_ = -1, last_test_ = -1, last_checkpoint_ = 0;
   double episode_return_ = 0;
   Metrics last_metrics_;
+  std::unique_ptr<RegionSet> region_set_;  // video-background envs: frames for the per-region error
   bool resumed_ = false;
   double train_seconds_ = 0, collect_seconds_ = 0;
 };

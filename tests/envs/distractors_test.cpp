@@ -125,6 +125,52 @@ TEST_CASE("video background: replaces the floor, leaves the arm, changes every s
   CHECK(changed_background >= 18);
 }
 
+TEST_CASE("noiseless twin: equals the noiseless env's frame in the same state, for every distractor") {
+  const float actions[3][2] = {{0.7f, -0.4f}, {-1.0f, 0.3f}, {0.2f, 0.9f}};
+  for (const char* task : {"reacher_easy", "cheetah_run"}) {
+    auto clean = make_env(std::string(task) + "_noiseless", 33);
+    std::vector<uint8_t> a(clean->observation_size()), b(a.size()), twin(a.size());
+    clean->reset(a.data(), a.size());
+    for (const char* variant : {"_video_background", "_video_background_noisy_sensor", "_video_background_camera_jitter"}) {
+      CAPTURE(variant);
+      auto reference = make_env(std::string(task) + "_noiseless", 33);
+      auto noisy = make_env(std::string(task) + variant, 33);
+      const int action_dim = noisy->info().action_dim;
+      std::vector<float> act(static_cast<size_t>(action_dim));
+      CHECK_THROWS_AS(noisy->render_noiseless(twin.data(), twin.size()), dn::Error);  // before a reset
+      reference->reset(a.data(), a.size());
+      noisy->reset(b.data(), b.size());
+      for (int step = 0; step < 12; ++step) {
+        noisy->render_noiseless(twin.data(), twin.size());
+        CHECK(twin == a);
+        CHECK(twin != b);  // the distractors changed the observation
+        for (int i = 0; i < action_dim; ++i) act[static_cast<size_t>(i)] = actions[step % 3][i % 2];
+        reference->step(act.data(), act.size(), a.data(), a.size());
+        noisy->step(act.data(), act.size(), b.data(), b.size());
+      }
+    }
+  }
+  // It draws no randomness: an env that renders its twin at every step continues with the same bytes.
+  auto plain = make_env("reacher_easy_video_background_camera_jitter", 5);
+  auto probed = make_env("reacher_easy_video_background_camera_jitter", 5);
+  std::vector<uint8_t> x(plain->observation_size()), y(x.size()), t(x.size());
+  plain->reset(x.data(), x.size());
+  probed->reset(y.data(), y.size());
+  const float act[2] = {0.5f, 0.5f};
+  for (int step = 0; step < 10; ++step) {
+    probed->render_noiseless(t.data(), t.size());
+    plain->step(act, 2, x.data(), x.size());
+    probed->step(act, 2, y.data(), y.size());
+    CHECK(x == y);
+  }
+  std::vector<uint8_t> small(10);
+  CHECK_THROWS_AS(probed->render_noiseless(small.data(), small.size()), dn::Error);
+  auto desk = make_env("desk_tv_green_hue_noisy", 1);
+  std::vector<uint8_t> d(desk->observation_size());
+  desk->reset(d.data(), d.size());
+  CHECK_THROWS_AS(desk->render_noiseless(d.data(), d.size()), dn::Error);
+}
+
 TEST_CASE("video background: frame index advances per control step and is not reset between episodes") {
   auto env = make_env("reacher_easy_video_background", 4);
   REQUIRE(env->info().noise_state_dim == 2);

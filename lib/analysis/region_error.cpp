@@ -1,0 +1,71 @@
+#include "analysis/region_error.h"
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include "analysis/encode.h"
+#include "core/error.h"
+
+namespace dn::analysis {
+
+namespace {
+
+// The features of step 0 repeated `steps` times (the constant part of a signal or noise decode).
+std::vector<float> repeat_first(const std::vector<float>& features, int64_t dim, int64_t steps) {
+  std::vector<float> out(static_cast<size_t>(dim * steps));
+  for (int64_t t = 0; t < steps; ++t) std::copy_n(features.begin(), dim, out.begin() + t * dim);
+  return out;
+}
+
+}  // namespace
+
+RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* clean,
+                           const float* actions, int64_t steps, uint64_t seed) {
+  const int64_t S = model.config().image_size, pixels = S * S;
+  const Encoding e = encode_sequence(model, frames, actions, steps, seed, /*posterior_mean=*/false);
+  const float* y = e.y.empty() ? nullptr : e.y.data();
+  const float* z = e.z.empty() ? nullptr : e.z.data();
+  std::vector<uint8_t> full(static_cast<size_t>(steps * pixels * 3));
+  decode_features(model, e.x.data(), y, z, steps, full.data());
+
+  std::vector<uint8_t> foreground(static_cast<size_t>(steps * pixels));
+  int64_t fg = 0;
+  for (int64_t p = 0; p < steps * pixels; ++p) {
+    const uint8_t *o = frames + 3 * p, *c = clean + 3 * p;
+    foreground[p] = o[0] == c[0] && o[1] == c[1] && o[2] == c[2];
+    fg += foreground[p];
+  }
+  if (fg == 0 || fg == steps * pixels)
+    fail(DN_EINVAL, "region error: the frames have no " + std::string(fg == 0 ? "foreground" : "background") +
+                        " pixels (is this an env with a video background?)");
+  // Mean squared error of `images` against the observation over the pixels of one region.
+  auto mse = [&](const std::vector<uint8_t>& images, bool want_foreground) {
+    double sum = 0;
+    for (int64_t p = 0; p < steps * pixels; ++p) {
+      if (static_cast<bool>(foreground[p]) != want_foreground) continue;
+      for (int ch = 0; ch < 3; ++ch) {
+        const double d = (static_cast<double>(images[3 * p + ch]) - frames[3 * p + ch]) / 255.0;
+        sum += d * d;
+      }
+    }
+    return sum / (3.0 * static_cast<double>(want_foreground ? fg : steps * pixels - fg));
+  };
+  RegionErrors r;
+  r.foreground = mse(full, true);
+  r.background = mse(full, false);
+  r.foreground_fraction = static_cast<double>(fg) / static_cast<double>(steps * pixels);
+  if (y || z) {
+    std::vector<uint8_t> part(full.size());
+    const std::vector<float> y0 = y ? repeat_first(e.y, e.y_dim, steps) : std::vector<float>{};
+    const std::vector<float> z0 = z ? repeat_first(e.z, e.z_dim, steps) : std::vector<float>{};
+    decode_features(model, e.x.data(), y ? y0.data() : nullptr, z ? z0.data() : nullptr, steps, part.data());
+    r.signal_foreground = mse(part, true);
+    const std::vector<float> x0 = repeat_first(e.x, e.x_dim, steps);
+    decode_features(model, x0.data(), y, z, steps, part.data());
+    r.noise_background = mse(part, false);
+  }
+  return r;
+}
+
+}  // namespace dn::analysis

@@ -1,0 +1,30 @@
+// Reconstruction error by image region: the agent and scene pixels against the background pixels of
+// a distractor env (the issue-19 diagnosis). A world model that ignores the small agent in front of a
+// video still has a low total pixel error; the foreground error shows it. For a model with a noise
+// latent, the signal decode Dec(x_t, y_0, z_0) on the foreground says whether x holds the agent, and
+// the noise decode Dec(x_0, y_t, z_t) on the background whether y holds the video.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+
+#include "model/world_model.h"
+
+namespace dn::analysis {
+
+struct RegionErrors {
+  // Mean squared error per channel element, on the model's [-0.5, 0.5] scale (as train/mse/obs).
+  double foreground = 0, background = 0;
+  // Only for models with y or z (nullopt for Dreamer).
+  std::optional<double> signal_foreground, noise_background;
+  double foreground_fraction = 0;  // of all pixels
+};
+
+// Filter `steps` frames (uint8 HWC; actions [steps, A] with row t = a_{t-1}) through the posterior from
+// the zero state (encode_sequence with `seed`), decode, and score each pixel against the observation.
+// A pixel is foreground where the observation equals its noiseless twin `clean` (all three channels):
+// the distractors left it alone. Throws DN_EINVAL if no pixel is foreground or none background.
+RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* clean,
+                           const float* actions, int64_t steps, uint64_t seed);
+
+}  // namespace dn::analysis

@@ -1,0 +1,30 @@
+// A fixed set of frames for the per-region reconstruction error of a run (analysis/region_error.h):
+// one episode's first steps with uniform random actions in the run's env, each frame with its
+// noiseless twin. Made from a seed alone, so a resumed run rebuilds the same set and the metric is
+// comparable across test rounds and across runs of the same env.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "analysis/region_error.h"
+#include "train/config.h"
+
+namespace dn::train {
+
+struct RegionSet {
+  int64_t steps = 0;
+  std::vector<uint8_t> frames, clean;  // [steps, H, W, 3]
+  std::vector<float> actions;          // [steps, A], row t = a_{t-1} (row 0 zero)
+};
+
+// Whether the run's env has a noiseless twin that differs from its observations (a video background).
+bool has_region_eval(const Config& config);
+
+// `steps` agent steps (at most one episode) of env.id from env seed `seed`.
+RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps);
+
+analysis::RegionErrors region_errors(const model::WorldModel& model, const RegionSet& set, uint64_t seed);
+
+}  // namespace dn::train
