@@ -54,6 +54,7 @@ struct Options {
   std::string eval_run;  // run whose episodes are the held-out set; empty: RUN's last `holdout`
   bool open_loop = false;  // also measure r_x on x-prior rollouts (what the policy's imagination sees)
   std::string dump;        // directory for reconstruction panels at each eval; empty: none
+  std::string region_env;  // env of the region set when RUN's env has no video background (its noiseless twin is scored)
 };
 
 Options parse(int argc, char** argv) {
@@ -75,6 +76,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--eval-run") o.eval_run = next();
     else if (a == "--open-loop") o.open_loop = true;
     else if (a == "--dump") o.dump = next();
+    else if (a == "--region-env") o.region_env = next();
     else if (o.run.empty() && a[0] != '-') o.run = a;
     else throw std::runtime_error("unknown argument " + a);
   }
@@ -137,13 +139,21 @@ int run(const Options& o) {
     std::printf("initial weights: %s\n", dir.c_str());
   }
   // The trainer's region set (same seed derivation), so figures compare with eval/region_mse/*.
-  const bool region = train::has_region_eval(config);
+  // --region-env: a noiseless run scored on the twins of a video env's frames (the same agent pixels).
+  train::Config region_config = config;
+  if (!o.region_env.empty()) region_config.set("env.id=" + o.region_env);
+  const bool region = train::has_region_eval(region_config), on_clean = !o.region_env.empty();
   const uint64_t region_seed =
       derive_seed(static_cast<uint64_t>(config.get_int("test.seed")), static_cast<uint64_t>(train::RunStream::RegionEval));
-  const train::RegionSet region_set = region ? train::collect_region_set(config, region_seed, 100) : train::RegionSet{};
+  const train::RegionSet region_set = region ? train::collect_region_set(region_config, region_seed, 100) : train::RegionSet{};
+  if (region)
+    std::printf("region set: %lld frames of %s, foreground %.2f%% of the pixels%s\n", static_cast<long long>(region_set.steps),
+                region_config.get_string("env.id").c_str(),
+                100.0 * std::count(region_set.foreground.begin(), region_set.foreground.end(), 1) / region_set.foreground.size(),
+                on_clean ? " (scored on the noiseless twins)" : "");
   auto print_region = [&]() {
     if (!region) return;
-    const analysis::RegionErrors e = train::region_errors(nets.model, region_set, region_seed);
+    const analysis::RegionErrors e = train::region_errors(nets.model, region_set, region_seed, on_clean);
     std::printf("  | region mse fg %.5f bg %.5f", e.foreground, e.background);
     if (e.signal_foreground) std::printf(" signal fg %.5f noise bg %.5f", *e.signal_foreground, *e.noise_background);
   };
@@ -152,11 +162,11 @@ int run(const Options& o) {
     fs::create_directories(o.dump);
     const auto& sz = nets.model.config().sizes;
     const int S = info.obs_height;
-    const analysis::Encoding e = analysis::encode_sequence(nets.model, region_set.frames.data(), region_set.actions.data(),
-                                                           region_set.steps, region_seed, false);
     const int64_t n = region_set.steps;
     std::vector<std::vector<uint8_t>> panels(4, std::vector<uint8_t>(region_set.frames.size()));
-    panels[0] = region_set.frames;
+    panels[0] = on_clean ? region_set.clean : region_set.frames;
+    const analysis::Encoding e = analysis::encode_sequence(nets.model, panels[0].data(), region_set.actions.data(),
+                                                           region_set.steps, region_seed, false);
     auto first = [&](const std::vector<float>& f, int64_t d) {
       std::vector<float> r(static_cast<size_t>(d * n));
       for (int64_t t = 0; t < n; ++t) std::copy_n(f.begin(), d, r.begin() + t * d);

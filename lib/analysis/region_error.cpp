@@ -20,7 +20,16 @@ std::vector<float> repeat_first(const std::vector<float>& features, int64_t dim,
 
 }  // namespace
 
-RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* clean,
+std::vector<uint8_t> foreground_mask(const uint8_t* frames, const uint8_t* clean, int64_t pixels) {
+  std::vector<uint8_t> mask(static_cast<size_t>(pixels));
+  for (int64_t p = 0; p < pixels; ++p) {
+    const uint8_t *o = frames + 3 * p, *c = clean + 3 * p;
+    mask[static_cast<size_t>(p)] = o[0] == c[0] && o[1] == c[1] && o[2] == c[2];
+  }
+  return mask;
+}
+
+RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
                            const float* actions, int64_t steps, uint64_t seed) {
   const int64_t S = model.config().image_size, pixels = S * S;
   const Encoding e = encode_sequence(model, frames, actions, steps, seed, /*posterior_mean=*/false);
@@ -29,13 +38,8 @@ RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames
   std::vector<uint8_t> full(static_cast<size_t>(steps * pixels * 3));
   decode_features(model, e.x.data(), y, z, steps, full.data());
 
-  std::vector<uint8_t> foreground(static_cast<size_t>(steps * pixels));
   int64_t fg = 0;
-  for (int64_t p = 0; p < steps * pixels; ++p) {
-    const uint8_t *o = frames + 3 * p, *c = clean + 3 * p;
-    foreground[p] = o[0] == c[0] && o[1] == c[1] && o[2] == c[2];
-    fg += foreground[p];
-  }
+  for (int64_t p = 0; p < steps * pixels; ++p) fg += foreground[p] != 0;
   if (fg == 0 || fg == steps * pixels)
     fail(DN_EINVAL, "region error: the frames have no " + std::string(fg == 0 ? "foreground" : "background") +
                         " pixels (is this an env with a video background?)");
@@ -43,7 +47,7 @@ RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames
   auto mse = [&](const std::vector<uint8_t>& images, bool want_foreground) {
     double sum = 0;
     for (int64_t p = 0; p < steps * pixels; ++p) {
-      if (static_cast<bool>(foreground[p]) != want_foreground) continue;
+      if ((foreground[p] != 0) != want_foreground) continue;
       for (int ch = 0; ch < 3; ++ch) {
         const double d = (static_cast<double>(images[3 * p + ch]) - frames[3 * p + ch]) / 255.0;
         sum += d * d;

@@ -20,11 +20,15 @@ struct RegionErrors {
   double foreground_fraction = 0;  // of all pixels
 };
 
+// 1 where an observation pixel equals its noiseless twin `clean` (all three channels): the distractors
+// left it alone, so it shows the agent or the scene. `pixels` = frames x height x width.
+std::vector<uint8_t> foreground_mask(const uint8_t* frames, const uint8_t* clean, int64_t pixels);
+
 // Filter `steps` frames (uint8 HWC; actions [steps, A] with row t = a_{t-1}) through the posterior from
-// the zero state (encode_sequence with `seed`), decode, and score each pixel against the observation.
-// A pixel is foreground where the observation equals its noiseless twin `clean` (all three channels):
-// the distractors left it alone. Throws DN_EINVAL if no pixel is foreground or none background.
-RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* clean,
+// the zero state (encode_sequence with `seed`), decode, and score each pixel against the frame, by the
+// region `foreground` (one byte per pixel, as foreground_mask) gives it. Throws DN_EINVAL if no pixel is
+// foreground or none background.
+RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
                            const float* actions, int64_t steps, uint64_t seed);
 
 }  // namespace dn::analysis

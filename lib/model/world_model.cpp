@@ -57,12 +57,19 @@ ObserveResult WorldModel::observe(nn::Tape& tape, const SequenceBatch& batch, Rn
   std::vector<Var> kl_x, kl_y, kl_z;
   LatentState state = transition_->initial_state(tape, B);
   StepDistributions d;
+  const double balance = config_.kl.balance;
+  auto kl = [&](const Gaussian& post, const Gaussian& prior) {
+    if (balance <= 0) return nn::normal_kl_sum(post.mean, post.std, prior.mean, prior.std);
+    const Var to_prior = nn::normal_kl_sum(tape.detach(post.mean), tape.detach(post.std), prior.mean, prior.std);
+    const Var to_post = nn::normal_kl_sum(post.mean, post.std, tape.detach(prior.mean), tape.detach(prior.std));
+    return to_prior * static_cast<float>(balance) + to_post * static_cast<float>(1.0 - balance);
+  };
   for (int64_t t = 0; t < T; ++t) {
     state = transition_->observe_step(state, nn::select(actions, 0, t), nn::select(embeddings, 0, t), rng, d);
     out.posteriors.push_back(state);
-    kl_x.push_back(nn::normal_kl_sum(d.post_x.mean, d.post_x.std, d.prior_x.mean, d.prior_x.std));
-    if (sizes.has_y()) kl_y.push_back(nn::normal_kl_sum(d.post_y.mean, d.post_y.std, d.prior_y.mean, d.prior_y.std));
-    if (sizes.has_z()) kl_z.push_back(nn::normal_kl_sum(d.post_z.mean, d.post_z.std, d.prior_z.mean, d.prior_z.std));
+    kl_x.push_back(kl(d.post_x, d.prior_x));
+    if (sizes.has_y()) kl_y.push_back(kl(d.post_y, d.prior_y));
+    if (sizes.has_z()) kl_z.push_back(kl(d.post_z, d.prior_z));
   }
 
   // Features of every (t, b), time-major, for the decoder and the reward heads.

@@ -15,6 +15,10 @@ struct KlWeights {
   double alpha = 1.0, beta_x = 1.0, beta_y = 0.25, beta_z = 0.25;
   double free_nats_x = 3.0, free_nats_y = 0.0, free_nats_z = 0.0;
   double beta_free_nats_x = -1.0;  // < 0: all of beta_x gets free nats (the default strategy)
+  // KL balancing (DreamerV2): each KL's gradient is split, `balance` of it training the prior toward a
+  // stop-gradient posterior and 1 - balance the posterior toward a stop-gradient prior (same values).
+  // 0: off, the plain KL of the paper (both get the whole gradient).
+  double balance = 0.0;
 };
 
 struct WorldModelConfig {

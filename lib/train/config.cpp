@@ -48,6 +48,9 @@ const std::vector<KeySpec>& schema() {
       {"model.kl.free_nats_z", 0.0, "free nats of KL_z", 0.0, kInf},
       {"model.kl.beta_free_nats_x", -1.0,
        "alternative free-nats strategy: the part of beta_x that gets free nats (-1: all of beta_x)", -1.0, 1.0},
+      {"model.kl.balance", 0.0,
+       "KL balancing (DreamerV2): the share of each KL's gradient that trains the prior toward the stop-gradient "
+       "posterior; the rest trains the posterior (0: off, the paper's plain KL)", 0.0, 1.0},
       {"model.lr", 6e-4, "Adam learning rate of the world model", 0.0, 1.0},
       {"model.augment_shift", int64_t{0},
        "random-shift augmentation of the world model's training chunks: each moves by up to this many pixels, edges "

@@ -31,11 +31,14 @@ RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps)
     env->step(a, A, set.frames.data() + frame * static_cast<size_t>(t), frame);
     env->render_noiseless(set.clean.data() + frame * static_cast<size_t>(t), frame);
   }
+  const int64_t pixels = static_cast<int64_t>(set.frames.size() / 3);
+  set.foreground = analysis::foreground_mask(set.frames.data(), set.clean.data(), pixels);
   return set;
 }
 
-analysis::RegionErrors region_errors(const model::WorldModel& model, const RegionSet& set, uint64_t seed) {
-  return analysis::region_errors(model, set.frames.data(), set.clean.data(), set.actions.data(), set.steps, seed);
+analysis::RegionErrors region_errors(const model::WorldModel& model, const RegionSet& set, uint64_t seed, bool on_clean) {
+  return analysis::region_errors(model, (on_clean ? set.clean : set.frames).data(), set.foreground.data(),
+                                 set.actions.data(), set.steps, seed);
 }
 
 }  // namespace dn::train

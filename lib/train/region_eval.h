@@ -17,6 +17,7 @@ struct RegionSet {
   int64_t steps = 0;
   std::vector<uint8_t> frames, clean;  // [steps, H, W, 3]
   std::vector<float> actions;          // [steps, A], row t = a_{t-1} (row 0 zero)
+  std::vector<uint8_t> foreground;     // [steps, H, W]: analysis::foreground_mask(frames, clean)
 };
 
 // Whether the run's env has a noiseless twin that differs from its observations (a video background).
@@ -25,6 +26,9 @@ bool has_region_eval(const Config& config);
 // `steps` agent steps (at most one episode) of env.id from env seed `seed`.
 RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps);
 
-analysis::RegionErrors region_errors(const model::WorldModel& model, const RegionSet& set, uint64_t seed);
+// The errors on the set's frames; with `on_clean`, on its noiseless twins (the same regions): how a
+// model trained on the noiseless env sees the same agent, the control for a video-background model.
+analysis::RegionErrors region_errors(const model::WorldModel& model, const RegionSet& set, uint64_t seed,
+                                     bool on_clean = false);
 
 }  // namespace dn::train

@@ -56,6 +56,7 @@ model::WorldModelConfig Networks::model_config(const Config& c, int64_t action_d
   m.kl = {c.get_float("model.kl.alpha"),       c.get_float("model.kl.beta_x"),      c.get_float("model.kl.beta_y"),
           c.get_float("model.kl.beta_z"),      c.get_float("model.kl.free_nats_x"), c.get_float("model.kl.free_nats_y"),
           c.get_float("model.kl.free_nats_z"), c.get_float("model.kl.beta_free_nats_x")};
+  m.kl.balance = c.get_float("model.kl.balance");
   return m;
 }
 

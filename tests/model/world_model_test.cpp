@@ -165,3 +165,40 @@ TEST_CASE("world model: reward_x_mse measures r_x alone, the reward the policy i
   const LossTerms x_only = terms_with_zeroed("reward_y.");
   CHECK(x_only.reward_x_mse == doctest::Approx(x_only.reward_mse).epsilon(1e-5));
 }
+
+TEST_CASE("world model: KL balancing keeps the loss and splits the KL gradient between prior and posterior") {
+  // The prior heads (x_prior_out, y_prior_out) get gradient only from the KL terms, through the prior
+  // side: with balance b it is b times the plain KL's. The loss values are the same.
+  dn::Rng data(9);
+  SequenceBatch batch{3, 2, std::vector<float>(3 * 2 * 3 * 64 * 64), std::vector<float>(12), std::vector<float>(6, 0.0f)};
+  for (auto& v : batch.images) v = static_cast<float>(data.uniform(-0.5, 0.5));
+  for (auto& v : batch.actions) v = static_cast<float>(data.uniform(-1, 1));
+  auto run = [&](double balance, const std::string& prefix, std::vector<float>& grad) {
+    WorldModelConfig c = small_config();
+    c.kl.free_nats_x = 0;  // no clamp: every element carries gradient
+    c.kl.balance = balance;
+    dn::Rng init(4), noise(5);
+    WorldModel m(c, init);
+    dn::nn::Tape tape;
+    const ObserveResult r = m.observe(tape, batch, noise);
+    tape.backward(r.loss);
+    for (const auto* p : m.parameters())
+      if (p->name.rfind(prefix, 0) == 0) grad.insert(grad.end(), p->grad.data(), p->grad.data() + p->grad.numel());
+    return r.terms;
+  };
+  for (const char* prior : {"transition.x_prior_out.", "transition.y_prior_out."}) {
+    CAPTURE(prior);
+    std::vector<float> plain, balanced;
+    const LossTerms a = run(0.0, prior, plain), b = run(0.8, prior, balanced);
+    CHECK(b.total == doctest::Approx(a.total).epsilon(1e-6));
+    CHECK(b.kl_x == doctest::Approx(a.kl_x).epsilon(1e-6));
+    REQUIRE(plain.size() == balanced.size());
+    double largest = 0, worst = 0;
+    for (size_t i = 0; i < plain.size(); ++i) {
+      largest = std::max(largest, std::abs(0.8 * plain[i]));
+      worst = std::max(worst, std::abs(balanced[i] - 0.8 * plain[i]));
+    }
+    CHECK(largest > 0);
+    CHECK(worst <= 1e-4 * largest);
+  }
+}

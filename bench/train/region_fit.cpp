@@ -1,0 +1,208 @@
+// region_fit: the issue-19 failure in miniature, a few minutes per setting. A small world model trained
+// on synthetic 64x64 episodes: a gray wave pattern that drifts by itself each step (the "video"), a red
+// square the actions move (the agent) and a green square fixed for the episode (the target). Their
+// noiseless twins have a flat blue background (--clean trains and scores on those). Prints the
+// per-region reconstruction error (analysis::region_errors) on 2 held-out episodes every --eval-every
+// updates, beside the foreground error of the backdrop alone (the squares not drawn).
+//
+//   region_fit [--updates N] [--eval-every K] [--clean] [--alpha A] [--beta-y B] [--free-nats-x F]
+//              [--lr L] [--depth D] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S]
+//
+// Measured (README, "Noisy observations"): with --clean the squares appear after about 600 updates;
+// with the wave they do not within 3000, whatever the KL weights, free nats, width or learning rate.
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "analysis/region_error.h"
+#include "core/rng.h"
+#include "model/world_model.h"
+#include "nn/adam.h"
+#include "nn/tape.h"
+#include "nn/threads.h"
+
+using namespace dn;
+
+namespace {
+
+constexpr int S = 64, kSteps = 40, kSquare = 10;
+
+struct Episode {
+  std::vector<uint8_t> frames, clean;  // [kSteps, S, S, 3]
+  std::vector<float> actions;          // [kSteps, 2], row t = a_{t-1}
+  std::vector<float> rewards;          // [kSteps]
+  std::vector<uint8_t> mask;           // [kSteps, S, S]: 1 on the squares
+  std::vector<uint8_t> backdrop;       // the frames without the squares (the wave alone)
+};
+
+void square(std::vector<uint8_t>& img, size_t offset, int x0, int y0, int size, uint8_t r, uint8_t g, uint8_t b) {
+  for (int y = y0; y < y0 + size; ++y)
+    for (int x = x0; x < x0 + size; ++x) {
+      uint8_t* p = img.data() + offset + 3 * (static_cast<size_t>(y) * S + x);
+      p[0] = r, p[1] = g, p[2] = b;
+    }
+}
+
+Episode make_episode(Rng& rng) {
+  Episode e;
+  e.frames.resize(static_cast<size_t>(kSteps) * S * S * 3);
+  e.clean.resize(e.frames.size());
+  e.backdrop.resize(e.frames.size());
+  e.actions.assign(static_cast<size_t>(kSteps) * 2, 0.0f);
+  e.rewards.assign(kSteps, 0.0f);
+  double ax = rng.uniform(0, S - kSquare), ay = rng.uniform(0, S - kSquare);
+  const int tx = static_cast<int>(rng.below(S - 8)), ty = static_cast<int>(rng.below(S - 8));
+  const double kx = rng.uniform(0.1, 0.3), ky = rng.uniform(0.1, 0.3);
+  double phase = rng.uniform(0, 6.28);
+  for (int t = 0; t < kSteps; ++t) {
+    if (t > 0) {
+      const float a0 = static_cast<float>(rng.uniform(-1, 1)), a1 = static_cast<float>(rng.uniform(-1, 1));
+      e.actions[static_cast<size_t>(2 * t)] = a0, e.actions[static_cast<size_t>(2 * t + 1)] = a1;
+      ax = std::clamp(ax + 6.0 * a0, 0.0, double(S - kSquare));
+      ay = std::clamp(ay + 6.0 * a1, 0.0, double(S - kSquare));
+      phase += rng.uniform(0.2, 0.8);  // the background drifts whatever the agent does
+    }
+    const size_t off = static_cast<size_t>(t) * S * S * 3;
+    for (int y = 0; y < S; ++y)
+      for (int x = 0; x < S; ++x) {
+        const uint8_t g = static_cast<uint8_t>(128 + 90 * std::sin(kx * x + ky * y + phase));
+        uint8_t* p = e.frames.data() + off + 3 * (static_cast<size_t>(y) * S + x);
+        p[0] = p[1] = p[2] = g;
+        uint8_t* w = e.backdrop.data() + off + 3 * (static_cast<size_t>(y) * S + x);
+        w[0] = w[1] = w[2] = g;
+        uint8_t* c = e.clean.data() + off + 3 * (static_cast<size_t>(y) * S + x);
+        c[0] = 40, c[1] = 60, c[2] = 200;
+      }
+    for (auto* img : {&e.frames, &e.clean}) {
+      square(*img, off, tx, ty, 8, 60, 220, 60);
+      square(*img, off, static_cast<int>(ax), static_cast<int>(ay), kSquare, 230, 50, 40);
+    }
+    e.rewards[static_cast<size_t>(t)] = std::hypot(ax + 5 - tx - 4, ay + 5 - ty - 4) < 10 ? 1.0f : 0.0f;
+  }
+  e.mask = analysis::foreground_mask(e.frames.data(), e.clean.data(), static_cast<int64_t>(kSteps) * S * S);
+  return e;
+}
+
+// Chunks of `length` steps from random episodes and starts, time-major, as the trainer's batches.
+model::SequenceBatch sample(const std::vector<Episode>& episodes, int batch, int length, Rng& rng) {
+  model::SequenceBatch b;
+  b.time = length, b.batch = batch;
+  b.images.resize(static_cast<size_t>(length) * batch * 3 * S * S);
+  b.actions.resize(static_cast<size_t>(length) * batch * 2);
+  b.rewards.resize(static_cast<size_t>(length) * batch);
+  for (int i = 0; i < batch; ++i) {
+    const Episode& e = episodes[rng.below(episodes.size())];
+    const int start = static_cast<int>(rng.below(kSteps - length + 1));
+    for (int t = 0; t < length; ++t) {
+      const size_t row = static_cast<size_t>(t) * batch + i;
+      model::frames_to_model_input(e.frames.data() + static_cast<size_t>(start + t) * S * S * 3, 1, S,
+                                   b.images.data() + row * 3 * S * S);
+      b.actions[2 * row] = t == 0 ? 0.0f : e.actions[static_cast<size_t>(2 * (start + t))];
+      b.actions[2 * row + 1] = t == 0 ? 0.0f : e.actions[static_cast<size_t>(2 * (start + t) + 1)];
+      b.rewards[row] = e.rewards[static_cast<size_t>(start + t)];
+    }
+  }
+  return b;
+}
+
+}  // namespace
+
+
+int main(int argc, char** argv) {
+  int updates = 1000, eval_every = 100;
+  bool clean = false;
+  uint64_t seed = 5;
+  model::WorldModelConfig c;
+  c.sizes = {32, 8, 32, 8, 0, 0, true};
+  c.action_dim = 2;
+  c.embedding_size = 64;
+  c.cnn_depth = 8;
+  c.decoder_hidden = 64;
+  c.reward_hidden = 32;
+  c.kl.beta_y = 0.25;  // the paper's beta for reacher with a video background
+  double lr = 6e-4;
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      auto next = [&]() -> double {
+        if (i + 1 >= argc) throw std::runtime_error("missing value for " + a);
+        return std::stod(argv[++i]);
+      };
+      if (a == "--updates") updates = static_cast<int>(next());
+      else if (a == "--eval-every") eval_every = static_cast<int>(next());
+      else if (a == "--clean") clean = true;
+      else if (a == "--alpha") c.kl.alpha = next();
+      else if (a == "--beta-y") c.kl.beta_y = next();
+      else if (a == "--free-nats-x") c.kl.free_nats_x = next();
+      else if (a == "--lr") lr = next();
+      else if (a == "--depth") c.cnn_depth = static_cast<int64_t>(next());
+      else if (a == "--decoder-hidden") c.decoder_hidden = static_cast<int64_t>(next());
+      else if (a == "--kl-balance") c.kl.balance = next();
+      else if (a == "--reward-scale") c.reward_scale = static_cast<float>(next());
+      else if (a == "--seed") seed = static_cast<uint64_t>(next());
+      else throw std::runtime_error("unknown argument " + a);
+    }
+    if (updates < 1 || eval_every < 1) throw std::runtime_error("--updates and --eval-every must be >= 1");
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "region_fit: %s\n", e.what());
+    return 1;
+  }
+  nn::set_num_threads(1);
+  Rng data(seed);
+  std::vector<Episode> train, test;
+  for (int i = 0; i < 24; ++i) train.push_back(make_episode(data));
+  for (int i = 0; i < 2; ++i) test.push_back(make_episode(data));
+  if (clean)
+    for (auto* set : {&train, &test})
+      for (auto& e : *set) {
+        e.frames = e.clean;  // the masks stay those of the squares
+        for (size_t p = 0; p < e.mask.size(); ++p) e.backdrop[3 * p] = 40, e.backdrop[3 * p + 1] = 60, e.backdrop[3 * p + 2] = 200;
+      }
+
+  Rng init(seed + 1), noise(seed + 2), batches(seed + 3);
+  model::WorldModel m(c, init);
+  nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
+  nn::Tape tape;
+  // Held-out foreground and background error, and the foreground error of the backdrop alone: what a
+  // model that draws the background over the squares scores there.
+  auto scores = [&]() {
+    double fg = 0, bg = 0, backdrop_fg = 0;
+    for (const Episode& e : test) {
+      const analysis::RegionErrors r = analysis::region_errors(m, e.frames.data(), e.mask.data(), e.actions.data(), kSteps, 1);
+      fg += r.foreground / test.size(), bg += r.background / test.size();
+      double sq = 0;
+      int64_t n = 0;
+      for (size_t p = 0; p < e.mask.size(); ++p)
+        if (e.mask[p])
+          for (int ch = 0; ch < 3; ++ch) {
+            const double d = (e.frames[3 * p + ch] - e.backdrop[3 * p + ch]) / 255.0;
+            sq += d * d, ++n;
+          }
+      backdrop_fg += sq / n / test.size();
+    }
+    return std::array<double, 3>{fg, bg, backdrop_fg};
+  };
+  const auto before = scores();
+  std::printf("update     0  fg %.4f  bg %.4f  (backdrop fg %.4f)\n", before[0], before[1], before[2]);
+  for (int u = 1; u <= updates; ++u) {
+    const model::SequenceBatch b = sample(train, 8, 10, batches);
+    tape.clear();
+    opt.zero_grad();
+    const model::ObserveResult r = m.observe(tape, b, noise);
+    tape.backward(r.loss);
+    nn::clip_grad_norm(m.parameters(), 100.0);
+    opt.step();
+    if (u % eval_every == 0 || u == updates) {
+      const auto s = scores();
+      std::printf("update %5d  fg %.4f  bg %.4f  (backdrop fg %.4f)  kl_x %.2f kl_y %.2f\n", u, s[0], s[1], s[2],
+                  r.terms.kl_x, r.terms.kl_y);
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
