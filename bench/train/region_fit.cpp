@@ -6,7 +6,10 @@
 // updates, beside the foreground error of the backdrop alone (the squares not drawn).
 //
 //   region_fit [--updates N] [--eval-every K] [--clean] [--alpha A] [--beta-y B] [--free-nats-x F]
-//              [--lr L] [--depth D] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S]
+//              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S]
+//              [--autoencoder]
+// --autoencoder trains the conv encoder and decoder alone (decoder(encoder(o)), the same pixel loss, no
+// RSSM, no latent noise, no KL): whether the conv nets themselves can learn the agent over the background.
 //
 // Measured (README, "Noisy observations"): with --clean the squares appear after about 600 updates;
 // with the wave they do not within 3000, whatever the KL weights, free nats, width or learning rate.
@@ -110,12 +113,64 @@ model::SequenceBatch sample(const std::vector<Episode>& episodes, int batch, int
   return b;
 }
 
-}  // namespace
+// Foreground / background MSE of images [n, 3, S, S] (the model's scale) against uint8 HWC frames.
+std::array<double, 2> region_mse(const float* images, const uint8_t* frames, const uint8_t* mask, int64_t n) {
+  double sq[2] = {0, 0};
+  int64_t count[2] = {0, 0};
+  for (int64_t f = 0; f < n; ++f)
+    for (int64_t p = 0; p < S * S; ++p) {
+      const int region = mask[f * S * S + p] ? 0 : 1;
+      for (int ch = 0; ch < 3; ++ch) {
+        const double d = images[(f * 3 + ch) * S * S + p] - (frames[(f * S * S + p) * 3 + ch] / 255.0 - 0.5);
+        sq[region] += d * d;
+      }
+      count[region] += 3;
+    }
+  return {sq[0] / count[0], sq[1] / count[1]};
+}
 
+int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, int eval_every,
+                      const std::vector<Episode>& train, const std::vector<Episode>& test, Rng& init, Rng& batches) {
+  model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init);
+  model::Decoder decoder(S, c.embedding_size, c.decoder_hidden, c.cnn_depth, init);
+  std::vector<nn::Parameter*> params = encoder.parameters();
+  for (nn::Parameter* p : decoder.parameters()) params.push_back(p);
+  nn::Adam opt(params, nn::AdamOptions{.lr = lr, .eps = 1e-7});
+  nn::Tape tape;
+  std::vector<float> images(static_cast<size_t>(kSteps) * 3 * S * S);
+  auto evaluate = [&](int u) {
+    std::array<double, 2> e{0, 0};
+    for (const Episode& ep : test) {
+      model::frames_to_model_input(ep.frames.data(), kSteps, S, images.data());
+      tape.clear();
+      const nn::Var out = decoder(encoder(tape.constant(nn::Shape{kSteps, 3, S, S}, images)));
+      const auto r = region_mse(out.data(), ep.frames.data(), ep.mask.data(), kSteps);
+      e[0] += r[0] / test.size(), e[1] += r[1] / test.size();
+    }
+    std::printf("update %5d  fg %.4f  bg %.4f  (autoencoder)\n", u, e[0], e[1]);
+    std::fflush(stdout);
+  };
+  evaluate(0);
+  for (int u = 1; u <= updates; ++u) {
+    const model::SequenceBatch b = sample(train, 8, 10, batches);
+    const int64_t n = b.time * b.batch;
+    tape.clear();
+    opt.zero_grad();
+    const nn::Var x = tape.constant(nn::Shape{n, 3, S, S}, b.images);
+    const nn::Var loss = nn::squared_distance(decoder(encoder(x)), x) * static_cast<float>(0.5 / n);
+    tape.backward(loss);
+    nn::clip_grad_norm(params, 100.0);
+    opt.step();
+    if (u % eval_every == 0 || u == updates) evaluate(u);
+  }
+  return 0;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   int updates = 1000, eval_every = 100;
-  bool clean = false;
+  bool clean = false, autoencoder = false;
   uint64_t seed = 5;
   model::WorldModelConfig c;
   c.sizes = {32, 8, 32, 8, 0, 0, true};
@@ -136,12 +191,14 @@ int main(int argc, char** argv) {
       if (a == "--updates") updates = static_cast<int>(next());
       else if (a == "--eval-every") eval_every = static_cast<int>(next());
       else if (a == "--clean") clean = true;
+      else if (a == "--autoencoder") autoencoder = true;
       else if (a == "--alpha") c.kl.alpha = next();
       else if (a == "--beta-y") c.kl.beta_y = next();
       else if (a == "--free-nats-x") c.kl.free_nats_x = next();
       else if (a == "--lr") lr = next();
       else if (a == "--depth") c.cnn_depth = static_cast<int64_t>(next());
       else if (a == "--decoder-hidden") c.decoder_hidden = static_cast<int64_t>(next());
+      else if (a == "--embedding") c.embedding_size = static_cast<int64_t>(next());
       else if (a == "--kl-balance") c.kl.balance = next();
       else if (a == "--reward-scale") c.reward_scale = static_cast<float>(next());
       else if (a == "--seed") seed = static_cast<uint64_t>(next());
@@ -165,6 +222,7 @@ int main(int argc, char** argv) {
       }
 
   Rng init(seed + 1), noise(seed + 2), batches(seed + 3);
+  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches);
   model::WorldModel m(c, init);
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
