@@ -28,7 +28,6 @@
 
 #include "core/error.h"
 #include "envs/registry.h"
-#include "analysis/encode.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
 #include "nn/tape.h"
@@ -160,33 +159,20 @@ int run(const Options& o) {
   auto dump_panels = [&](int update) {
     if (o.dump.empty() || !region) return;
     fs::create_directories(o.dump);
-    const auto& sz = nets.model.config().sizes;
     const int S = info.obs_height;
+    const uint8_t* observed = (on_clean ? region_set.clean : region_set.frames).data();
+    const analysis::SequenceDecodes d =
+        analysis::decode_sequence(nets.model, observed, region_set.actions.data(), region_set.steps, region_seed);
     const int64_t n = region_set.steps;
-    std::vector<std::vector<uint8_t>> panels(4, std::vector<uint8_t>(region_set.frames.size()));
-    panels[0] = on_clean ? region_set.clean : region_set.frames;
-    const analysis::Encoding e = analysis::encode_sequence(nets.model, panels[0].data(), region_set.actions.data(),
-                                                           region_set.steps, region_seed, false);
-    auto first = [&](const std::vector<float>& f, int64_t d) {
-      std::vector<float> r(static_cast<size_t>(d * n));
-      for (int64_t t = 0; t < n; ++t) std::copy_n(f.begin(), d, r.begin() + t * d);
-      return r;
-    };
-    const float* y = sz.has_y() ? e.y.data() : nullptr;
-    const float* z = sz.has_z() ? e.z.data() : nullptr;
-    analysis::decode_features(nets.model, e.x.data(), y, z, n, panels[1].data());
-    if (y || z) {
-      const auto y0 = y ? first(e.y, e.y_dim) : std::vector<float>{}, z0 = z ? first(e.z, e.z_dim) : std::vector<float>{};
-      const auto x0 = first(e.x, e.x_dim);
-      analysis::decode_features(nets.model, e.x.data(), y ? y0.data() : nullptr, z ? z0.data() : nullptr, n, panels[2].data());
-      analysis::decode_features(nets.model, x0.data(), y, z, n, panels[3].data());
-    }
+    const std::vector<uint8_t> blank(region_set.frames.size(), 0);  // Dreamer: no signal or noise panel
+    const std::vector<uint8_t>* panels[4] = {on_clean ? &region_set.clean : &region_set.frames, &d.full,
+                                             d.signal.empty() ? &blank : &d.signal, d.noise.empty() ? &blank : &d.noise};
     const int rows = 6, cols = 4;
     cv::Mat grid(rows * S, cols * S, CV_8UC3);
     for (int r = 0; r < rows; ++r) {
       const int64_t t = r * (n - 1) / (rows - 1);
       for (int c = 0; c < cols; ++c) {
-        cv::Mat frame(S, S, CV_8UC3, panels[c].data() + static_cast<size_t>(t) * S * S * 3);
+        cv::Mat frame(S, S, CV_8UC3, const_cast<uint8_t*>(panels[c]->data()) + static_cast<size_t>(t) * S * S * 3);
         frame.copyTo(grid(cv::Rect(c * S, r * S, S, S)));
       }
     }

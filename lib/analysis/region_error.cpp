@@ -29,15 +29,31 @@ std::vector<uint8_t> foreground_mask(const uint8_t* frames, const uint8_t* clean
   return mask;
 }
 
-RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
-                           const float* actions, int64_t steps, uint64_t seed) {
-  const int64_t S = model.config().image_size, pixels = S * S;
+SequenceDecodes decode_sequence(const model::WorldModel& model, const uint8_t* frames, const float* actions,
+                                int64_t steps, uint64_t seed) {
+  const int64_t S = model.config().image_size;
   const Encoding e = encode_sequence(model, frames, actions, steps, seed, /*posterior_mean=*/false);
   const float* y = e.y.empty() ? nullptr : e.y.data();
   const float* z = e.z.empty() ? nullptr : e.z.data();
-  std::vector<uint8_t> full(static_cast<size_t>(steps * pixels * 3));
-  decode_features(model, e.x.data(), y, z, steps, full.data());
+  SequenceDecodes d;
+  d.full.resize(static_cast<size_t>(steps * S * S * 3));
+  decode_features(model, e.x.data(), y, z, steps, d.full.data());
+  if (y || z) {
+    d.signal.resize(d.full.size());
+    d.noise.resize(d.full.size());
+    const std::vector<float> y0 = y ? repeat_first(e.y, e.y_dim, steps) : std::vector<float>{};
+    const std::vector<float> z0 = z ? repeat_first(e.z, e.z_dim, steps) : std::vector<float>{};
+    decode_features(model, e.x.data(), y ? y0.data() : nullptr, z ? z0.data() : nullptr, steps, d.signal.data());
+    const std::vector<float> x0 = repeat_first(e.x, e.x_dim, steps);
+    decode_features(model, x0.data(), y, z, steps, d.noise.data());
+  }
+  return d;
+}
 
+RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
+                           const float* actions, int64_t steps, uint64_t seed) {
+  const int64_t S = model.config().image_size, pixels = S * S;
+  const SequenceDecodes decodes = decode_sequence(model, frames, actions, steps, seed);
   int64_t fg = 0;
   for (int64_t p = 0; p < steps * pixels; ++p) fg += foreground[p] != 0;
   if (fg == 0 || fg == steps * pixels)
@@ -56,18 +72,12 @@ RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames
     return sum / (3.0 * static_cast<double>(want_foreground ? fg : steps * pixels - fg));
   };
   RegionErrors r;
-  r.foreground = mse(full, true);
-  r.background = mse(full, false);
+  r.foreground = mse(decodes.full, true);
+  r.background = mse(decodes.full, false);
   r.foreground_fraction = static_cast<double>(fg) / static_cast<double>(steps * pixels);
-  if (y || z) {
-    std::vector<uint8_t> part(full.size());
-    const std::vector<float> y0 = y ? repeat_first(e.y, e.y_dim, steps) : std::vector<float>{};
-    const std::vector<float> z0 = z ? repeat_first(e.z, e.z_dim, steps) : std::vector<float>{};
-    decode_features(model, e.x.data(), y ? y0.data() : nullptr, z ? z0.data() : nullptr, steps, part.data());
-    r.signal_foreground = mse(part, true);
-    const std::vector<float> x0 = repeat_first(e.x, e.x_dim, steps);
-    decode_features(model, x0.data(), y, z, steps, part.data());
-    r.noise_background = mse(part, false);
+  if (!decodes.signal.empty()) {
+    r.signal_foreground = mse(decodes.signal, true);
+    r.noise_background = mse(decodes.noise, false);
   }
   return r;
 }

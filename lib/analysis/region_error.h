@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <optional>
+#include <vector>
 
 #include "model/world_model.h"
 
@@ -20,13 +21,21 @@ struct RegionErrors {
   double foreground_fraction = 0;  // of all pixels
 };
 
+// The decodes of a filtered sequence (uint8 HWC, as decode_features writes them): the reconstruction
+// Dec(x_t, y_t, z_t), and for a model with y or z the signal Dec(x_t, y_0, z_0) and the noise
+// Dec(x_0, y_t, z_t) (empty otherwise), with the posterior of encode_sequence(..., seed, false).
+struct SequenceDecodes {
+  std::vector<uint8_t> full, signal, noise;
+};
+SequenceDecodes decode_sequence(const model::WorldModel& model, const uint8_t* frames, const float* actions,
+                                int64_t steps, uint64_t seed);
+
 // 1 where an observation pixel equals its noiseless twin `clean` (all three channels): the distractors
 // left it alone, so it shows the agent or the scene. `pixels` = frames x height x width.
 std::vector<uint8_t> foreground_mask(const uint8_t* frames, const uint8_t* clean, int64_t pixels);
 
-// Filter `steps` frames (uint8 HWC; actions [steps, A] with row t = a_{t-1}) through the posterior from
-// the zero state (encode_sequence with `seed`), decode, and score each pixel against the frame, by the
-// region `foreground` (one byte per pixel, as foreground_mask) gives it. Throws DN_EINVAL if no pixel is
+// decode_sequence of `steps` frames (actions [steps, A] with row t = a_{t-1}), each pixel scored against
+// the frame by the region `foreground` (one byte per pixel, as foreground_mask) gives it. Throws DN_EINVAL if no pixel is
 // foreground or none background.
 RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
                            const float* actions, int64_t steps, uint64_t seed);

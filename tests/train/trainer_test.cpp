@@ -211,6 +211,37 @@ TEST_CASE("trainer: train.episode_length cuts training episodes only; test episo
   CHECK(status_of([] { debug_config().set("train.episode_length=-1"); }) == DN_EINVAL);
 }
 
+TEST_CASE("trainer: video-background runs log the per-region reconstruction error at their test rounds") {
+  for (const char* id : {"reacher_easy_video_background", "reacher_easy"}) {
+    CAPTURE(id);
+    Config config = debug_config();
+    config.set(std::string("env.id=") + id);
+    Trainer t(config, "", 1);
+    double foreground = -1, background = -1, signal = -1, noise = -1;
+    int rounds = 0;
+    t.run(2000, [&](const dn::train::Metrics& m) {
+      for (const auto& [key, value] : m) {
+        if (key == "eval/return_mean") ++rounds;
+        if (key == "eval/region_mse/foreground") foreground = value;
+        if (key == "eval/region_mse/background") background = value;
+        if (key == "eval/region_mse/signal_foreground") signal = value;
+        if (key == "eval/region_mse/noise_background") noise = value;
+      }
+      return true;
+    });
+    CHECK(rounds >= 1);
+    if (std::string(id) == "reacher_easy") {
+      CHECK(foreground == -1);  // no noiseless twin differs from the observation: no region metrics
+      continue;
+    }
+    // Squared errors on the [-0.5, 0.5] scale of 100 frames: positive, at most 1, for all four.
+    for (double v : {foreground, background, signal, noise}) {
+      CHECK(v > 0);
+      CHECK(v < 1);
+    }
+  }
+}
+
 TEST_CASE("trainer: a run directory in use by another trainer is refused") {
   const std::string run = fresh_dir("lock");
   const Config config = debug_config();
