@@ -6,8 +6,8 @@
 // updates, beside the foreground error of the backdrop alone (the squares not drawn).
 //
 //   region_fit [--updates N] [--eval-every K] [--clean] [--alpha A] [--beta-y B] [--free-nats-x F]
-//              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S]
-//              [--autoencoder]
+//              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S] [--episodes N]
+//              [--autoencoder [--mask-decoder]] [--backdrop wave|static|gray]
 // --autoencoder trains the conv encoder and decoder alone (decoder(encoder(o)), the same pixel loss, no
 // RSSM, no latent noise, no KL): whether the conv nets themselves can learn the agent over the background.
 //
@@ -51,7 +51,11 @@ void square(std::vector<uint8_t>& img, size_t offset, int x0, int y0, int size, 
     }
 }
 
-Episode make_episode(Rng& rng) {
+// The background behind the squares: a wave drifting by itself (the video), the same wave frozen in
+// every frame and episode (a detailed static scene), or a uniform gray whose level drifts (no detail).
+enum class Backdrop { Wave, Static, Gray };
+
+Episode make_episode(Rng& rng, Backdrop backdrop) {
   Episode e;
   e.frames.resize(static_cast<size_t>(kSteps) * S * S * 3);
   e.clean.resize(e.frames.size());
@@ -60,20 +64,22 @@ Episode make_episode(Rng& rng) {
   e.rewards.assign(kSteps, 0.0f);
   double ax = rng.uniform(0, S - kSquare), ay = rng.uniform(0, S - kSquare);
   const int tx = static_cast<int>(rng.below(S - 8)), ty = static_cast<int>(rng.below(S - 8));
-  const double kx = rng.uniform(0.1, 0.3), ky = rng.uniform(0.1, 0.3);
+  double kx = rng.uniform(0.1, 0.3), ky = rng.uniform(0.1, 0.3);
   double phase = rng.uniform(0, 6.28);
+  if (backdrop == Backdrop::Static) kx = 0.2, ky = 0.15, phase = 1.0;
   for (int t = 0; t < kSteps; ++t) {
     if (t > 0) {
       const float a0 = static_cast<float>(rng.uniform(-1, 1)), a1 = static_cast<float>(rng.uniform(-1, 1));
       e.actions[static_cast<size_t>(2 * t)] = a0, e.actions[static_cast<size_t>(2 * t + 1)] = a1;
       ax = std::clamp(ax + 6.0 * a0, 0.0, double(S - kSquare));
       ay = std::clamp(ay + 6.0 * a1, 0.0, double(S - kSquare));
-      phase += rng.uniform(0.2, 0.8);  // the background drifts whatever the agent does
+      const double drift = rng.uniform(0.2, 0.8);  // the background drifts whatever the agent does
+      if (backdrop != Backdrop::Static) phase += drift;
     }
     const size_t off = static_cast<size_t>(t) * S * S * 3;
     for (int y = 0; y < S; ++y)
       for (int x = 0; x < S; ++x) {
-        const uint8_t g = static_cast<uint8_t>(128 + 90 * std::sin(kx * x + ky * y + phase));
+        const uint8_t g = static_cast<uint8_t>(128 + 90 * std::sin(backdrop == Backdrop::Gray ? phase : kx * x + ky * y + phase));
         uint8_t* p = e.frames.data() + off + 3 * (static_cast<size_t>(y) * S + x);
         p[0] = p[1] = p[2] = g;
         uint8_t* w = e.backdrop.data() + off + 3 * (static_cast<size_t>(y) * S + x);
@@ -130,24 +136,40 @@ std::array<double, 2> region_mse(const float* images, const uint8_t* frames, con
 }
 
 int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, int eval_every,
-                      const std::vector<Episode>& train, const std::vector<Episode>& test, Rng& init, Rng& batches) {
+                      const std::vector<Episode>& train, const std::vector<Episode>& test, Rng& init, Rng& batches,
+                      bool mask_decoder) {
   model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init);
-  model::Decoder decoder(S, c.embedding_size, c.decoder_hidden, c.cnn_depth, init);
+  model::Decoder conv_decoder(S, c.embedding_size, c.decoder_hidden, c.cnn_depth, init, mask_decoder ? 7 : 3);
+  // --mask-decoder: 7 channels, a foreground and a background image composed by a sigmoid mask.
+  auto decoder = [&](nn::Var features) {
+    const nn::Var out = conv_decoder(features);
+    if (!mask_decoder) return out;
+    const nn::Var fg = nn::slice(out, 1, 0, 3), bg = nn::slice(out, 1, 3, 3), m = nn::sigmoid(nn::slice(out, 1, 6, 1));
+    const nn::Var m3 = nn::concat({m, m, m}, 1);
+    return bg + m3 * (fg - bg);
+  };
+  model::Decoder& decoder_params = conv_decoder;
   std::vector<nn::Parameter*> params = encoder.parameters();
-  for (nn::Parameter* p : decoder.parameters()) params.push_back(p);
+  for (nn::Parameter* p : decoder_params.parameters()) params.push_back(p);
   nn::Adam opt(params, nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
   std::vector<float> images(static_cast<size_t>(kSteps) * 3 * S * S);
-  auto evaluate = [&](int u) {
+  // Region errors on `episodes` (the held-out ones, and 2 training ones: memorised or learned?).
+  auto errors_on = [&](const std::vector<Episode>& episodes, size_t count) {
     std::array<double, 2> e{0, 0};
-    for (const Episode& ep : test) {
+    for (size_t i = 0; i < count; ++i) {
+      const Episode& ep = episodes[i];
       model::frames_to_model_input(ep.frames.data(), kSteps, S, images.data());
       tape.clear();
       const nn::Var out = decoder(encoder(tape.constant(nn::Shape{kSteps, 3, S, S}, images)));
       const auto r = region_mse(out.data(), ep.frames.data(), ep.mask.data(), kSteps);
-      e[0] += r[0] / test.size(), e[1] += r[1] / test.size();
+      e[0] += r[0] / count, e[1] += r[1] / count;
     }
-    std::printf("update %5d  fg %.4f  bg %.4f  (autoencoder)\n", u, e[0], e[1]);
+    return e;
+  };
+  auto evaluate = [&](int u) {
+    const auto e = errors_on(test, test.size()), tr = errors_on(train, 2);
+    std::printf("update %5d  fg %.4f  bg %.4f  (autoencoder; training episodes fg %.4f bg %.4f)\n", u, e[0], e[1], tr[0], tr[1]);
     std::fflush(stdout);
   };
   evaluate(0);
@@ -169,8 +191,9 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
 }  // namespace
 
 int main(int argc, char** argv) {
-  int updates = 1000, eval_every = 100;
-  bool clean = false, autoencoder = false;
+  int updates = 1000, eval_every = 100, episodes = 24;
+  bool clean = false, autoencoder = false, mask_decoder = false;
+  Backdrop backdrop = Backdrop::Wave;
   uint64_t seed = 5;
   model::WorldModelConfig c;
   c.sizes = {32, 8, 32, 8, 0, 0, true};
@@ -192,6 +215,14 @@ int main(int argc, char** argv) {
       else if (a == "--eval-every") eval_every = static_cast<int>(next());
       else if (a == "--clean") clean = true;
       else if (a == "--autoencoder") autoencoder = true;
+      else if (a == "--mask-decoder") mask_decoder = true;
+      else if (a == "--backdrop") {
+        const std::string v = i + 1 < argc ? argv[++i] : "";
+        if (v == "wave") backdrop = Backdrop::Wave;
+        else if (v == "static") backdrop = Backdrop::Static;
+        else if (v == "gray") backdrop = Backdrop::Gray;
+        else throw std::runtime_error("--backdrop is wave, static or gray");
+      }
       else if (a == "--alpha") c.kl.alpha = next();
       else if (a == "--beta-y") c.kl.beta_y = next();
       else if (a == "--free-nats-x") c.kl.free_nats_x = next();
@@ -202,9 +233,10 @@ int main(int argc, char** argv) {
       else if (a == "--kl-balance") c.kl.balance = next();
       else if (a == "--reward-scale") c.reward_scale = static_cast<float>(next());
       else if (a == "--seed") seed = static_cast<uint64_t>(next());
+      else if (a == "--episodes") episodes = static_cast<int>(next());
       else throw std::runtime_error("unknown argument " + a);
     }
-    if (updates < 1 || eval_every < 1) throw std::runtime_error("--updates and --eval-every must be >= 1");
+    if (updates < 1 || eval_every < 1 || episodes < 1) throw std::runtime_error("--updates, --eval-every and --episodes must be >= 1");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "region_fit: %s\n", e.what());
     return 1;
@@ -212,8 +244,8 @@ int main(int argc, char** argv) {
   nn::set_num_threads(1);
   Rng data(seed);
   std::vector<Episode> train, test;
-  for (int i = 0; i < 24; ++i) train.push_back(make_episode(data));
-  for (int i = 0; i < 2; ++i) test.push_back(make_episode(data));
+  for (int i = 0; i < episodes; ++i) train.push_back(make_episode(data, backdrop));
+  for (int i = 0; i < 2; ++i) test.push_back(make_episode(data, backdrop));
   if (clean)
     for (auto* set : {&train, &test})
       for (auto& e : *set) {
@@ -222,7 +254,7 @@ int main(int argc, char** argv) {
       }
 
   Rng init(seed + 1), noise(seed + 2), batches(seed + 3);
-  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches);
+  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder);
   model::WorldModel m(c, init);
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;

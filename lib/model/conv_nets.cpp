@@ -25,16 +25,17 @@ Var Encoder::operator()(Var images) const {
   return (*out_)(nn::reshape(h, nn::Shape{h.shape()[0], flat_}));
 }
 
-Decoder::Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init) : hidden_(hidden) {
+Decoder::Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init, int64_t out_channels)
+    : hidden_(hidden) {
   if (image_size != 64 && image_size != 96) fail(DN_EINVAL, "decoder: image size must be 64 or 96");
   in_ = std::make_unique<nn::Linear>(feature_size, hidden, init);
   struct Layer { int64_t in, out, kernel; int stride; };
   std::vector<Layer> layers;
   if (image_size == 64)  // 1 -> 5 -> 13 -> 30 -> 64
-    layers = {{hidden, 4 * depth, 5, 2}, {4 * depth, 2 * depth, 5, 2}, {2 * depth, depth, 6, 2}, {depth, 3, 6, 2}};
+    layers = {{hidden, 4 * depth, 5, 2}, {4 * depth, 2 * depth, 5, 2}, {2 * depth, depth, 6, 2}, {depth, out_channels, 6, 2}};
   else  // 1 -> 3 -> 9 -> 21 -> 46 -> 96
     layers = {{hidden, 4 * depth, 3, 1}, {4 * depth, 4 * depth, 5, 2}, {4 * depth, 2 * depth, 5, 2},
-              {2 * depth, depth, 6, 2}, {depth, 3, 6, 2}};
+              {2 * depth, depth, 6, 2}, {depth, out_channels, 6, 2}};
   for (const auto& l : layers) deconvs_.push_back(std::make_unique<nn::ConvTranspose2d>(l.in, l.out, l.kernel, l.stride, init));
   register_module("in", *in_);
   for (size_t i = 0; i < deconvs_.size(); ++i) register_module("deconv" + std::to_string(i), *deconvs_[i]);

@@ -27,7 +27,8 @@ class Encoder : public nn::Module {
 // the end) up to [N, 3, S, S]: the mean of a unit-variance Gaussian per pixel.
 class Decoder : public nn::Module {
  public:
-  Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init);
+  // out_channels: 3 (the mean image) unless a caller composes its output itself.
+  Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init, int64_t out_channels = 3);
   nn::Var operator()(nn::Var features) const;
 
  private:
