@@ -188,6 +188,33 @@ int main(void) {
     }
     dn_env_destroy(noisy);
   }
+
+  /* The noiseless twin: equals the noiseless env's frame in the same state; its errors. */
+  {
+    dn_env *video = NULL, *plain = NULL;
+    uint8_t *twin, *reference, *observed;
+    size_t n = 64 * 64 * 3;
+    int step;
+    float a[2] = {0.6f, -0.3f};
+    twin = malloc(n), reference = malloc(n), observed = malloc(n);
+    EXPECT(dn_env_create(&video, "reacher_easy_video_background", 17) == DN_OK);
+    EXPECT(dn_env_create(&plain, "reacher_easy", 17) == DN_OK);
+    EXPECT(dn_env_render_noiseless(video, twin, n) == DN_ESTATE); /* before a reset */
+    EXPECT(dn_env_render_noiseless(NULL, twin, n) == DN_EINVAL);
+    EXPECT(dn_env_reset(video, observed, n) == DN_OK && dn_env_reset(plain, reference, n) == DN_OK);
+    EXPECT(dn_env_render_noiseless(video, NULL, 0) == DN_EINVAL);
+    EXPECT(dn_env_render_noiseless(video, twin, n - 1) == DN_EBUFSIZE);
+    for (step = 0; step < 5; ++step) {
+      EXPECT(dn_env_render_noiseless(video, twin, n) == DN_OK);
+      EXPECT(memcmp(twin, reference, n) == 0);
+      EXPECT(memcmp(twin, observed, n) != 0);
+      EXPECT(dn_env_step(video, a, 2, observed, n, &result) == DN_OK);
+      EXPECT(dn_env_step(plain, a, 2, reference, n, &result) == DN_OK);
+    }
+    dn_env_destroy(video);
+    dn_env_destroy(plain);
+    free(twin), free(reference), free(observed);
+  }
   printf("%d passed, %d failed\n", passed, failed);
   return failed == 0 ? 0 : 1;
 }
