@@ -7,9 +7,11 @@
 //
 //   region_fit [--updates N] [--eval-every K] [--clean] [--alpha A] [--beta-y B] [--free-nats-x F]
 //              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S] [--episodes N]
-//              [--autoencoder [--mask-decoder]] [--backdrop wave|static|gray]
+//              [--autoencoder [--mask-decoder] [--elu]] [--backdrop wave|static|gray]
 // --autoencoder trains the conv encoder and decoder alone (decoder(encoder(o)), the same pixel loss, no
-// RSSM, no latent noise, no KL): whether the conv nets themselves can learn the agent over the background.
+// RSSM, no latent noise, no KL): whether the conv nets themselves can learn the agent over the background;
+// --elu gives the conv nets ELU activations (model.cnn_activation = elu; also without --autoencoder),
+// --mask-decoder composes two images.
 //
 // Measured (README, "Noisy observations"): with --clean the squares appear after about 600 updates;
 // with the wave they do not within 3000, whatever the KL weights, free nats, width or learning rate.
@@ -18,6 +20,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -26,6 +29,8 @@
 #include "core/rng.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
+#include "nn/modules.h"
+#include "nn/ops.h"
 #include "nn/tape.h"
 #include "nn/threads.h"
 
@@ -137,9 +142,10 @@ std::array<double, 2> region_mse(const float* images, const uint8_t* frames, con
 
 int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, int eval_every,
                       const std::vector<Episode>& train, const std::vector<Episode>& test, Rng& init, Rng& batches,
-                      bool mask_decoder) {
-  model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init);
-  model::Decoder conv_decoder(S, c.embedding_size, c.decoder_hidden, c.cnn_depth, init, mask_decoder ? 7 : 3);
+                      bool mask_decoder, bool elu) {
+  const auto act = elu ? model::ConvActivation::elu : model::ConvActivation::relu;
+  model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init, act);
+  model::Decoder conv_decoder(S, c.embedding_size, c.decoder_hidden, c.cnn_depth, init, mask_decoder ? 7 : 3, act);
   // --mask-decoder: 7 channels, a foreground and a background image composed by a sigmoid mask.
   auto decoder = [&](nn::Var features) {
     const nn::Var out = conv_decoder(features);
@@ -151,6 +157,7 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
   model::Decoder& decoder_params = conv_decoder;
   std::vector<nn::Parameter*> params = encoder.parameters();
   for (nn::Parameter* p : decoder_params.parameters()) params.push_back(p);
+  auto reconstruct = [&](nn::Var x) { return decoder(encoder(x)); };
   nn::Adam opt(params, nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
   std::vector<float> images(static_cast<size_t>(kSteps) * 3 * S * S);
@@ -161,7 +168,7 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
       const Episode& ep = episodes[i];
       model::frames_to_model_input(ep.frames.data(), kSteps, S, images.data());
       tape.clear();
-      const nn::Var out = decoder(encoder(tape.constant(nn::Shape{kSteps, 3, S, S}, images)));
+      const nn::Var out = reconstruct(tape.constant(nn::Shape{kSteps, 3, S, S}, images));
       const auto r = region_mse(out.data(), ep.frames.data(), ep.mask.data(), kSteps);
       e[0] += r[0] / count, e[1] += r[1] / count;
     }
@@ -179,7 +186,7 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
     tape.clear();
     opt.zero_grad();
     const nn::Var x = tape.constant(nn::Shape{n, 3, S, S}, b.images);
-    const nn::Var loss = nn::squared_distance(decoder(encoder(x)), x) * static_cast<float>(0.5 / n);
+    const nn::Var loss = nn::squared_distance(reconstruct(x), x) * static_cast<float>(0.5 / n);
     tape.backward(loss);
     nn::clip_grad_norm(params, 100.0);
     opt.step();
@@ -192,7 +199,7 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
 
 int main(int argc, char** argv) {
   int updates = 1000, eval_every = 100, episodes = 24;
-  bool clean = false, autoencoder = false, mask_decoder = false;
+  bool clean = false, autoencoder = false, mask_decoder = false, elu = false;
   Backdrop backdrop = Backdrop::Wave;
   uint64_t seed = 5;
   model::WorldModelConfig c;
@@ -216,6 +223,7 @@ int main(int argc, char** argv) {
       else if (a == "--clean") clean = true;
       else if (a == "--autoencoder") autoencoder = true;
       else if (a == "--mask-decoder") mask_decoder = true;
+      else if (a == "--elu") elu = true;
       else if (a == "--backdrop") {
         const std::string v = i + 1 < argc ? argv[++i] : "";
         if (v == "wave") backdrop = Backdrop::Wave;
@@ -254,7 +262,8 @@ int main(int argc, char** argv) {
       }
 
   Rng init(seed + 1), noise(seed + 2), batches(seed + 3);
-  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder);
+  if (elu) c.conv_activation = model::ConvActivation::elu;
+  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder, elu);
   model::WorldModel m(c, init);
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;

@@ -8,7 +8,18 @@ namespace dn::model {
 
 using nn::Var;
 
-Encoder::Encoder(int image_size, int64_t depth, int64_t embedding_size, Rng& init) : embedding_size_(embedding_size) {
+namespace {
+
+// A layer's output through the activation (ReLU fused into the op; ELU after it).
+template <class Layer>
+Var activated(const Layer& layer, Var x, ConvActivation act) {
+  return act == ConvActivation::relu ? layer(x, nn::Activation::relu) : nn::elu(layer(x, nn::Activation::none));
+}
+
+}  // namespace
+
+Encoder::Encoder(int image_size, int64_t depth, int64_t embedding_size, Rng& init, ConvActivation act)
+    : embedding_size_(embedding_size), act_(act) {
   if (image_size != 64 && image_size != 96) fail(DN_EINVAL, "encoder: image size must be 64 or 96");
   const int64_t channels[5] = {3, depth, 2 * depth, 4 * depth, 8 * depth};
   for (int i = 0; i < 4; ++i) convs_.push_back(std::make_unique<nn::Conv2d>(channels[i], channels[i + 1], 4, 2, init));
@@ -21,12 +32,13 @@ Encoder::Encoder(int image_size, int64_t depth, int64_t embedding_size, Rng& ini
 
 Var Encoder::operator()(Var images) const {
   Var h = images;
-  for (const auto& conv : convs_) h = (*conv)(h, nn::Activation::relu);
+  for (const auto& conv : convs_) h = activated(*conv, h, act_);
   return (*out_)(nn::reshape(h, nn::Shape{h.shape()[0], flat_}));
 }
 
-Decoder::Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init, int64_t out_channels)
-    : hidden_(hidden) {
+Decoder::Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init, int64_t out_channels,
+                 ConvActivation act)
+    : hidden_(hidden), act_(act) {
   if (image_size != 64 && image_size != 96) fail(DN_EINVAL, "decoder: image size must be 64 or 96");
   in_ = std::make_unique<nn::Linear>(feature_size, hidden, init);
   struct Layer { int64_t in, out, kernel; int stride; };
@@ -43,9 +55,9 @@ Decoder::Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t d
 
 Var Decoder::operator()(Var features) const {
   // The conv head starts with a ReLU on the Linear's output (unlike Dreamer TF).
-  Var h = nn::reshape((*in_)(features, nn::Activation::relu), nn::Shape{features.shape()[0], hidden_, 1, 1});
-  for (size_t i = 0; i < deconvs_.size(); ++i)
-    h = (*deconvs_[i])(h, i + 1 < deconvs_.size() ? nn::Activation::relu : nn::Activation::none);
+  Var h = nn::reshape(activated(*in_, features, act_), nn::Shape{features.shape()[0], hidden_, 1, 1});
+  for (size_t i = 0; i + 1 < deconvs_.size(); ++i) h = activated(*deconvs_[i], h, act_);
+  h = (*deconvs_.back())(h, nn::Activation::none);
   return h;
 }
 

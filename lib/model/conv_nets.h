@@ -11,9 +11,12 @@ namespace dn::model {
 
 // 4 x (Conv k4 s2 + ReLU) with depth k, 2k, 4k, 8k (96x96: one more Conv k3 s1 + ReLU), flatten, then a
 // Linear to the embedding with no activation. Input [N, 3, S, S] in [-0.5, 0.5]; output [N, E].
+// The convolutions' activation: ReLU in the paper's code; ELU in DreamerV2's conv nets.
+enum class ConvActivation { relu, elu };
+
 class Encoder : public nn::Module {
  public:
-  Encoder(int image_size, int64_t depth, int64_t embedding_size, Rng& init);
+  Encoder(int image_size, int64_t depth, int64_t embedding_size, Rng& init, ConvActivation act = ConvActivation::relu);
   nn::Var operator()(nn::Var images) const;
   int64_t embedding_size() const { return embedding_size_; }
 
@@ -21,6 +24,7 @@ class Encoder : public nn::Module {
   std::vector<std::unique_ptr<nn::Conv2d>> convs_;
   std::unique_ptr<nn::Linear> out_;
   int64_t embedding_size_, flat_;
+  ConvActivation act_;
 };
 
 // Linear(F -> hidden), ReLU, reshape to [hidden, 1, 1], then transposed convs (ReLU between, none at
@@ -28,13 +32,15 @@ class Encoder : public nn::Module {
 class Decoder : public nn::Module {
  public:
   // out_channels: 3 (the mean image) unless a caller composes its output itself.
-  Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init, int64_t out_channels = 3);
+  Decoder(int image_size, int64_t feature_size, int64_t hidden, int64_t depth, Rng& init, int64_t out_channels = 3,
+          ConvActivation act = ConvActivation::relu);
   nn::Var operator()(nn::Var features) const;
 
  private:
   std::unique_ptr<nn::Linear> in_;
   std::vector<std::unique_ptr<nn::ConvTranspose2d>> deconvs_;
   int64_t hidden_;
+  ConvActivation act_;
 };
 
 }  // namespace dn::model

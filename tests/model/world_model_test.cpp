@@ -202,3 +202,31 @@ TEST_CASE("world model: KL balancing keeps the loss and splits the KL gradient b
     CHECK(worst <= 1e-4 * largest);
   }
 }
+
+TEST_CASE("world model: model.cnn_activation = elu keeps the parameters and changes the conv nets' outputs") {
+  WorldModelConfig relu_config = small_config(), elu_config = small_config();
+  elu_config.conv_activation = ConvActivation::elu;
+  dn::Rng init_a(4), init_b(4);
+  WorldModel relu_model(relu_config, init_a), elu_model(elu_config, init_b);
+  REQUIRE(relu_model.parameter_count() == elu_model.parameter_count());
+  for (size_t i = 0; i < relu_model.parameters().size(); ++i) {  // the same initial weights
+    const auto& a = relu_model.parameters()[i]->value;
+    const auto& b = elu_model.parameters()[i]->value;
+    CHECK(std::equal(a.data(), a.data() + a.numel(), b.data()));
+  }
+  dn::Rng data(2);
+  std::vector<float> images(2 * 3 * 64 * 64);
+  for (auto& v : images) v = static_cast<float>(data.uniform(-0.5, 0.5));
+  std::vector<float> features(2 * small_config().sizes.full_feature());
+  for (auto& v : features) v = static_cast<float>(data.uniform(-2, 2));
+  dn::nn::Tape tape;
+  const auto e_relu = relu_model.encoder()(tape.constant(dn::nn::Shape{2, 3, 64, 64}, images));
+  const auto e_elu = elu_model.encoder()(tape.constant(dn::nn::Shape{2, 3, 64, 64}, images));
+  const auto f = tape.constant(dn::nn::Shape{2, small_config().sizes.full_feature()}, features);
+  const auto d_relu = relu_model.decoder()(f), d_elu = elu_model.decoder()(f);
+  double de = 0, dd = 0;
+  for (int64_t i = 0; i < e_relu.numel(); ++i) de += std::abs(e_relu.data()[i] - e_elu.data()[i]);
+  for (int64_t i = 0; i < d_relu.numel(); ++i) dd += std::abs(d_relu.data()[i] - d_elu.data()[i]);
+  CHECK(de > 1e-3);
+  CHECK(dd > 1e-3);
+}
