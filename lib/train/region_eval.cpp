@@ -7,7 +7,9 @@
 namespace dn::train {
 
 bool has_region_eval(const Config& config) {
-  return config.get_string("env.id").find("video_background") != std::string::npos;
+  // Camera jitter moves every pixel, so equality with the twin no longer marks the agent.
+  const std::string& id = config.get_string("env.id");
+  return id.find("video_background") != std::string::npos && id.find("camera_jitter") == std::string::npos;
 }
 
 RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps) {

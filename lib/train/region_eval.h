@@ -20,7 +20,8 @@ struct RegionSet {
   std::vector<uint8_t> foreground;     // [steps, H, W]: analysis::foreground_mask(frames, clean)
 };
 
-// Whether the run's env has a noiseless twin that differs from its observations (a video background).
+// Whether the run's env has a video background and no camera jitter: then the pixels equal to the
+// noiseless twin are the agent and the scene.
 bool has_region_eval(const Config& config);
 
 // `steps` agent steps (at most one episode) of env.id from env seed `seed`.

@@ -212,7 +212,7 @@ TEST_CASE("trainer: train.episode_length cuts training episodes only; test episo
 }
 
 TEST_CASE("trainer: video-background runs log the per-region reconstruction error at their test rounds") {
-  for (const char* id : {"reacher_easy_video_background", "reacher_easy"}) {
+  for (const char* id : {"reacher_easy_video_background", "reacher_easy", "reacher_easy_video_background_camera_jitter"}) {
     CAPTURE(id);
     Config config = debug_config();
     config.set(std::string("env.id=") + id);
@@ -230,8 +230,8 @@ TEST_CASE("trainer: video-background runs log the per-region reconstruction erro
       return true;
     });
     CHECK(rounds >= 1);
-    if (std::string(id) == "reacher_easy") {
-      CHECK(foreground == -1);  // no noiseless twin differs from the observation: no region metrics
+    if (std::string(id) != "reacher_easy_video_background") {
+      CHECK(foreground == -1);  // no twin differs (noiseless), or jitter moves every pixel: no region metrics
       continue;
     }
     // Squared errors on the [-0.5, 0.5] scale of 100 frames: positive, at most 1, for all four.
