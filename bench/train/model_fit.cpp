@@ -142,8 +142,7 @@ int run(const Options& o) {
   train::Config region_config = config;
   if (!o.region_env.empty()) region_config.set("env.id=" + o.region_env);
   const bool region = train::has_region_eval(region_config), on_clean = !o.region_env.empty();
-  const uint64_t region_seed =
-      derive_seed(static_cast<uint64_t>(config.get_int("test.seed")), static_cast<uint64_t>(train::RunStream::RegionEval));
+  const uint64_t region_seed = train::region_eval_seed(config);
   const train::RegionSet region_set = region ? train::collect_region_set(region_config, region_seed, 100) : train::RegionSet{};
   if (region)
     std::printf("region set: %lld frames of %s, foreground %.2f%% of the pixels%s\n", static_cast<long long>(region_set.steps),

@@ -3,6 +3,7 @@
 #include "core/error.h"
 #include "core/rng.h"
 #include "train/run_env.h"
+#include "train/trainer.h"
 
 namespace dn::train {
 
@@ -10,6 +11,10 @@ bool has_region_eval(const Config& config) {
   // Camera jitter moves every pixel, so equality with the twin no longer marks the agent.
   const std::string& id = config.get_string("env.id");
   return id.find("video_background") != std::string::npos && id.find("camera_jitter") == std::string::npos;
+}
+
+uint64_t region_eval_seed(const Config& config) {
+  return derive_seed(static_cast<uint64_t>(config.get_int("test.seed")), static_cast<uint64_t>(RunStream::RegionEval));
 }
 
 RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps) {

@@ -24,6 +24,9 @@ struct RegionSet {
 // noiseless twin are the agent and the scene.
 bool has_region_eval(const Config& config);
 
+// The seed of a run's region set and of its posterior samples: from test.seed (RunStream::RegionEval).
+uint64_t region_eval_seed(const Config& config);
+
 // `steps` agent steps (at most one episode) of env.id from env seed `seed`.
 RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps);
 

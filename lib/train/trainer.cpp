@@ -286,7 +286,7 @@ void Trainer::test_round(Metrics& metrics) {
   if (has_region_eval(config_)) {
     // The same 100 random-action frames every round (made once from the test seed): does the model
     // reconstruct the agent, and does x hold it (the signal decode)?
-    const uint64_t seed = derive_seed(static_cast<uint64_t>(config_.get_int("test.seed")), static_cast<uint64_t>(RunStream::RegionEval));
+    const uint64_t seed = region_eval_seed(config_);
     if (!region_set_) region_set_ = std::make_unique<RegionSet>(collect_region_set(config_, seed, std::min<int64_t>(100, info_.max_episode_steps)));
     const analysis::RegionErrors e = region_errors(nets_->model, *region_set_, seed);
     metrics.insert(metrics.end(), {{"eval/region_mse/foreground", e.foreground}, {"eval/region_mse/background", e.background}});
