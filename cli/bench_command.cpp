@@ -165,7 +165,7 @@ struct TorchRef {
   std::string resolved_dir() const {
     if (!dir.empty()) return dir;
     if (const char* e = std::getenv("DENOISE_TORCH_REF"); e && *e) return e;
-    return "../shared/anchors/torch_ref";
+    throw CliError("--torch needs the PyTorch reference scripts (encdec.py, bench_wm.py): pass --torch-ref DIR or set DENOISE_TORCH_REF");
   }
   std::string script(const char* name) const {
     const std::string path = resolved_dir() + "/" + name;
@@ -192,7 +192,7 @@ void add_torch_options(CLI::App* cmd, TorchRef& torch, int& rounds) {
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   cmd->add_option("--torch-ref", torch.dir,
-                  "Directory of the PyTorch reference scripts (default $DENOISE_TORCH_REF, else ../shared/anchors/torch_ref)");
+                  "Directory of the PyTorch reference scripts (default $DENOISE_TORCH_REF; no built-in default)");
   cmd->add_option("--python", torch.python, "Python with torch (Debian python3-torch)")->capture_default_str();
 }
 
