@@ -46,7 +46,12 @@ struct Episode {
   std::vector<float> rewards;          // [kSteps]
   std::vector<uint8_t> mask;           // [kSteps, S, S]: 1 on the squares
   std::vector<uint8_t> backdrop;       // the frames without the squares (the wave alone)
+  std::vector<float> state;            // [kSteps, kState]: what generates the frame (see kState)
 };
+
+// The generating state of a frame, each in about [-1, 1]: the wave's phase (sin, cos) and frequencies,
+// the agent square's and the target square's corners.
+constexpr int kState = 8;
 
 void square(std::vector<uint8_t>& img, size_t offset, int x0, int y0, int size, uint8_t r, uint8_t g, uint8_t b) {
   for (int y = y0; y < y0 + size; ++y)
@@ -96,6 +101,11 @@ Episode make_episode(Rng& rng, Backdrop backdrop) {
       square(*img, off, tx, ty, 8, 60, 220, 60);
       square(*img, off, static_cast<int>(ax), static_cast<int>(ay), kSquare, 230, 50, 40);
     }
+    const float st[kState] = {static_cast<float>(std::sin(phase)), static_cast<float>(std::cos(phase)),
+                              static_cast<float>(10 * kx - 2), static_cast<float>(10 * ky - 2),
+                              static_cast<float>(ax / (S - kSquare) * 2 - 1), static_cast<float>(ay / (S - kSquare) * 2 - 1),
+                              static_cast<float>(tx / (S - 8.0) * 2 - 1), static_cast<float>(ty / (S - 8.0) * 2 - 1)};
+    e.state.insert(e.state.end(), st, st + kState);
     e.rewards[static_cast<size_t>(t)] = std::hypot(ax + 5 - tx - 4, ay + 5 - ty - 4) < 10 ? 1.0f : 0.0f;
   }
   e.mask = analysis::foreground_mask(e.frames.data(), e.clean.data(), static_cast<int64_t>(kSteps) * S * S);
@@ -195,13 +205,103 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
   return 0;
 }
 
+// Which half of the autoencoder stops? --decoder-from-state trains the conv decoder on the true generating
+// state (no encoder: can it draw the squares where the state puts them?); --encoder-probe trains the conv
+// encoder plus a Linear head to regress the squares' corners (no decoder: can it find them?). Prints the
+// held-out foreground / background MSE, or the held-out R^2 of the four corners.
+int train_half(const model::WorldModelConfig& c, double lr, int updates, int eval_every, const std::vector<Episode>& train,
+               const std::vector<Episode>& test, Rng& init, Rng& batches, bool decoder_half, bool elu) {
+  const auto act = elu ? model::ConvActivation::elu : model::ConvActivation::relu;
+  model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init, act);
+  nn::Linear head(c.embedding_size, 4, init);
+  model::Decoder decoder(S, kState, c.decoder_hidden, c.cnn_depth, init, 3, act);
+  std::vector<nn::Parameter*> params = decoder_half ? decoder.parameters() : encoder.parameters();
+  if (!decoder_half)
+    for (nn::Parameter* p : head.parameters()) params.push_back(p);
+  nn::Adam opt(params, nn::AdamOptions{.lr = lr, .eps = 1e-7});
+  nn::Tape tape;
+  // The squares' corners (state columns 4..7) of frames [n]: the probe's targets.
+  auto corners = [](const float* state, int64_t n) {
+    std::vector<float> out(static_cast<size_t>(n) * 4);
+    for (int64_t f = 0; f < n; ++f)
+      for (int k = 0; k < 4; ++k) out[static_cast<size_t>(4 * f + k)] = state[f * kState + 4 + k];
+    return out;
+  };
+  std::vector<float> images(static_cast<size_t>(kSteps) * 3 * S * S);
+  auto evaluate = [&](int u) {
+    double fg = 0, bg = 0, sq = 0, var = 0;
+    for (const Episode& e : test) {
+      tape.clear();
+      if (decoder_half) {
+        const nn::Var out = decoder(tape.constant(nn::Shape{kSteps, kState}, e.state));
+        const auto r = region_mse(out.data(), e.frames.data(), e.mask.data(), kSteps);
+        fg += r[0] / test.size(), bg += r[1] / test.size();
+      } else {
+        model::frames_to_model_input(e.frames.data(), kSteps, S, images.data());
+        const nn::Var out = head(encoder(tape.constant(nn::Shape{kSteps, 3, S, S}, images)));
+        const std::vector<float> y = corners(e.state.data(), kSteps);
+        for (size_t i = 0; i < y.size(); ++i) sq += (out.data()[i] - y[i]) * (out.data()[i] - y[i]), var += y[i] * y[i];
+      }
+    }
+    if (decoder_half) std::printf("update %5d  fg %.4f  bg %.4f  (decoder from the true state)\n", u, fg, bg);
+    else std::printf("update %5d  corner R^2 %.3f  (encoder probe; about 1 - MSE / 0.33)\n", u, 1 - sq / var);
+    std::fflush(stdout);
+  };
+  evaluate(0);
+  for (int u = 1; u <= updates; ++u) {
+    // 80 random frames of random training episodes, with their states.
+    std::vector<float> x(static_cast<size_t>(80) * 3 * S * S), st(static_cast<size_t>(80) * kState);
+    for (int i = 0; i < 80; ++i) {
+      const Episode& e = train[batches.below(train.size())];
+      const size_t t = batches.below(kSteps);
+      model::frames_to_model_input(e.frames.data() + t * S * S * 3, 1, S, x.data() + static_cast<size_t>(i) * 3 * S * S);
+      std::copy_n(e.state.data() + t * kState, kState, st.data() + static_cast<size_t>(i) * kState);
+    }
+    tape.clear();
+    opt.zero_grad();
+    nn::Var loss;
+    if (decoder_half) {
+      const nn::Var target = tape.constant(nn::Shape{80, 3, S, S}, x);
+      loss = nn::squared_distance(decoder(tape.constant(nn::Shape{80, kState}, st)), target) * static_cast<float>(0.5 / 80);
+    } else {
+      const nn::Var y = tape.constant(nn::Shape{80, 4}, corners(st.data(), 80));
+      loss = nn::squared_distance(head(encoder(tape.constant(nn::Shape{80, 3, S, S}, x))), y) * static_cast<float>(1.0 / 80);
+    }
+    tape.backward(loss);
+    nn::clip_grad_norm(params, 100.0);
+    opt.step();
+    if (u % eval_every == 0 || u == updates) evaluate(u);
+  }
+  return 0;
+}
+
+// --save-data FILE: the episodes for bench/train/region_fit_torch.py (the same nets in PyTorch): "RFD1",
+// int32 train count, test count, steps, size, then every train episode's frames, every test episode's
+// frames, then the test episodes' masks (uint8, HWC frames, [steps, S, S] masks).
+int write_episodes(const std::string& path, const std::vector<Episode>& train, const std::vector<Episode>& test) {
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) {
+    std::fprintf(stderr, "region_fit: cannot write %s\n", path.c_str());
+    return 1;
+  }
+  const int32_t header[4] = {static_cast<int32_t>(train.size()), static_cast<int32_t>(test.size()), kSteps, S};
+  bool ok = std::fwrite("RFD1", 1, 4, f) == 4 && std::fwrite(header, sizeof header, 1, f) == 1;
+  for (const auto* set : {&train, &test})
+    for (const Episode& e : *set) ok = ok && std::fwrite(e.frames.data(), 1, e.frames.size(), f) == e.frames.size();
+  for (const Episode& e : test) ok = ok && std::fwrite(e.mask.data(), 1, e.mask.size(), f) == e.mask.size();
+  ok = std::fclose(f) == 0 && ok;
+  if (!ok) std::fprintf(stderr, "region_fit: writing %s failed\n", path.c_str());
+  return ok ? 0 : 1;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int updates = 1000, eval_every = 100, episodes = 24;
-  bool clean = false, autoencoder = false, mask_decoder = false, elu = false;
+  bool clean = false, autoencoder = false, mask_decoder = false, elu = false, decoder_from_state = false, encoder_probe = false;
   Backdrop backdrop = Backdrop::Wave;
   uint64_t seed = 5;
+  std::string save_data;
   model::WorldModelConfig c;
   c.sizes = {32, 8, 32, 8, 0, 0, true};
   c.action_dim = 2;
@@ -224,6 +324,8 @@ int main(int argc, char** argv) {
       else if (a == "--autoencoder") autoencoder = true;
       else if (a == "--mask-decoder") mask_decoder = true;
       else if (a == "--elu") elu = true;
+      else if (a == "--decoder-from-state") decoder_from_state = true;
+      else if (a == "--encoder-probe") encoder_probe = true;
       else if (a == "--backdrop") {
         const std::string v = i + 1 < argc ? argv[++i] : "";
         if (v == "wave") backdrop = Backdrop::Wave;
@@ -242,6 +344,7 @@ int main(int argc, char** argv) {
       else if (a == "--reward-scale") c.reward_scale = static_cast<float>(next());
       else if (a == "--seed") seed = static_cast<uint64_t>(next());
       else if (a == "--episodes") episodes = static_cast<int>(next());
+      else if (a == "--save-data") save_data = i + 1 < argc ? argv[++i] : throw std::runtime_error("missing value for --save-data");
       else throw std::runtime_error("unknown argument " + a);
     }
     if (updates < 1 || eval_every < 1 || episodes < 1) throw std::runtime_error("--updates, --eval-every and --episodes must be >= 1");
@@ -261,8 +364,11 @@ int main(int argc, char** argv) {
         for (size_t p = 0; p < e.mask.size(); ++p) e.backdrop[3 * p] = 40, e.backdrop[3 * p + 1] = 60, e.backdrop[3 * p + 2] = 200;
       }
 
+  if (!save_data.empty()) return write_episodes(save_data, train, test);
   Rng init(seed + 1), noise(seed + 2), batches(seed + 3);
   if (elu) c.conv_activation = model::ConvActivation::elu;
+  if (decoder_from_state || encoder_probe)
+    return train_half(c, lr, updates, eval_every, train, test, init, batches, decoder_from_state, elu);
   if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder, elu);
   model::WorldModel m(c, init);
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
