@@ -8,6 +8,7 @@
 //   region_fit [--updates N] [--eval-every K] [--clean] [--alpha A] [--beta-y B] [--free-nats-x F]
 //              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S] [--episodes N]
 //              [--autoencoder [--mask-decoder] [--elu]] [--backdrop wave|static|gray]
+//              [--decoder-from-state | --encoder-probe] [--save-data FILE]
 // --autoencoder trains the conv encoder and decoder alone (decoder(encoder(o)), the same pixel loss, no
 // RSSM, no latent noise, no KL): whether the conv nets themselves can learn the agent over the background;
 // --elu gives the conv nets ELU activations (model.cnn_activation = elu; also without --autoencoder),
