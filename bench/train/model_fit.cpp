@@ -28,8 +28,11 @@
 
 #include "core/error.h"
 #include "envs/registry.h"
+#include "model/conv_nets.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
+#include "nn/modules.h"
+#include "nn/ops.h"
 #include "nn/tape.h"
 #include "nn/threads.h"
 #include "train/augment.h"
@@ -54,6 +57,7 @@ struct Options {
   bool open_loop = false;  // also measure r_x on x-prior rollouts (what the policy's imagination sees)
   std::string dump;        // directory for reconstruction panels at each eval; empty: none
   std::string region_env;  // env of the region set when RUN's env has no video background (its noiseless twin is scored)
+  bool autoencoder = false;  // the world model's conv encoder and decoder alone, on single frames
 };
 
 Options parse(int argc, char** argv) {
@@ -76,6 +80,7 @@ Options parse(int argc, char** argv) {
     else if (a == "--open-loop") o.open_loop = true;
     else if (a == "--dump") o.dump = next();
     else if (a == "--region-env") o.region_env = next();
+    else if (a == "--autoencoder") o.autoencoder = true;
     else if (o.run.empty() && a[0] != '-') o.run = a;
     else throw std::runtime_error("unknown argument " + a);
   }
@@ -155,18 +160,12 @@ int run(const Options& o) {
     std::printf("  | region mse fg %.5f bg %.5f", e.foreground, e.background);
     if (e.signal_foreground) std::printf(" signal fg %.5f noise bg %.5f", *e.signal_foreground, *e.noise_background);
   };
-  auto dump_panels = [&](int update) {
-    if (o.dump.empty() || !region) return;
+  // DIR/update-N.png: 6 of the region frames, one row each, one column per panel.
+  auto write_panels = [&](int update, const std::vector<const std::vector<uint8_t>*>& panels) {
     fs::create_directories(o.dump);
     const int S = info.obs_height;
-    const uint8_t* observed = (on_clean ? region_set.clean : region_set.frames).data();
-    const analysis::SequenceDecodes d =
-        analysis::decode_sequence(nets.model, observed, region_set.actions.data(), region_set.steps, region_seed);
     const int64_t n = region_set.steps;
-    const std::vector<uint8_t> blank(region_set.frames.size(), 0);  // Dreamer: no signal or noise panel
-    const std::vector<uint8_t>* panels[4] = {on_clean ? &region_set.clean : &region_set.frames, &d.full,
-                                             d.signal.empty() ? &blank : &d.signal, d.noise.empty() ? &blank : &d.noise};
-    const int rows = 6, cols = 4;
+    const int rows = 6, cols = static_cast<int>(panels.size());
     cv::Mat grid(rows * S, cols * S, CV_8UC3);
     for (int r = 0; r < rows; ++r) {
       const int64_t t = r * (n - 1) / (rows - 1);
@@ -179,11 +178,71 @@ int run(const Options& o) {
     cv::resize(grid, grid, cv::Size(), 3, 3, cv::INTER_NEAREST);
     cv::imwrite((fs::path(o.dump) / ("update-" + std::to_string(update) + ".png")).string(), grid);
   };
+  auto dump_panels = [&](int update) {
+    if (o.dump.empty() || !region) return;
+    const uint8_t* observed = (on_clean ? region_set.clean : region_set.frames).data();
+    const analysis::SequenceDecodes d =
+        analysis::decode_sequence(nets.model, observed, region_set.actions.data(), region_set.steps, region_seed);
+    const std::vector<uint8_t> blank(region_set.frames.size(), 0);  // Dreamer: no signal or noise panel
+    write_panels(update, {on_clean ? &region_set.clean : &region_set.frames, &d.full, d.signal.empty() ? &blank : &d.signal,
+                          d.noise.empty() ? &blank : &d.noise});
+  };
   nn::Tape tape;
   tape.set_release_grads(true);
   Rng replay_rng(11), noise_rng(12), eval_rng(13);
   train::ReplayBatch rb;
   model::SequenceBatch batch;
+  if (o.autoencoder) {
+    if (!region) throw std::runtime_error("--autoencoder reports region errors only: RUN needs a video-background env");
+    // decoder(encoder(o)) with the config's conv nets, the pixel loss of the world model (summed squared
+    // error / 2 per frame), its Adam and clip: what the conv nets learn with no RSSM, sampling or KL.
+    const auto act = config.get_string("model.cnn_activation") == "elu" ? model::ConvActivation::elu : model::ConvActivation::relu;
+    Rng init(config.get_int("train.seed"));
+    const model::Encoder encoder(info.obs_height, config.get_int("model.cnn_depth"), config.get_int("model.embedding_size"), init, act);
+    const model::Decoder decoder(info.obs_height, config.get_int("model.embedding_size"), config.get_int("model.decoder_hidden"),
+                                 config.get_int("model.cnn_depth"), init, 3, act);
+    std::vector<nn::Parameter*> params = encoder.parameters();
+    for (nn::Parameter* p : decoder.parameters()) params.push_back(p);
+    nn::Adam opt(params, nn::AdamOptions{.lr = config.get_float("model.lr"), .eps = config.get_float("model.adam_eps")});
+    const int S = info.obs_height;
+    const int64_t n = region_set.steps;
+    std::vector<float> images(static_cast<size_t>(n) * 3 * S * S);
+    model::frames_to_model_input(region_set.frames.data(), n, S, images.data());
+    auto evaluate = [&](int u) {
+      tape.clear();
+      const nn::Var out = decoder(encoder(tape.constant(nn::Shape{n, 3, S, S}, images)));
+      double sq[2] = {0, 0}, count[2] = {0, 0};
+      std::vector<uint8_t> recon(region_set.frames.size());
+      for (int64_t f = 0; f < n; ++f)
+        for (int64_t p = 0; p < S * S; ++p) {
+          const int part = region_set.foreground[static_cast<size_t>(f * S * S + p)] ? 0 : 1;
+          for (int ch = 0; ch < 3; ++ch) {
+            const float v = out.data()[(f * 3 + ch) * S * S + p];
+            const double d = v - images[static_cast<size_t>((f * 3 + ch) * S * S + p)];
+            sq[part] += d * d, count[part] += 1;
+            recon[static_cast<size_t>((f * S * S + p) * 3 + ch)] = static_cast<uint8_t>(std::clamp((v + 0.5f) * 255.0f + 0.5f, 0.0f, 255.0f));
+          }
+        }
+      std::printf("update %5d  region mse fg %.5f bg %.5f  (autoencoder)\n", u, sq[0] / count[0], sq[1] / count[1]);
+      std::fflush(stdout);
+      if (!o.dump.empty()) write_panels(u, {&region_set.frames, &recon});
+    };
+    evaluate(0);
+    const double clip = config.get_float("model.grad_clip");
+    for (int u = 1; u <= o.updates; ++u) {
+      train_split.buffer.sample(o.batch, o.chunk, replay_rng, rb);
+      train::to_model_batch(rb, S, batch);
+      const int64_t frames = static_cast<int64_t>(batch.time) * batch.batch;
+      tape.clear();
+      opt.zero_grad();
+      const nn::Var x = tape.constant(nn::Shape{frames, 3, S, S}, batch.images);
+      tape.backward(nn::squared_distance(decoder(encoder(x)), x) * static_cast<float>(0.5 / frames));
+      nn::clip_grad_norm(params, clip);
+      opt.step();
+      if (u % o.eval_every == 0 || u == o.updates) evaluate(u);
+    }
+    return 0;
+  }
   const int S = info.obs_height;
   // Runs the posterior on `count` fixed batches of a split (the eval RNG restarts, so every eval sees the
   // same chunks) and hands each result to `use`.
