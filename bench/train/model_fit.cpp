@@ -6,13 +6,16 @@
 // another run's, whose targets it never saw).
 //
 //   model_fit RUN [--batch B] [--chunk L] [--updates N] [--eval-every K] [--holdout E] [--threads T] [--set k=v]...
-//             [--init RUN_OR_CHECKPOINT] [--eval-run RUN2] [--dump DIR]
+//             [--init RUN_OR_CHECKPOINT] [--eval-run RUN2] [--dump DIR] [--region-env ID] [--autoencoder]
 // On a video-background env every eval also prints the per-region reconstruction error (agent and scene
 // pixels vs background, train/region_eval.h: the trainer's eval/region_mse/* on the same 100 frames);
 // --dump DIR writes DIR/update-N.png at each eval: rows of observation | reconstruction | signal | noise.
 // --eval-run holds out RUN2's episodes (all of them) instead of RUN's last E: for example random-action
 // episodes (a run with train.prefill_steps = --steps), whose targets and states no policy chose.
 // model.augment_shift of the config applies to the training batches, as in the trainer.
+// --autoencoder trains the config's conv encoder and decoder alone (decoder(encoder(o)) on single replay
+// frames, the world model's pixel loss, Adam and clip; no RSSM, sampling or KL) and prints the region
+// errors (and with --dump, observation | reconstruction panels): can the conv nets learn the agent here?
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
