@@ -6,7 +6,7 @@
 // updates, beside the foreground error of the backdrop alone (the squares not drawn).
 //
 //   region_fit [--updates N] [--eval-every K] [--clean] [--alpha A] [--beta-y B] [--free-nats-x F]
-//              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S] [--episodes N]
+//              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S] [--episodes N] [--belief B] [--state Z]
 //              [--autoencoder [--mask-decoder] [--elu]] [--backdrop wave|static|gray]
 //              [--decoder-from-state | --encoder-probe] [--save-data FILE]
 // --autoencoder trains the conv encoder and decoder alone (decoder(encoder(o)), the same pixel loss, no
@@ -344,6 +344,8 @@ int main(int argc, char** argv) {
       else if (a == "--kl-balance") c.kl.balance = next();
       else if (a == "--reward-scale") c.reward_scale = static_cast<float>(next());
       else if (a == "--seed") seed = static_cast<uint64_t>(next());
+      else if (a == "--belief") c.sizes.x_belief = c.sizes.y_belief = static_cast<int64_t>(next());
+      else if (a == "--state") c.sizes.x_state = c.sizes.y_state = static_cast<int64_t>(next());
       else if (a == "--episodes") episodes = static_cast<int>(next());
       else if (a == "--save-data") save_data = i + 1 < argc ? argv[++i] : throw std::runtime_error("missing value for --save-data");
       else throw std::runtime_error("unknown argument " + a);
