@@ -17,6 +17,7 @@
 // frames, the world model's pixel loss, Adam and clip; no RSSM, sampling or KL) and prints the region
 // errors (and with --dump, observation | reconstruction panels): can the conv nets learn the agent here?
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -214,19 +215,16 @@ int run(const Options& o) {
     auto evaluate = [&](int u) {
       tape.clear();
       const nn::Var out = decoder(encoder(tape.constant(nn::Shape{n, 3, S, S}, images)));
-      double sq[2] = {0, 0}, count[2] = {0, 0};
       std::vector<uint8_t> recon(region_set.frames.size());
       for (int64_t f = 0; f < n; ++f)
-        for (int64_t p = 0; p < S * S; ++p) {
-          const int part = region_set.foreground[static_cast<size_t>(f * S * S + p)] ? 0 : 1;
+        for (int64_t p = 0; p < S * S; ++p)
           for (int ch = 0; ch < 3; ++ch) {
-            const float v = out.data()[(f * 3 + ch) * S * S + p];
-            const double d = v - images[static_cast<size_t>((f * 3 + ch) * S * S + p)];
-            sq[part] += d * d, count[part] += 1;
-            recon[static_cast<size_t>((f * S * S + p) * 3 + ch)] = static_cast<uint8_t>(std::clamp((v + 0.5f) * 255.0f + 0.5f, 0.0f, 255.0f));
+            const float v = std::round((out.data()[(f * 3 + ch) * S * S + p] + 0.5f) * 255.0f);
+            recon[static_cast<size_t>((f * S * S + p) * 3 + ch)] = static_cast<uint8_t>(std::clamp(v, 0.0f, 255.0f));
           }
-        }
-      std::printf("update %5d  region mse fg %.5f bg %.5f  (autoencoder)\n", u, sq[0] / count[0], sq[1] / count[1]);
+      // Scored as the trainer scores a world model's decodes (uint8, analysis::region_mse).
+      const auto [fg, bg] = analysis::region_mse(recon.data(), region_set.frames.data(), region_set.foreground.data(), n * S * S);
+      std::printf("update %5d  region mse fg %.5f bg %.5f  (autoencoder)\n", u, fg, bg);
       std::fflush(stdout);
       if (!o.dump.empty()) write_panels(u, {&region_set.frames, &recon});
     };

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "analysis/encode.h"
@@ -50,34 +51,33 @@ SequenceDecodes decode_sequence(const model::WorldModel& model, const uint8_t* f
   return d;
 }
 
-RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
-                           const float* actions, int64_t steps, uint64_t seed) {
-  const int64_t S = model.config().image_size, pixels = S * S;
-  const SequenceDecodes decodes = decode_sequence(model, frames, actions, steps, seed);
+std::pair<double, double> region_mse(const uint8_t* images, const uint8_t* frames, const uint8_t* foreground, int64_t pixels) {
   int64_t fg = 0;
-  for (int64_t p = 0; p < steps * pixels; ++p) fg += foreground[p] != 0;
-  if (fg == 0 || fg == steps * pixels)
+  for (int64_t p = 0; p < pixels; ++p) fg += foreground[p] != 0;
+  if (fg == 0 || fg == pixels)
     fail(DN_EINVAL, "region error: the frames have no " + std::string(fg == 0 ? "foreground" : "background") +
                         " pixels (is this an env with a video background?)");
-  // Mean squared error of `images` against the observation over the pixels of one region.
-  auto mse = [&](const std::vector<uint8_t>& images, bool want_foreground) {
-    double sum = 0;
-    for (int64_t p = 0; p < steps * pixels; ++p) {
-      if ((foreground[p] != 0) != want_foreground) continue;
-      for (int ch = 0; ch < 3; ++ch) {
-        const double d = (static_cast<double>(images[3 * p + ch]) - frames[3 * p + ch]) / 255.0;
-        sum += d * d;
-      }
+  double sum[2] = {0, 0};  // foreground, background
+  for (int64_t p = 0; p < pixels; ++p)
+    for (int ch = 0; ch < 3; ++ch) {
+      const double d = (static_cast<double>(images[3 * p + ch]) - frames[3 * p + ch]) / 255.0;
+      sum[foreground[p] != 0 ? 0 : 1] += d * d;
     }
-    return sum / (3.0 * static_cast<double>(want_foreground ? fg : steps * pixels - fg));
-  };
+  return {sum[0] / (3.0 * static_cast<double>(fg)), sum[1] / (3.0 * static_cast<double>(pixels - fg))};
+}
+
+RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
+                           const float* actions, int64_t steps, uint64_t seed) {
+  const int64_t S = model.config().image_size, pixels = steps * S * S;
+  const SequenceDecodes decodes = decode_sequence(model, frames, actions, steps, seed);
   RegionErrors r;
-  r.foreground = mse(decodes.full, true);
-  r.background = mse(decodes.full, false);
-  r.foreground_fraction = static_cast<double>(fg) / static_cast<double>(steps * pixels);
+  std::tie(r.foreground, r.background) = region_mse(decodes.full.data(), frames, foreground, pixels);
+  int64_t fg = 0;
+  for (int64_t p = 0; p < pixels; ++p) fg += foreground[p] != 0;
+  r.foreground_fraction = static_cast<double>(fg) / static_cast<double>(pixels);
   if (!decodes.signal.empty()) {
-    r.signal_foreground = mse(decodes.signal, true);
-    r.noise_background = mse(decodes.noise, false);
+    r.signal_foreground = region_mse(decodes.signal.data(), frames, foreground, pixels).first;
+    r.noise_background = region_mse(decodes.noise.data(), frames, foreground, pixels).second;
   }
   return r;
 }

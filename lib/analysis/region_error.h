@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "model/world_model.h"
@@ -33,6 +34,11 @@ SequenceDecodes decode_sequence(const model::WorldModel& model, const uint8_t* f
 // 1 where an observation pixel equals its noiseless twin `clean` (all three channels): the distractors
 // left it alone, so it shows the agent or the scene. `pixels` = frames x height x width.
 std::vector<uint8_t> foreground_mask(const uint8_t* frames, const uint8_t* clean, int64_t pixels);
+
+// Mean squared error per channel element (on the [0, 1] scale, as RegionErrors) of uint8 HWC `images`
+// against `frames` over the foreground pixels and over the background ones: {foreground, background}.
+// `pixels` = frames x height x width. Throws DN_EINVAL if one of the regions is empty.
+std::pair<double, double> region_mse(const uint8_t* images, const uint8_t* frames, const uint8_t* foreground, int64_t pixels);
 
 // decode_sequence of `steps` frames (actions [steps, A] with row t = a_{t-1}), each pixel scored against
 // the frame by the region `foreground` (one byte per pixel, as foreground_mask) gives it. Throws DN_EINVAL if no pixel is
