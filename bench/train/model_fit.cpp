@@ -200,7 +200,7 @@ int run(const Options& o) {
     if (!region) throw std::runtime_error("--autoencoder reports region errors only: RUN needs a video-background env");
     // decoder(encoder(o)) with the config's conv nets, the pixel loss of the world model (summed squared
     // error / 2 per frame), its Adam and clip: what the conv nets learn with no RSSM, sampling or KL.
-    const auto act = config.get_string("model.cnn_activation") == "elu" ? model::ConvActivation::elu : model::ConvActivation::relu;
+    const model::ConvStyle act = train::Networks::model_config(config, info.action_dim, info.obs_height).conv_style;
     Rng init(config.get_int("train.seed"));
     const model::Encoder encoder(info.obs_height, config.get_int("model.cnn_depth"), config.get_int("model.embedding_size"), init, act);
     const model::Decoder decoder(info.obs_height, config.get_int("model.embedding_size"), config.get_int("model.decoder_hidden"),

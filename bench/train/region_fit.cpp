@@ -12,6 +12,7 @@
 // --autoencoder trains the conv encoder and decoder alone (decoder(encoder(o)), the same pixel loss, no
 // RSSM, no latent noise, no KL): whether the conv nets themselves can learn the agent over the background;
 // --elu gives the conv nets ELU activations (model.cnn_activation = elu; also without --autoencoder),
+// --channel-norm a ChannelNorm before each hidden activation (model.cnn_norm = channel),
 // --mask-decoder composes two images.
 //
 // Measured (README, "Noisy observations"): with --clean the squares appear after about 600 updates;
@@ -153,8 +154,7 @@ std::array<double, 2> region_mse(const float* images, const uint8_t* frames, con
 
 int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, int eval_every,
                       const std::vector<Episode>& train, const std::vector<Episode>& test, Rng& init, Rng& batches,
-                      bool mask_decoder, bool elu) {
-  const auto act = elu ? model::ConvActivation::elu : model::ConvActivation::relu;
+                      bool mask_decoder, model::ConvStyle act) {
   model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init, act);
   model::Decoder conv_decoder(S, c.embedding_size, c.decoder_hidden, c.cnn_depth, init, mask_decoder ? 7 : 3, act);
   // --mask-decoder: 7 channels, a foreground and a background image composed by a sigmoid mask.
@@ -211,8 +211,7 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
 // encoder plus a Linear head to regress the squares' corners (no decoder: can it find them?). Prints the
 // held-out foreground / background MSE, or the held-out R^2 of the four corners.
 int train_half(const model::WorldModelConfig& c, double lr, int updates, int eval_every, const std::vector<Episode>& train,
-               const std::vector<Episode>& test, Rng& init, Rng& batches, bool decoder_half, bool elu) {
-  const auto act = elu ? model::ConvActivation::elu : model::ConvActivation::relu;
+               const std::vector<Episode>& test, Rng& init, Rng& batches, bool decoder_half, model::ConvStyle act) {
   model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init, act);
   nn::Linear head(c.embedding_size, 4, init);
   model::Decoder decoder(S, kState, c.decoder_hidden, c.cnn_depth, init, 3, act);
@@ -299,7 +298,7 @@ int write_episodes(const std::string& path, const std::vector<Episode>& train, c
 
 int main(int argc, char** argv) {
   int updates = 1000, eval_every = 100, episodes = 24;
-  bool clean = false, autoencoder = false, mask_decoder = false, elu = false, decoder_from_state = false, encoder_probe = false;
+  bool clean = false, autoencoder = false, mask_decoder = false, elu = false, channel_norm = false, decoder_from_state = false, encoder_probe = false;
   Backdrop backdrop = Backdrop::Wave;
   uint64_t seed = 5;
   std::string save_data;
@@ -325,6 +324,7 @@ int main(int argc, char** argv) {
       else if (a == "--autoencoder") autoencoder = true;
       else if (a == "--mask-decoder") mask_decoder = true;
       else if (a == "--elu") elu = true;
+      else if (a == "--channel-norm") channel_norm = true;
       else if (a == "--decoder-from-state") decoder_from_state = true;
       else if (a == "--encoder-probe") encoder_probe = true;
       else if (a == "--backdrop") {
@@ -369,10 +369,11 @@ int main(int argc, char** argv) {
 
   if (!save_data.empty()) return write_episodes(save_data, train, test);
   Rng init(seed + 1), noise(seed + 2), batches(seed + 3);
-  if (elu) c.conv_activation = model::ConvActivation::elu;
+  if (elu) c.conv_style.activation = model::ConvActivation::elu;
+  c.conv_style.channel_norm = channel_norm;
   if (decoder_from_state || encoder_probe)
-    return train_half(c, lr, updates, eval_every, train, test, init, batches, decoder_from_state, elu);
-  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder, elu);
+    return train_half(c, lr, updates, eval_every, train, test, init, batches, decoder_from_state, c.conv_style);
+  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder, c.conv_style);
   model::WorldModel m(c, init);
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;

@@ -12,9 +12,9 @@ using nn::Var;
 
 WorldModel::WorldModel(const WorldModelConfig& c, Rng& init) : config_(c) {
   const LatentSizes& s = c.sizes;
-  encoder_ = std::make_unique<Encoder>(c.image_size, c.cnn_depth, c.embedding_size, init, c.conv_activation);
+  encoder_ = std::make_unique<Encoder>(c.image_size, c.cnn_depth, c.embedding_size, init, c.conv_style);
   transition_ = std::make_unique<Transition>(s, c.action_dim, c.embedding_size, c.min_std, init);
-  decoder_ = std::make_unique<Decoder>(c.image_size, s.full_feature(), c.decoder_hidden, c.cnn_depth, init, 3, c.conv_activation);
+  decoder_ = std::make_unique<Decoder>(c.image_size, s.full_feature(), c.decoder_hidden, c.cnn_depth, init, 3, c.conv_style);
   reward_x_ = std::make_unique<nn::MLP>(s.x_feature(), std::vector<int64_t>{c.reward_hidden, c.reward_hidden}, 1, init);
   if (s.has_y())
     reward_y_ = std::make_unique<nn::MLP>(s.y_feature(), std::vector<int64_t>{c.reward_hidden, c.reward_hidden}, 1, init);

@@ -27,7 +27,7 @@ struct WorldModelConfig {
   int image_size = 64;
   int64_t embedding_size = 1024, cnn_depth = 32, decoder_hidden = 1024, reward_hidden = 400;
   float min_std = 0.1f;
-  ConvActivation conv_activation = ConvActivation::relu;  // of the encoder and decoder
+  ConvStyle conv_style;  // of the encoder and decoder
   float reward_scale = 1.0f;  // weight of the reward log-likelihood in the loss (1: the paper)
   KlWeights kl;
 };

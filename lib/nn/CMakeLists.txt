@@ -11,6 +11,7 @@ add_library(dn_nn STATIC
   ops_dense.cpp
   ops_elementwise.cpp
   ops_gru.cpp
+  ops_norm.cpp
   ops_shape.cpp
   safetensors.cpp
   tape.cpp

@@ -97,6 +97,16 @@ Var GRUCell::operator()(Var x, Var h) const {
   return gru_cell(x, h, t.param(weight_ih), t.param(weight_hh), t.param(bias_ih), t.param(bias_hh));
 }
 
+ChannelNorm::ChannelNorm(int64_t channels, float eps_)
+    : weight(register_parameter("weight", Shape{channels})), bias(register_parameter("bias", Shape{channels})), eps(eps_) {
+  weight.value.fill(1.0f);
+}
+
+Var ChannelNorm::operator()(Var x) const {
+  Tape& t = *x.tape;
+  return channel_norm(x, t.param(weight), t.param(bias), eps);
+}
+
 MLP::MLP(int64_t in, const std::vector<int64_t>& hidden, int64_t out, Rng& rng, MlpActivation act) : act_(act) {
   int64_t width = in;
   for (size_t i = 0; i <= hidden.size(); ++i) {

@@ -73,6 +73,17 @@ class GRUCell : public Module {
   Parameter& bias_hh;
 };
 
+// LayerNorm over axis 1 (the channels of [N, C, H, W], the features of [N, C]) at every other position,
+// with a learned gain (init 1) and bias (init 0) per channel: DreamerV3's normalisation of its conv nets.
+class ChannelNorm : public Module {
+ public:
+  explicit ChannelNorm(int64_t channels, float eps = 1e-3f);
+  Var operator()(Var x) const;
+  Parameter& weight;  // [C]
+  Parameter& bias;    // [C]
+  float eps;
+};
+
 enum class MlpActivation { elu, relu, tanh };
 
 // Linear layers with an activation between them (none after the last), named like torch.nn.Sequential

@@ -78,6 +78,10 @@ Var conv2d(Var x, Var w, Var b, int stride, Activation act = Activation::none);
 // output (H - 1) * stride + kh.
 Var conv_transpose2d(Var x, Var w, Var b, int stride, Activation act = Activation::none);
 
+// LayerNorm over axis 1 of x [N, C, ...] at every other position (biased variance, eps inside the root),
+// then gain [C] and bias [C]: torch.nn.functional.layer_norm over channels, as DreamerV3's ChLayerNorm.
+Var channel_norm(Var x, Var gain, Var bias, float eps = 1e-3f);
+
 // torch.nn.GRUCell: x [N, I], h [N, H], w_ih [3H, I], w_hh [3H, H], b_ih, b_hh [3H]; gates in order r, z, n,
 // with the reset gate applied after the hidden matmul: n = tanh(W_in x + b_in + r * (W_hn h + b_hn)).
 Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh);

@@ -57,7 +57,8 @@ model::WorldModelConfig Networks::model_config(const Config& c, int64_t action_d
           c.get_float("model.kl.beta_z"),      c.get_float("model.kl.free_nats_x"), c.get_float("model.kl.free_nats_y"),
           c.get_float("model.kl.free_nats_z"), c.get_float("model.kl.beta_free_nats_x")};
   m.kl.balance = c.get_float("model.kl.balance");
-  m.conv_activation = c.get_string("model.cnn_activation") == "elu" ? model::ConvActivation::elu : model::ConvActivation::relu;
+  m.conv_style.activation = c.get_string("model.cnn_activation") == "elu" ? model::ConvActivation::elu : model::ConvActivation::relu;
+  m.conv_style.channel_norm = c.get_string("model.cnn_norm") == "channel";
   return m;
 }
 

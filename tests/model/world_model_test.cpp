@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "core/rng.h"
 #include "model/world_model.h"
@@ -205,7 +206,7 @@ TEST_CASE("world model: KL balancing keeps the loss and splits the KL gradient b
 
 TEST_CASE("world model: model.cnn_activation = elu keeps the parameters and changes the conv nets' outputs") {
   WorldModelConfig relu_config = small_config(), elu_config = small_config();
-  elu_config.conv_activation = ConvActivation::elu;
+  elu_config.conv_style.activation = ConvActivation::elu;
   dn::Rng init_a(4), init_b(4);
   WorldModel relu_model(relu_config, init_a), elu_model(elu_config, init_b);
   REQUIRE(relu_model.parameter_count() == elu_model.parameter_count());
@@ -229,4 +230,33 @@ TEST_CASE("world model: model.cnn_activation = elu keeps the parameters and chan
   for (int64_t i = 0; i < d_relu.numel(); ++i) dd += std::abs(d_relu.data()[i] - d_elu.data()[i]);
   CHECK(de > 1e-3);
   CHECK(dd > 1e-3);
+}
+
+TEST_CASE("world model: model.cnn_norm = channel adds a gain and bias per hidden conv channel and normalises them") {
+  WorldModelConfig plain_config = small_config(), norm_config = small_config();
+  norm_config.conv_style.channel_norm = true;
+  dn::Rng init_a(4), init_b(4);
+  WorldModel plain(plain_config, init_a), normed(norm_config, init_b);
+  // Encoder channels 4, 8, 16, 32; decoder: its Linear's 32, then 16, 8, 4 (the last deconv has none).
+  CHECK(normed.parameter_count() - plain.parameter_count() == 2 * (4 + 8 + 16 + 32) + 2 * (32 + 16 + 8 + 4));
+  int norms = 0;
+  for (const auto* p : normed.parameters()) norms += p->name.find(".norm") != std::string::npos;
+  CHECK(norms == 2 * (4 + 4));
+  // The other parameters start from the same values: the norms draw nothing from the init stream.
+  for (const auto* p : plain.parameters()) {
+    const auto* q = normed.parameters()[0];
+    for (const auto* r : normed.parameters())
+      if (r->name == p->name) q = r;
+    REQUIRE(q->name == p->name);
+    CHECK(std::equal(p->value.data(), p->value.data() + p->value.numel(), q->value.data()));
+  }
+  dn::Rng data(2);
+  std::vector<float> images(2 * 3 * 64 * 64);
+  for (auto& v : images) v = static_cast<float>(data.uniform(-0.5, 0.5));
+  dn::nn::Tape tape;
+  const auto x = tape.constant(dn::nn::Shape{2, 3, 64, 64}, images);
+  const auto a = plain.encoder()(x), b = normed.encoder()(x);
+  double diff = 0;
+  for (int64_t i = 0; i < a.numel(); ++i) diff += std::abs(a.data()[i] - b.data()[i]);
+  CHECK(diff > 1e-3);
 }

@@ -82,7 +82,7 @@ TEST_CASE("PyTorch default initialisation bounds, seeded") {
     for (float v : p->value.span()) CHECK(std::abs(v) <= 0.2f);
 }
 
-TEST_CASE("module gradients: Linear, MLP, Conv2d, ConvTranspose2d") {
+TEST_CASE("module gradients: Linear, MLP, Conv2d, ConvTranspose2d, ChannelNorm") {
   Rng rng(2);
   auto x = random_param(Shape{3, 4}, rng, -1, 1, "x");
   const MLP mlp(4, {5, 6}, 2, rng);
@@ -99,6 +99,18 @@ TEST_CASE("module gradients: Linear, MLP, Conv2d, ConvTranspose2d") {
   for (Parameter* p : deconv.parameters()) cp.push_back(p);
   cp.push_back(img.get());
   check_gradients(cp, [&](Tape& t) { return deconv(tanh(conv(t.param(*img)))); });
+
+  // ChannelNorm starts as the plain normalisation (gain 1, bias 0) and trains both.
+  ChannelNorm norm(3);
+  CHECK(norm.parameter_count() == 6);
+  for (int64_t c = 0; c < 3; ++c) CHECK((norm.weight.value[c] == 1.0f && norm.bias.value[c] == 0.0f));
+  uniform_fill(norm.weight.value, 1.0f, rng);
+  uniform_fill(norm.bias.value, 1.0f, rng);
+  std::vector<Parameter*> np = norm.parameters();
+  for (Parameter* p : conv.parameters()) np.push_back(p);
+  np.push_back(img.get());
+  // Over 3 channels the variance can be small at a position: a finer step for the curvature there.
+  check_gradients(np, [&](Tape& t) { return tanh(norm(conv(t.param(*img)))); }, {.eps = 1e-3, .rtol = 1e-2, .atol = 3e-3});
 }
 
 TEST_CASE("Adam matches hand-computed steps") {

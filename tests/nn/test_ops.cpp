@@ -235,3 +235,41 @@ TEST_CASE("squared_distance: sum(square(a - b)) bit for bit, and gradients") {
   check_gradients({a.get(), b.get()}, [&](Tape& t) { return squared_distance(t.param(*a), t.param(*b)); });
   CHECK_THROWS_AS(squared_distance(t.param(*a), reshape(t.param(*b), Shape{6, 5})), dn::Error);
 }
+
+TEST_CASE("channel_norm: LayerNorm over axis 1 by its definition, and gradients") {
+  Rng rng(23);
+  auto x = random_param(Shape{2, 5, 3, 4}, rng, -2, 2, "x");
+  auto gain = random_param(Shape{5}, rng, 0.5, 1.5, "gain");
+  auto bias = random_param(Shape{5}, rng, -0.5, 0.5, "bias");
+  Tape t;
+  const float eps = 1e-3f;
+  const Var y = channel_norm(t.param(*x), t.param(*gain), t.param(*bias), eps);
+  REQUIRE(y.shape() == x->value.shape());
+  double worst = 0;
+  for (int64_t b = 0; b < 2; ++b)
+    for (int64_t p = 0; p < 12; ++p) {
+      double mu = 0, var = 0;
+      for (int64_t c = 0; c < 5; ++c) mu += x->value[(b * 5 + c) * 12 + p] / 5.0;
+      for (int64_t c = 0; c < 5; ++c) var += std::pow(x->value[(b * 5 + c) * 12 + p] - mu, 2) / 5.0;
+      for (int64_t c = 0; c < 5; ++c) {
+        const int64_t i = (b * 5 + c) * 12 + p;
+        const double expected = (x->value[i] - mu) / std::sqrt(var + eps) * gain->value[c] + bias->value[c];
+        worst = std::max(worst, std::abs(expected - y.data()[i]));
+      }
+    }
+  CHECK(worst < 1e-5);
+  // The composite of tested ops gives the same values.
+  const Var px = t.param(*x);
+  const Var centred = px - mean(px, 1, true);
+  const Var composite = centred / sqrt(mean(square(centred), 1, true) + eps) * reshape(t.param(*gain), Shape{1, 5, 1, 1}) +
+                        reshape(t.param(*bias), Shape{1, 5, 1, 1});
+  for (int64_t i = 0; i < y.numel(); ++i) CHECK(y.data()[i] == doctest::Approx(composite.data()[i]).epsilon(1e-5));
+  check_gradients({x.get(), gain.get(), bias.get()},
+                  [&](Tape& t) { return channel_norm(t.param(*x), t.param(*gain), t.param(*bias), eps); });
+  // [N, C]: the features of a Linear layer.
+  auto h = random_param(Shape{3, 6}, rng, -2, 2, "h");
+  auto g6 = random_param(Shape{6}, rng, 0.5, 1.5, "g6");
+  auto b6 = random_param(Shape{6}, rng, -0.5, 0.5, "b6");
+  check_gradients({h.get(), g6.get(), b6.get()}, [&](Tape& t) { return channel_norm(t.param(*h), t.param(*g6), t.param(*b6)); });
+  CHECK_THROWS_AS(channel_norm(t.param(*x), t.param(*g6), t.param(*b6)), dn::Error);
+}
