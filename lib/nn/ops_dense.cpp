@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "nn/activation_kernels.h"
 #include "nn/ops.h"
 #include "nn/threads.h"
 
@@ -95,7 +96,7 @@ Var linear(Var x, Var w, Var b, Activation act) {
   if (act == Activation::relu)
     for (int64_t i = 0; i < count; ++i) v[i] = v[i] > 0.0f ? v[i] : 0.0f;
   else if (act == Activation::elu)
-    for (int64_t i = 0; i < count; ++i) v[i] = v[i] > 0.0f ? v[i] : std::expm1(v[i]);
+    elu_inplace(v, count);
   return y;
 }
 

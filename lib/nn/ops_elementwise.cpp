@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "nn/activation_kernels.h"
 #include "nn/ops.h"
 #include "nn/threads.h"
 
@@ -17,8 +18,7 @@ struct Relu {
   static float f(float x, float, float) { return x > 0.0f ? x : 0.0f; }
   static float d(float x, float, float, float) { return x > 0.0f ? 1.0f : 0.0f; }
 };
-struct Elu {
-  static float f(float x, float a, float) { return x > 0.0f ? x : a * std::expm1(x); }
+struct Elu {  // the forward is elu_inplace (vectorised); elu() records it with this backward
   static float d(float x, float y, float a, float) { return x > 0.0f ? 1.0f : y + a; }
 };
 struct Tanh {
@@ -212,7 +212,17 @@ Var binary(Var a, Var b, const char* op) {
 }  // namespace
 
 Var relu(Var x) { return unary<Relu>(x); }
-Var elu(Var x, float alpha) { return unary<Elu>(x, alpha); }
+Var elu(Var x, float alpha) {
+  if (!x.valid()) fail(DN_EINVAL, "elementwise op on an invalid variable");
+  Tape& t = *x.tape;
+  const Var y = t.record(x.shape(), &unary_backward<Elu>, {x});
+  Node& n = t.node(y.id);
+  n.floats = {alpha, 0.0f};
+  const int64_t count = n.shape.numel();
+  std::copy(x.data(), x.data() + count, n.value);
+  elu_inplace(n.value, count, alpha);
+  return y;
+}
 Var tanh(Var x) { return unary<Tanh>(x); }
 Var sigmoid(Var x) { return unary<Sigmoid>(x); }
 Var softplus(Var x) { return unary<Softplus>(x); }

@@ -38,6 +38,29 @@ TEST_CASE("unary ops match their definitions") {
   CHECK(sigmoid(x).data()[2] == 0.5f);
 }
 
+TEST_CASE("elu: x above 0 exactly, within 1e-7 of expm1 below, across the vectorised blocks and alpha") {
+  std::vector<float> values;
+  for (int i = 0; i < 40000; ++i) values.push_back(-30.0f + 60.0f * static_cast<float>(i) / 40000.0f);  // > one block
+  values.push_back(-1e-30f);
+  values.push_back(0.0f);
+  Tape t;
+  const Var x = t.constant(Shape{static_cast<int64_t>(values.size())}, values);
+  const float* e = elu(x).data();
+  const float* e2 = elu(x, 2.0f).data();
+  double worst = 0;
+  for (size_t i = 0; i < values.size(); ++i) {
+    const float v = values[i];
+    if (v > 0) {
+      CHECK(e[i] == v);
+      CHECK(e2[i] == v);
+    } else {
+      worst = std::max(worst, std::abs(e[i] - std::expm1(static_cast<double>(v))));
+      CHECK(e2[i] == doctest::Approx(2.0 * std::expm1(static_cast<double>(v))).epsilon(1e-6));
+    }
+  }
+  CHECK(worst <= 1e-7);
+}
+
 TEST_CASE("gradients of smooth unary ops") {
   Rng rng(1);
   auto x = random_param(Shape{3, 4}, rng, -2.0, 2.0, "x");

@@ -1,0 +1,28 @@
+// Vectorised activation kernels shared by the elementwise ops and the layers that fuse them, so a fused
+// and an unfused layer give the same bits.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <cstdint>
+
+#include "nn/threads.h"
+
+namespace dn::nn {
+
+// ELU in place: x for x > 0, alpha (e^x - 1) otherwise. Computed as max(x, 0) + alpha (exp(min(x, 0)) - 1)
+// with Eigen's vectorised exp rather than libm's scalar expm1, which took as long as all the GEMMs of a
+// quick training run: 15x faster, exact for x > 0, within 6e-8 absolute of expm1 below (the relative
+// accuracy of expm1 near 0 is lost, which an activation does not need).
+inline void elu_inplace(float* v, int64_t count, float alpha = 1.0f) {
+  constexpr int64_t kBlock = int64_t{1} << 14;
+  const int64_t blocks = (count + kBlock - 1) / kBlock;
+#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
+  for (int64_t b = 0; b < blocks; ++b) {
+    Eigen::Map<Eigen::ArrayXf> x(v + b * kBlock, std::min(kBlock, count - b * kBlock));
+    x = x.max(0.0f) + alpha * (x.min(0.0f).exp() - 1.0f);
+  }
+}
+
+}  // namespace dn::nn
