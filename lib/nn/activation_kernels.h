@@ -11,18 +11,32 @@
 
 namespace dn::nn {
 
-// ELU in place: x for x > 0, alpha (e^x - 1) otherwise. Computed as max(x, 0) + alpha (exp(min(x, 0)) - 1)
-// with Eigen's vectorised exp rather than libm's scalar expm1, which took as long as all the GEMMs of a
-// quick training run: 15x faster, exact for x > 0, within 6e-8 absolute of expm1 below (the relative
-// accuracy of expm1 near 0 is lost, which an activation does not need).
-inline void elu_inplace(float* v, int64_t count, float alpha = 1.0f) {
+// Applies `kernel` to `v` in fixed blocks (threaded for long arrays; the split does not change any value).
+template <class Kernel>
+void for_blocks(float* v, int64_t count, Kernel kernel) {
   constexpr int64_t kBlock = int64_t{1} << 14;
   const int64_t blocks = (count + kBlock - 1) / kBlock;
 #pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t b = 0; b < blocks; ++b) {
     Eigen::Map<Eigen::ArrayXf> x(v + b * kBlock, std::min(kBlock, count - b * kBlock));
-    x = x.max(0.0f) + alpha * (x.min(0.0f).exp() - 1.0f);
+    kernel(x);
   }
+}
+
+// ELU in place: x for x > 0, alpha (e^x - 1) otherwise. Computed as max(x, 0) + alpha (exp(min(x, 0)) - 1)
+// with Eigen's vectorised exp rather than libm's scalar expm1, which took as long as all the GEMMs of a
+// quick training run: 15x faster, exact for x > 0, within 6e-8 absolute of expm1 below (the relative
+// accuracy of expm1 near 0 is lost, which an activation does not need).
+inline void elu_inplace(float* v, int64_t count, float alpha = 1.0f) {
+  for_blocks(v, count, [alpha](Eigen::Map<Eigen::ArrayXf>& x) { x = x.max(0.0f) + alpha * (x.min(0.0f).exp() - 1.0f); });
+}
+
+// tanh and the logistic sigmoid in place, with Eigen's vectorised tanh and exp (a few ulp from libm's).
+inline void tanh_inplace(float* v, int64_t count) {
+  for_blocks(v, count, [](Eigen::Map<Eigen::ArrayXf>& x) { x = x.tanh(); });
+}
+inline void sigmoid_inplace(float* v, int64_t count) {
+  for_blocks(v, count, [](Eigen::Map<Eigen::ArrayXf>& x) { x = 1.0f / (1.0f + (-x).exp()); });
 }
 
 }  // namespace dn::nn

@@ -21,12 +21,10 @@ struct Relu {
 struct Elu {  // the forward is elu_inplace (vectorised); elu() records it with this backward
   static float d(float x, float y, float a, float) { return x > 0.0f ? 1.0f : y + a; }
 };
-struct Tanh {
-  static float f(float x, float, float) { return std::tanh(x); }
+struct Tanh {  // forward: tanh_inplace
   static float d(float, float y, float, float) { return 1.0f - y * y; }
 };
-struct Sigmoid {
-  static float f(float x, float, float) { return 1.0f / (1.0f + std::exp(-x)); }
+struct Sigmoid {  // forward: sigmoid_inplace
   static float d(float, float y, float, float) { return y * (1.0f - y); }
 };
 struct Softplus {
@@ -92,6 +90,20 @@ Var unary(Var x, float a = 0.0f, float b = 0.0f) {
   const int64_t count = n.shape.numel();
 #pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t i = 0; i < count; ++i) yv[i] = F::f(xv[i], a, b);
+  return y;
+}
+
+// A unary op whose forward is an in-place kernel over the whole array (activation_kernels.h).
+template <class F, class Kernel>
+Var unary_vectorised(Var x, Kernel kernel, float a = 0.0f) {
+  if (!x.valid()) fail(DN_EINVAL, "elementwise op on an invalid variable");
+  Tape& t = *x.tape;
+  const Var y = t.record(x.shape(), &unary_backward<F>, {x});
+  Node& n = t.node(y.id);
+  n.floats = {a, 0.0f};
+  const int64_t count = n.shape.numel();
+  std::copy(x.data(), x.data() + count, n.value);
+  kernel(n.value, count);
   return y;
 }
 
@@ -213,18 +225,10 @@ Var binary(Var a, Var b, const char* op) {
 
 Var relu(Var x) { return unary<Relu>(x); }
 Var elu(Var x, float alpha) {
-  if (!x.valid()) fail(DN_EINVAL, "elementwise op on an invalid variable");
-  Tape& t = *x.tape;
-  const Var y = t.record(x.shape(), &unary_backward<Elu>, {x});
-  Node& n = t.node(y.id);
-  n.floats = {alpha, 0.0f};
-  const int64_t count = n.shape.numel();
-  std::copy(x.data(), x.data() + count, n.value);
-  elu_inplace(n.value, count, alpha);
-  return y;
+  return unary_vectorised<Elu>(x, [alpha](float* v, int64_t count) { elu_inplace(v, count, alpha); }, alpha);
 }
-Var tanh(Var x) { return unary<Tanh>(x); }
-Var sigmoid(Var x) { return unary<Sigmoid>(x); }
+Var tanh(Var x) { return unary_vectorised<Tanh>(x, &tanh_inplace); }
+Var sigmoid(Var x) { return unary_vectorised<Sigmoid>(x, &sigmoid_inplace); }
 Var softplus(Var x) { return unary<Softplus>(x); }
 Var exp(Var x) { return unary<Exp>(x); }
 Var log(Var x) { return unary<Log>(x); }

@@ -18,8 +18,6 @@ using CMap = Eigen::Map<const MatR>;
 using CVec = Eigen::Map<const Eigen::RowVectorXf>;
 using Vec = Eigen::Map<Eigen::RowVectorXf>;
 
-float sigmoid_of(float v) { return 1.0f / (1.0f + std::exp(-v)); }
-
 // Inputs x, h, w_ih, w_hh, b_ih, b_hh; ints = {rows, input, hidden}; saved = [rows, 4H] of (r, z, n, hn).
 void gru_backward(Tape& t, int32_t id) {
   const Node& n = t.node(id);
@@ -85,22 +83,20 @@ Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh) {
   Gi.rowwise() += CVec(b_ih.data(), 3 * H);
   Gh.noalias() = CMap(h.data(), rows, H) * CMap(w_hh.data(), 3 * H, H).transpose();
   Gh.rowwise() += CVec(b_hh.data(), 3 * H);
+  // The gates on whole rows with Eigen's vectorised exp and tanh (libm's scalar tanhf cost ~5% of a run).
+  using Arr = Eigen::Map<Eigen::ArrayXf>;
+  using CArr = Eigen::Map<const Eigen::ArrayXf>;
   const float* hv = h.data();
   for (int64_t r = 0; r < rows; ++r) {
     const float* a = gi + r * 3 * H;
     const float* b = gh + r * 3 * H;
     float* s = n.saved + r * 4 * H;
-    float* out = n.value + r * H;
-    for (int64_t j = 0; j < H; ++j) {
-      const float rg = sigmoid_of(a[j] + b[j]);
-      const float zg = sigmoid_of(a[H + j] + b[H + j]);
-      const float ng = std::tanh(a[2 * H + j] + rg * b[2 * H + j]);
-      s[j] = rg;
-      s[H + j] = zg;
-      s[2 * H + j] = ng;
-      s[3 * H + j] = b[2 * H + j];
-      out[j] = (1.0f - zg) * ng + zg * hv[r * H + j];
-    }
+    Arr rg(s, H), zg(s + H, H), ng(s + 2 * H, H), hn(s + 3 * H, H);
+    rg = 1.0f / (1.0f + (-(CArr(a, H) + CArr(b, H))).exp());
+    zg = 1.0f / (1.0f + (-(CArr(a + H, H) + CArr(b + H, H))).exp());
+    hn = CArr(b + 2 * H, H);
+    ng = (CArr(a + 2 * H, H) + rg * hn).tanh();
+    Arr(n.value + r * H, H) = (1.0f - zg) * ng + zg * CArr(hv + r * H, H);
   }
   return y;
 }

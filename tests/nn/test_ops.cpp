@@ -38,7 +38,7 @@ TEST_CASE("unary ops match their definitions") {
   CHECK(sigmoid(x).data()[2] == 0.5f);
 }
 
-TEST_CASE("elu: x above 0 exactly, within 1e-7 of expm1 below, across the vectorised blocks and alpha") {
+TEST_CASE("vectorised activations: elu exact above 0 and within 1e-7 of expm1 below, tanh and sigmoid, across blocks") {
   std::vector<float> values;
   for (int i = 0; i < 40000; ++i) values.push_back(-30.0f + 60.0f * static_cast<float>(i) / 40000.0f);  // > one block
   values.push_back(-1e-30f);
@@ -59,6 +59,16 @@ TEST_CASE("elu: x above 0 exactly, within 1e-7 of expm1 below, across the vector
     }
   }
   CHECK(worst <= 1e-7);
+  // tanh and sigmoid run on Eigen's vectorised kernels too: within a few float ulp of the definitions.
+  const float* th = tanh(x).data();
+  const float* sg = sigmoid(x).data();
+  double worst_tanh = 0, worst_sigmoid = 0;
+  for (size_t i = 0; i < values.size(); ++i) {
+    worst_tanh = std::max(worst_tanh, std::abs(th[i] - std::tanh(static_cast<double>(values[i]))));
+    worst_sigmoid = std::max(worst_sigmoid, std::abs(sg[i] - 1.0 / (1.0 + std::exp(-static_cast<double>(values[i])))));
+  }
+  CHECK(worst_tanh <= 5e-7);
+  CHECK(worst_sigmoid <= 5e-7);
 }
 
 TEST_CASE("gradients of smooth unary ops") {
