@@ -8,12 +8,15 @@
 //   region_fit [--updates N] [--eval-every K] [--clean] [--alpha A] [--beta-y B] [--free-nats-x F]
 //              [--lr L] [--depth D] [--embedding E] [--decoder-hidden H] [--kl-balance K] [--reward-scale R] [--seed S] [--episodes N] [--belief B] [--state Z]
 //              [--autoencoder [--mask-decoder] [--elu]] [--backdrop wave|static|gray]
-//              [--decoder-from-state | --encoder-probe] [--save-data FILE]
+//              [--decoder-from-state | --encoder-probe] [--save-data FILE] [--no-y] [--bottleneck K [--expand H]]
 // --autoencoder trains the conv encoder and decoder alone (decoder(encoder(o)), the same pixel loss, no
 // RSSM, no latent noise, no KL): whether the conv nets themselves can learn the agent over the background;
 // --elu gives the conv nets ELU activations (model.cnn_activation = elu; also without --autoencoder),
 // --channel-norm a ChannelNorm before each hidden activation (model.cnn_norm = channel),
-// --mask-decoder composes two images.
+// --mask-decoder composes two images, --no-y drops the noise latent (Dreamer's single x), and
+// --bottleneck K puts the posterior's shape into the autoencoder: Linear(E -> xb + yb), ELU (with
+// --channel-norm a LayerNorm before it), Linear(-> K), the decoder on those K numbers (--expand H: one more
+// Linear(K -> H) + ELU first). World-model runs also print the foreground error on 2 training episodes.
 //
 // Measured (README, "Noisy observations"): with --clean the squares appear after about 600 updates;
 // with the wave they do not within 3000, whatever the KL weights, free nats, width or learning rate.
@@ -154,9 +157,17 @@ std::array<double, 2> region_mse(const float* images, const uint8_t* frames, con
 
 int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, int eval_every,
                       const std::vector<Episode>& train, const std::vector<Episode>& test, Rng& init, Rng& batches,
-                      bool mask_decoder, model::ConvStyle act) {
+                      bool mask_decoder, model::ConvStyle act, int64_t bottleneck, int64_t expand_width) {
   model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init, act);
-  model::Decoder conv_decoder(S, c.embedding_size, c.decoder_hidden, c.cnn_depth, init, mask_decoder ? 7 : 3, act);
+  // --bottleneck K: the posterior's shape between encoder and decoder, deterministic and without h:
+  // Linear(E -> xb + yb), ELU, Linear(-> K), then the decoder on those K numbers.
+  const int64_t hidden = c.sizes.x_belief + c.sizes.y_belief;
+  nn::Linear squeeze_hidden(c.embedding_size, hidden, init), squeeze_out(hidden, std::max<int64_t>(bottleneck, 1), init);
+  nn::ChannelNorm squeeze_norm(hidden);  // with --channel-norm: a LayerNorm before its ELU, as DreamerV3's MLPs
+  // --expand H: one more Linear(K -> H) + ELU before the decoder, widening the code again.
+  nn::Linear expand(std::max<int64_t>(bottleneck, 1), std::max<int64_t>(expand_width, 1), init);
+  const int64_t code = bottleneck > 0 ? (expand_width > 0 ? expand_width : bottleneck) : c.embedding_size;
+  model::Decoder conv_decoder(S, code, c.decoder_hidden, c.cnn_depth, init, mask_decoder ? 7 : 3, act);
   // --mask-decoder: 7 channels, a foreground and a background image composed by a sigmoid mask.
   auto decoder = [&](nn::Var features) {
     const nn::Var out = conv_decoder(features);
@@ -168,7 +179,17 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
   model::Decoder& decoder_params = conv_decoder;
   std::vector<nn::Parameter*> params = encoder.parameters();
   for (nn::Parameter* p : decoder_params.parameters()) params.push_back(p);
-  auto reconstruct = [&](nn::Var x) { return decoder(encoder(x)); };
+  if (bottleneck > 0)
+    for (const nn::Module* m : {static_cast<const nn::Module*>(&squeeze_hidden), static_cast<const nn::Module*>(&squeeze_out),
+                                static_cast<const nn::Module*>(&squeeze_norm), static_cast<const nn::Module*>(&expand)})
+      for (nn::Parameter* p : m->parameters()) params.push_back(p);
+  auto reconstruct = [&](nn::Var x) {
+    const nn::Var e = encoder(x);
+    if (bottleneck <= 0) return decoder(e);
+    const nn::Var h = act.channel_norm ? nn::elu(squeeze_norm(squeeze_hidden(e))) : squeeze_hidden(e, nn::Activation::elu);
+    const nn::Var k = squeeze_out(h);
+    return decoder(expand_width > 0 ? expand(k, nn::Activation::elu) : k);
+  };
   nn::Adam opt(params, nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
   std::vector<float> images(static_cast<size_t>(kSteps) * 3 * S * S);
@@ -298,7 +319,8 @@ int write_episodes(const std::string& path, const std::vector<Episode>& train, c
 
 int main(int argc, char** argv) {
   int updates = 1000, eval_every = 100, episodes = 24;
-  bool clean = false, autoencoder = false, mask_decoder = false, elu = false, channel_norm = false, decoder_from_state = false, encoder_probe = false;
+  int64_t bottleneck = 0, expand_width = 0;
+  bool no_y = false, clean = false, autoencoder = false, mask_decoder = false, elu = false, channel_norm = false, decoder_from_state = false, encoder_probe = false;
   Backdrop backdrop = Backdrop::Wave;
   uint64_t seed = 5;
   std::string save_data;
@@ -347,6 +369,9 @@ int main(int argc, char** argv) {
       else if (a == "--belief") c.sizes.x_belief = c.sizes.y_belief = static_cast<int64_t>(next());
       else if (a == "--state") c.sizes.x_state = c.sizes.y_state = static_cast<int64_t>(next());
       else if (a == "--episodes") episodes = static_cast<int>(next());
+      else if (a == "--no-y") no_y = true;
+      else if (a == "--bottleneck") bottleneck = static_cast<int64_t>(next());
+      else if (a == "--expand") expand_width = static_cast<int64_t>(next());
       else if (a == "--save-data") save_data = i + 1 < argc ? argv[++i] : throw std::runtime_error("missing value for --save-data");
       else throw std::runtime_error("unknown argument " + a);
     }
@@ -369,16 +394,24 @@ int main(int argc, char** argv) {
 
   if (!save_data.empty()) return write_episodes(save_data, train, test);
   Rng init(seed + 1), noise(seed + 2), batches(seed + 3);
+  if (no_y) c.sizes.y_belief = c.sizes.y_state = 0;  // x only: Dreamer's single latent
   if (elu) c.conv_style.activation = model::ConvActivation::elu;
   c.conv_style.channel_norm = channel_norm;
   if (decoder_from_state || encoder_probe)
     return train_half(c, lr, updates, eval_every, train, test, init, batches, decoder_from_state, c.conv_style);
-  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder, c.conv_style);
+  if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder, c.conv_style, bottleneck, expand_width);
   model::WorldModel m(c, init);
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
   // Held-out foreground and background error, and the foreground error of the backdrop alone: what a
   // model that draws the background over the squares scores there.
+  // The foreground error on the first two training episodes: fitting them without generalising, or not at all.
+  auto training_fg = [&]() {
+    double fg = 0;
+    for (size_t i = 0; i < 2; ++i)
+      fg += analysis::region_errors(m, train[i].frames.data(), train[i].mask.data(), train[i].actions.data(), kSteps, 1).foreground / 2;
+    return fg;
+  };
   auto scores = [&]() {
     double fg = 0, bg = 0, backdrop_fg = 0;
     for (const Episode& e : test) {
@@ -408,8 +441,8 @@ int main(int argc, char** argv) {
     opt.step();
     if (u % eval_every == 0 || u == updates) {
       const auto s = scores();
-      std::printf("update %5d  fg %.4f  bg %.4f  (backdrop fg %.4f)  kl_x %.2f kl_y %.2f\n", u, s[0], s[1], s[2],
-                  r.terms.kl_x, r.terms.kl_y);
+      std::printf("update %5d  fg %.4f  bg %.4f  (backdrop fg %.4f)  kl_x %.2f kl_y %.2f  training episodes fg %.4f\n", u, s[0],
+                  s[1], s[2], r.terms.kl_x, r.terms.kl_y, training_fg());
       std::fflush(stdout);
     }
   }
