@@ -200,11 +200,10 @@ int run(const Options& o) {
     if (!region) throw std::runtime_error("--autoencoder reports region errors only: RUN needs a video-background env");
     // decoder(encoder(o)) with the config's conv nets, the pixel loss of the world model (summed squared
     // error / 2 per frame), its Adam and clip: what the conv nets learn with no RSSM, sampling or KL.
-    const model::ConvStyle act = train::Networks::model_config(config, info.action_dim, info.obs_height).conv_style;
+    const model::WorldModelConfig mc = train::Networks::model_config(config, info.action_dim, info.obs_height);
     Rng init(config.get_int("train.seed"));
-    const model::Encoder encoder(info.obs_height, config.get_int("model.cnn_depth"), config.get_int("model.embedding_size"), init, act);
-    const model::Decoder decoder(info.obs_height, config.get_int("model.embedding_size"), config.get_int("model.decoder_hidden"),
-                                 config.get_int("model.cnn_depth"), init, 3, act);
+    const model::Encoder encoder(mc.image_size, mc.cnn_depth, mc.embedding_size, init, mc.conv_style);
+    const model::Decoder decoder(mc.image_size, mc.embedding_size, mc.decoder_hidden, mc.cnn_depth, init, 3, mc.conv_style);
     std::vector<nn::Parameter*> params = encoder.parameters();
     for (nn::Parameter* p : decoder.parameters()) params.push_back(p);
     nn::Adam opt(params, nn::AdamOptions{.lr = config.get_float("model.lr"), .eps = config.get_float("model.adam_eps")});

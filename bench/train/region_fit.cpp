@@ -161,11 +161,16 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
   model::Encoder encoder(S, c.cnn_depth, c.embedding_size, init, act);
   // --bottleneck K: the posterior's shape between encoder and decoder, deterministic and without h:
   // Linear(E -> xb + yb), ELU, Linear(-> K), then the decoder on those K numbers.
+  // Layers are built only when used: each draws from `init`, so unused ones would change the others' start.
   const int64_t hidden = c.sizes.x_belief + c.sizes.y_belief;
-  nn::Linear squeeze_hidden(c.embedding_size, hidden, init), squeeze_out(hidden, std::max<int64_t>(bottleneck, 1), init);
+  std::unique_ptr<nn::Linear> squeeze_hidden, squeeze_out, expand;
+  if (bottleneck > 0) {
+    squeeze_hidden = std::make_unique<nn::Linear>(c.embedding_size, hidden, init);
+    squeeze_out = std::make_unique<nn::Linear>(hidden, bottleneck, init);
+  }
   nn::ChannelNorm squeeze_norm(hidden);  // with --channel-norm: a LayerNorm before its ELU, as DreamerV3's MLPs
   // --expand H: one more Linear(K -> H) + ELU before the decoder, widening the code again.
-  nn::Linear expand(std::max<int64_t>(bottleneck, 1), std::max<int64_t>(expand_width, 1), init);
+  if (bottleneck > 0 && expand_width > 0) expand = std::make_unique<nn::Linear>(bottleneck, expand_width, init);
   const int64_t code = bottleneck > 0 ? (expand_width > 0 ? expand_width : bottleneck) : c.embedding_size;
   model::Decoder conv_decoder(S, code, c.decoder_hidden, c.cnn_depth, init, mask_decoder ? 7 : 3, act);
   // --mask-decoder: 7 channels, a foreground and a background image composed by a sigmoid mask.
@@ -179,16 +184,19 @@ int train_autoencoder(const model::WorldModelConfig& c, double lr, int updates, 
   model::Decoder& decoder_params = conv_decoder;
   std::vector<nn::Parameter*> params = encoder.parameters();
   for (nn::Parameter* p : decoder_params.parameters()) params.push_back(p);
-  if (bottleneck > 0)
-    for (const nn::Module* m : {static_cast<const nn::Module*>(&squeeze_hidden), static_cast<const nn::Module*>(&squeeze_out),
-                                static_cast<const nn::Module*>(&squeeze_norm), static_cast<const nn::Module*>(&expand)})
-      for (nn::Parameter* p : m->parameters()) params.push_back(p);
+  // Only the layers the chosen path uses go to Adam.
+  std::vector<const nn::Module*> extra;
+  if (bottleneck > 0) extra = {squeeze_hidden.get(), squeeze_out.get()};
+  if (bottleneck > 0 && act.channel_norm) extra.push_back(&squeeze_norm);
+  if (expand) extra.push_back(expand.get());
+  for (const nn::Module* m : extra)
+    for (nn::Parameter* p : m->parameters()) params.push_back(p);
   auto reconstruct = [&](nn::Var x) {
     const nn::Var e = encoder(x);
     if (bottleneck <= 0) return decoder(e);
-    const nn::Var h = act.channel_norm ? nn::elu(squeeze_norm(squeeze_hidden(e))) : squeeze_hidden(e, nn::Activation::elu);
-    const nn::Var k = squeeze_out(h);
-    return decoder(expand_width > 0 ? expand(k, nn::Activation::elu) : k);
+    const nn::Var h = act.channel_norm ? nn::elu(squeeze_norm((*squeeze_hidden)(e))) : (*squeeze_hidden)(e, nn::Activation::elu);
+    const nn::Var k = (*squeeze_out)(h);
+    return decoder(expand ? (*expand)(k, nn::Activation::elu) : k);
   };
   nn::Adam opt(params, nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
@@ -403,8 +411,6 @@ int main(int argc, char** argv) {
   model::WorldModel m(c, init);
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
-  // Held-out foreground and background error, and the foreground error of the backdrop alone: what a
-  // model that draws the background over the squares scores there.
   // The foreground error on the first two training episodes: fitting them without generalising, or not at all.
   auto training_fg = [&]() {
     double fg = 0;
@@ -412,6 +418,8 @@ int main(int argc, char** argv) {
       fg += analysis::region_errors(m, train[i].frames.data(), train[i].mask.data(), train[i].actions.data(), kSteps, 1).foreground / 2;
     return fg;
   };
+  // Held-out foreground and background error, and the foreground error of the backdrop alone: what a
+  // model that draws the background over the squares scores there.
   auto scores = [&]() {
     double fg = 0, bg = 0, backdrop_fg = 0;
     for (const Episode& e : test) {
