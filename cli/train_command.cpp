@@ -40,6 +40,7 @@ struct Progress {
   std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
   int64_t start_steps = -1;
   double last_return = NAN, last_eval = NAN, loss_obs = NAN, kl_x = NAN, kl_y = NAN, updates_per_s = NAN;
+  std::string time_split;  // the run's closing time record, formatted
 };
 
 std::string format_eta(double seconds) {
@@ -50,8 +51,28 @@ std::string format_eta(double seconds) {
   return buf;
 }
 
+// The trainer's closing record (time/frac/<part>): where this invocation's wall time went.
+std::string format_time_split(const dn_metrics* m) {
+  static const std::pair<const char*, const char*> parts[] = {
+      {"env", "env steps"},   {"act", "acting"}, {"replay", "replay"},         {"model_update", "model update"},
+      {"policy_update", "policy update"}, {"test", "test episodes"}, {"checkpoint", "checkpoints"}, {"other", "other"}};
+  std::string out = "time: " + format_eta(dn_metrics_find(m, "time/wall_s", NAN)) + " wall;";
+  const char* sep = " ";
+  for (const auto& [key, label] : parts) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%s%s %.1f%%", sep, label, 100.0 * dn_metrics_find(m, (std::string("time/frac/") + key).c_str(), 0));
+    out += buf;
+    sep = ", ";
+  }
+  return out;
+}
+
 int32_t on_progress(const dn_metrics* m, void* user) {
   auto& p = *static_cast<Progress*>(user);
+  if (!std::isnan(dn_metrics_find(m, "time/wall_s", NAN))) {
+    p.time_split = format_time_split(m);
+    return 0;
+  }
   const double steps = dn_metrics_find(m, "env_steps", 0);
   if (p.start_steps < 0) p.start_steps = static_cast<int64_t>(steps);
   p.last_return = dn_metrics_find(m, "episode/return", p.last_return);
@@ -124,6 +145,7 @@ void run_train(const TrainOptions& o) {
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   if (progress.tty) std::fprintf(stderr, "\n");
+  if (!progress.time_split.empty()) std::fprintf(stderr, "%s\n", progress.time_split.c_str());
   if (status == DN_EABORTED) {
     std::fprintf(stderr, "stopped at %lld env steps with a checkpoint; run the same command again to resume\n",
                  static_cast<long long>(dn_trainer_env_steps(trainer)));

@@ -192,12 +192,16 @@ void Trainer::train_round(Metrics& metrics) {
   double model_grad_norm_sum = 0;
   std::vector<float> start_features;
   for (int64_t it = 0; it < iterations; ++it) {
+    auto t = std::chrono::steady_clock::now();
     replay_.sample(B, L, replay_rng_, replay_batch_);
     random_shift_chunks(replay_batch_, info_.obs_height, info_.obs_width, info_.obs_channels, augment_shift, replay_rng_);
     to_model_batch(replay_batch_, info_.obs_height, batch_);
+    time_.replay += seconds_since(t);
 
     // World-model step (its optimiser steps before the policy's, as the reference code does).
+    t = std::chrono::steady_clock::now();
     model::ObserveResult r = nets_->model_step(tape_, batch_, noise_rng_, clip);
+    time_.model_update += seconds_since(t);
 
     // Policy step from every posterior x state, detached (values copied before the tape is reused).
     start_features.resize(static_cast<size_t>(L) * B * sizes.x_feature());
@@ -207,7 +211,9 @@ void Trainer::train_round(Metrics& metrics) {
         dst = std::copy_n(post.hx.data() + b * sizes.x_belief, sizes.x_belief, dst);
         dst = std::copy_n(post.sx.data() + b * sizes.x_state, sizes.x_state, dst);
       }
+    t = std::chrono::steady_clock::now();
     const agent::PolicyTerms p = nets_->policy.update(tape_, start_features, static_cast<int64_t>(L) * B, noise_rng_);
+    time_.policy_update += seconds_since(t);
     ++updates_;
     model_grad_norm_sum += r.grad_norm;
     sum += r.terms;
@@ -273,6 +279,7 @@ EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode
 }
 
 void Trainer::test_round(Metrics& metrics) {
+  const auto start = std::chrono::steady_clock::now();
   const EvalResult r = evaluate(static_cast<int>(config_.get_int("test.episodes")),
                                 derive_seed(static_cast<uint64_t>(config_.get_int("test.seed")), static_cast<uint64_t>(test_rounds_)),
                                 test_mode());
@@ -295,6 +302,7 @@ void Trainer::test_round(Metrics& metrics) {
     if (e.noise_background) metrics.push_back({"eval/region_mse/noise_background", *e.noise_background});
   }
   analysis::write_run_plot(run_dir_, static_cast<double>(env_steps_), metrics);  // RUN/plot.png; never throws
+  time_.test += seconds_since(start);
 }
 
 void Trainer::agent_step() {
@@ -306,16 +314,21 @@ void Trainer::agent_step() {
     agent::act(nets_->model, nets_->policy.actor(), acting_, obs_.data(), agent::ActionMode::Explore,
                config_.get_float("train.exploration_noise"), tape_, explore_rng_, action.data());
   }
+  const auto acted = std::chrono::steady_clock::now();
+  time_.act += std::chrono::duration<double>(acted - start).count();
   const envs::StepOutcome out = env_->step(action.data(), action.size(), obs_.data(), obs_.size());
+  const auto stepped = std::chrono::steady_clock::now();
+  time_.env += std::chrono::duration<double>(stepped - acted).count();
   replay_.add_step(action.data(), static_cast<float>(out.reward), obs_.data());
   env_steps_ += out.control_steps;  // env steps count after the action repeat, as the paper does
   episode_return_ += out.reward;
-  collect_seconds_ += seconds_since(start);
   if (out.truncated || out.terminated) {
     replay_.end_episode();
     if (!run_dir_.empty()) save_episode(episode_path(run_dir_, episodes_), replay_.episodes().back(), info_);
     ++episodes_;
   }
+  time_.replay += seconds_since(stepped);
+  collect_seconds_ += seconds_since(start);
 }
 
 void Trainer::log(const Metrics& metrics) {
@@ -332,6 +345,8 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
   const int64_t test_interval = config_.get_int("test.interval");
   const int64_t checkpoint_interval = config_.get_int("checkpoint.interval");
   const int chunk = static_cast<int>(config_.get_int("train.chunk_length"));
+  const auto start = std::chrono::steady_clock::now();
+  time_ = {};
   bool stopping = false;
   while (env_steps_ < total_env_steps || env_->episode_running()) {
     if (!env_->episode_running()) {
@@ -339,7 +354,7 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
       // continues exactly where this one left off.
       if (stopping || (stop && stop->load())) {
         if (!run_dir_.empty()) save_checkpoint();
-        return false;
+        return finish_run(false, seconds_since(start), progress);
       }
       if (!run_dir_.empty() && env_steps_ - last_checkpoint_ >= checkpoint_interval) save_checkpoint();
       if (env_steps_ >= total_env_steps) break;
@@ -377,12 +392,34 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
     if (stop && stop->load()) stopping = true;
   }
   if (!run_dir_.empty() && last_checkpoint_ != env_steps_) save_checkpoint();
-  return !stopping;
+  return finish_run(!stopping, seconds_since(start), progress);
+}
+
+bool Trainer::finish_run(bool finished, double wall, const ProgressFn& progress) {
+  const std::pair<const char*, double> parts[] = {{"env", time_.env},
+                                                  {"act", time_.act},
+                                                  {"replay", time_.replay},
+                                                  {"model_update", time_.model_update},
+                                                  {"policy_update", time_.policy_update},
+                                                  {"test", time_.test},
+                                                  {"checkpoint", time_.checkpoint}};
+  double accounted = 0;
+  for (const auto& [name, s] : parts) accounted += s;
+  Metrics m{{"env_steps", static_cast<double>(env_steps_)}, {"time/wall_s", wall}};
+  for (const auto& [name, s] : parts) m.push_back({std::string("time/") + name + "_s", s});
+  m.push_back({"time/other_s", std::max(0.0, wall - accounted)});
+  const double denom = std::max(wall, 1e-9);
+  for (const auto& [name, s] : parts) m.push_back({std::string("time/frac/") + name, s / denom});
+  m.push_back({"time/frac/other", std::max(0.0, wall - accounted) / denom});
+  log(m);
+  if (progress) progress(m);  // the run is over: its answer no longer matters
+  return finished;
 }
 
 void Trainer::save_checkpoint() {
   if (run_dir_.empty()) fail(DN_ESTATE, "this trainer has no run directory");
   if (env_->episode_running()) fail(DN_ESTATE, "checkpoints are written between episodes");
+  const auto start = std::chrono::steady_clock::now();
   CheckpointState s;
   s.env_steps = env_steps_;
   s.updates = updates_;
@@ -396,6 +433,7 @@ void Trainer::save_checkpoint() {
   s.env_random_state = env_->save_random_state();
   write_checkpoint(run_dir_, *nets_, config_, s);
   last_checkpoint_ = env_steps_;
+  time_.checkpoint += seconds_since(start);
 }
 
 void Trainer::load_checkpoint(const std::string& dir) {

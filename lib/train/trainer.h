@@ -65,6 +65,18 @@ class Networks {
 
 struct RegionSet;
 
+// Where the wall time of one Trainer::run call went, in seconds. At the end of every run call the trainer
+// logs these (time/<part>_s), their fractions of time/wall_s (time/frac/<part>) and the rest (other).
+struct TimeSplit {
+  double env = 0;            // env.step: physics, rendering and distractors of training episodes
+  double act = 0;            // choosing training actions (encoder + filter + actor)
+  double replay = 0;         // storing steps and episodes, sampling and converting batches
+  double model_update = 0;   // world-model forward, backward and Adam
+  double policy_update = 0;  // imagination, actor and value updates
+  double test = 0;           // test episodes, region errors and the run's plot
+  double checkpoint = 0;     // writing checkpoints
+};
+
 class Trainer {
  public:
   // run_dir may be empty (nothing is written). An existing run directory with a checkpoint is resumed;
@@ -96,6 +108,8 @@ class Trainer {
   void agent_step();
   void log(const Metrics& metrics);
   void load_checkpoint(const std::string& dir);
+  // Logs (and passes to `progress`) the time split of this run call; returns `finished`.
+  bool finish_run(bool finished, double wall_seconds, const ProgressFn& progress);
 
   Config config_;
   std::string run_dir_;
@@ -118,6 +132,7 @@ class Trainer {
   std::unique_ptr<RegionSet> region_set_;  // video-background envs: frames for the per-region error
   bool resumed_ = false;
   double train_seconds_ = 0, collect_seconds_ = 0;
+  TimeSplit time_;  // of the current run call
 };
 
 }  // namespace dn::train

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -52,6 +53,7 @@ std::vector<std::string> deterministic_metrics(const std::string& run) {
   std::ifstream in(fs::path(run) / "metrics.jsonl");
   std::vector<std::string> lines;
   for (std::string line; std::getline(in, line);) {
+    if (line.find("\"time/wall_s\"") != std::string::npos) continue;  // one per run call: a resumed run has two
     std::string kept;
     std::stringstream fields(line.substr(1, line.size() - 2));
     for (std::string f; std::getline(fields, f, ',');)
@@ -72,6 +74,19 @@ TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed
     CHECK(t.run(total, {}));
     CHECK(t.env_steps() == total);
     CHECK(t.updates() == 4 * config.get_int("train.iterations"));  // rounds at 1000, 1500, 2000, 2500
+    // The closing record splits this call's wall time; every part ran, and the parts add up to it.
+    std::map<std::string, double> m(t.last_metrics().begin(), t.last_metrics().end());
+    REQUIRE(m.count("time/wall_s"));
+    double parts = 0, fractions = 0;
+    for (const char* part : {"env", "act", "replay", "model_update", "policy_update", "test", "checkpoint"}) {
+      INFO(part);
+      CHECK(m.at(std::string("time/") + part + "_s") > 0);
+      parts += m.at(std::string("time/") + part + "_s");
+      fractions += m.at(std::string("time/frac/") + part);
+    }
+    CHECK(parts <= m.at("time/wall_s"));
+    CHECK(parts + m.at("time/other_s") == doctest::Approx(m.at("time/wall_s")));
+    CHECK(fractions + m.at("time/frac/other") == doctest::Approx(1.0));
   }
   {
     // Stop from the progress callback at the first logged step after 1500 env steps: the run finishes
