@@ -7,6 +7,7 @@
 #include <exception>
 #include <memory>
 #include <mutex>
+#include <random>
 #include <thread>
 #include <vector>
 
@@ -26,7 +27,40 @@ struct EvalOptions {
   std::string env_id;
   std::string policy;  // empty: the run's test.policy
   int threads = 2;
+  bool random_baseline = true;
 };
+
+struct ReturnStats {
+  double mean = 0, stddev = 0;
+};
+
+ReturnStats stats_of(const std::vector<double>& returns) {
+  ReturnStats s;
+  for (double r : returns) s.mean += r / returns.size();
+  double var = 0;
+  for (double r : returns) var += (r - s.mean) * (r - s.mean) / returns.size();
+  s.stddev = std::sqrt(var);
+  return s;
+}
+
+// The yardstick printed beside the agent: uniform random actions in [-1, 1] on the same env seeds. The
+// actions come from their own stream (mt19937_64 seeded with the episode seed; 53-bit uniforms, the same
+// on every standard library), so the baseline does not depend on the agent.
+double play_random_episode(const std::string& env_id, int32_t action_repeat, uint64_t seed) {
+  Env env(env_id, seed, action_repeat);
+  std::mt19937_64 rng(seed ^ 0x72616e646f6d5f61ull);  // "random_a"
+  std::vector<uint8_t> obs(env.obs_size());
+  std::vector<float> action(static_cast<size_t>(env.info().action_dim));
+  check(dn_env_reset(env.get(), obs.data(), obs.size()));
+  double total = 0;
+  dn_step_result r = DN_STEP_RESULT_INIT;
+  do {
+    for (float& a : action) a = static_cast<float>(2.0 * static_cast<double>(rng() >> 11) * 0x1.0p-53 - 1.0);
+    check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &r));
+    total += r.reward;
+  } while (!r.terminated && !r.truncated);
+  return total;
+}
 
 int32_t act_mode(const std::string& policy, int32_t run_default) {
   if (policy.empty()) return run_default;
@@ -78,7 +112,7 @@ void run_eval(const EvalOptions& o) {
   }
   // Episodes are independent (own env, own agent state, own seed) and the agent is shared read-only, so
   // they run on `threads` workers; each return lands in its episode's slot: the same output for any count.
-  std::vector<double> returns(static_cast<size_t>(o.episodes));
+  std::vector<double> returns(static_cast<size_t>(o.episodes)), random_returns(static_cast<size_t>(o.episodes));
   std::atomic<int> next{0};
   std::mutex mutex;  // guards `failure` and the progress lines
   std::exception_ptr failure;
@@ -93,6 +127,7 @@ void run_eval(const EvalOptions& o) {
       }
       try {
         returns[static_cast<size_t>(e)] = play_episode(agent, ainfo, env_id, mode, seed, video_path);
+        if (o.random_baseline) random_returns[static_cast<size_t>(e)] = play_random_episode(env_id, ainfo.action_repeat, seed);
       } catch (...) {
         const std::lock_guard lock(mutex);
         if (!failure) failure = std::current_exception();
@@ -101,8 +136,10 @@ void run_eval(const EvalOptions& o) {
       }
       if (!o.json) {
         const std::lock_guard lock(mutex);
-        std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f\n", e + 1, o.episodes,
+        std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f", e + 1, o.episodes,
                      static_cast<unsigned long long>(seed), returns[static_cast<size_t>(e)]);
+        if (o.random_baseline) std::fprintf(stderr, " (random policy %.1f)", random_returns[static_cast<size_t>(e)]);
+        std::fprintf(stderr, "\n");
       }
     }
   };
@@ -113,20 +150,26 @@ void run_eval(const EvalOptions& o) {
   for (auto& t : pool) t.join();
   if (failure) std::rethrow_exception(failure);
 
-  double mean = 0, var = 0;
-  for (double r : returns) mean += r / returns.size();
-  for (double r : returns) var += (r - mean) * (r - mean) / returns.size();
-  const double stddev = std::sqrt(var);
+  const ReturnStats agent_stats = stats_of(returns), random_stats = stats_of(random_returns);
   if (o.json) {
     std::printf("{\"run\": \"%s\", \"env\": \"%s\", \"env_steps\": %lld, \"episodes\": %d, \"return_mean\": %.3f, "
                 "\"return_std\": %.3f, \"returns\": [",
                 json_escape(o.run).c_str(), json_escape(env_id).c_str(), static_cast<long long>(ainfo.env_steps),
-                o.episodes, mean, stddev);
+                o.episodes, agent_stats.mean, agent_stats.stddev);
     for (size_t i = 0; i < returns.size(); ++i) std::printf("%s%.1f", i ? ", " : "", returns[i]);
-    std::printf("]}\n");
+    std::printf("]");
+    if (o.random_baseline) {
+      std::printf(", \"random_mean\": %.3f, \"random_std\": %.3f, \"random_returns\": [", random_stats.mean, random_stats.stddev);
+      for (size_t i = 0; i < random_returns.size(); ++i) std::printf("%s%.1f", i ? ", " : "", random_returns[i]);
+      std::printf("]");
+    }
+    std::printf("}\n");
   } else {
-    std::printf("%s on %s (%lld env steps): return %.1f +- %.1f over %d episodes\n", o.run.c_str(), env_id.c_str(),
-                static_cast<long long>(ainfo.env_steps), mean, stddev, o.episodes);
+    std::printf("%s on %s (%lld env steps): return %.1f +- %.1f over %d episodes", o.run.c_str(), env_id.c_str(),
+                static_cast<long long>(ainfo.env_steps), agent_stats.mean, agent_stats.stddev, o.episodes);
+    if (o.random_baseline)
+      std::printf("; random policy %.1f +- %.1f on the same episodes", random_stats.mean, random_stats.stddev);
+    std::printf("\n");
   }
 }
 
@@ -143,6 +186,8 @@ void add_eval_command(CLI::App& app) {
                  "default: the run's test.policy")
       ->check(CLI::IsMember({"sample_mode", "mean", "sample"}));
   cmd->add_flag("--json", o->json, "Print one JSON object");
+  cmd->add_flag("!--no-random", o->random_baseline,
+                "Skip the random-policy baseline (uniform actions on the same env seeds, printed beside the agent)");
   cmd->add_option("--video", o->video_dir, "Write eval-NNN.mp4 videos into this directory");
   cmd->add_option("--threads", o->threads, "Episodes played at once (the returns do not depend on it)")
       ->check(CLI::Range(1, 256))

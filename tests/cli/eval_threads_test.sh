@@ -10,9 +10,16 @@ echo "threads 3: $three"
 [ "$one" = "$three" ] || { echo "the returns differ with the thread count"; exit 1; }
 # Five returns, in episode order; episode i is seeded 3 + i, so --seed 4 --episodes 4 is its tail.
 tail=$("$denoise" eval --run "$run" --episodes 4 --seed 4 --json --threads 2)
-returns() { sed -e 's/.*"returns": \[//' -e 's/\]}//'; }
+returns() { sed -e 's/.*"returns": \[\([^]]*\)\].*/\1/'; }
+random_returns() { sed -e 's/.*"random_returns": \[\([^]]*\)\].*/\1/'; }
 [ "$(echo "$one" | returns | cut -d, -f2- | sed 's/^ //')" = "$(echo "$tail" | returns)" ] ||
   { echo "episode order is not kept: $tail"; exit 1; }
+# The random-policy baseline plays the same env seeds: episode i's random return does not depend on the others.
+[ "$(echo "$one" | random_returns | cut -d, -f2- | sed 's/^ //')" = "$(echo "$tail" | random_returns)" ] ||
+  { echo "the random baseline's episodes are not the same: $tail"; exit 1; }
+if echo "$("$denoise" eval --run "$run" --episodes 1 --json --no-random)" | grep -q random; then
+  echo "--no-random still ran the baseline"; exit 1
+fi
 # Bad input names the option and fails.
 if err=$("$denoise" eval --run "$run" --episodes 2 --threads 0 2>&1); then echo "--threads 0 accepted"; exit 1; fi
 echo "$err" | grep -q -- "--threads" || { echo "the error does not name --threads: $err"; exit 1; }
