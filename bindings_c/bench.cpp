@@ -1,6 +1,8 @@
 // C functions over the engine and training benchmarks (lib/nn/bench.h, lib/train/bench_train.h).
 #include "denoise/bench.h"
 
+#include <string>
+
 #include "bindings_c/guard.h"
 #include "nn/bench.h"
 #include "train/bench_train.h"
@@ -41,9 +43,11 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
     }
     o.sequence_batch = p.sequence_batch;
     o.sequence_length = p.sequence_length;
+    const std::string cpu = dn::nn::cpu_model();
     const bool completed = dn::nn::run_nn_benchmarks(o, [&](const dn::nn::BenchRow& r) {
       const dn_bench_row row{sizeof(dn_bench_row), r.name.c_str(), r.frames, r.threads, 0, 0, r.repeats,
-                             r.ms,                 r.ms_min,       r.gflops, dn::train::peak_rss_mb()};
+                             r.ms, r.ms_min, r.gflops, dn::train::peak_rss_mb(), r.flops, r.peak_gflops,
+                             r.peak_gflops > 0 ? r.gflops / r.peak_gflops : 0.0, cpu.c_str()};
       return on_row(&row, user_data) == 0;
     });
     if (!completed) dn::fail(DN_EABORTED, "stopped by the row callback");
@@ -83,7 +87,9 @@ DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_benc
       require(p.settings[i], "dn_bench_train_params.settings[i]");
       o.settings.emplace_back(p.settings[i]);
     }
+    const std::string cpu = dn::nn::cpu_model();
     const bool completed = dn::train::run_train_benchmarks(o, [&](const dn::train::TrainBenchRow& r) {
+      const double gflops = r.flops / r.ms * 1e-6;
       const dn_bench_row row{sizeof(dn_bench_row),
                              r.name.c_str(),
                              r.batch * r.chunk,
@@ -93,8 +99,12 @@ DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_benc
                              r.repeats,
                              r.ms,
                              r.ms_min,
-                             0.0,
-                             r.peak_rss_mb};
+                             gflops,
+                             r.peak_rss_mb,
+                             r.flops,
+                             r.peak_gflops,
+                             r.peak_gflops > 0 ? gflops / r.peak_gflops : 0.0,
+                             cpu.c_str()};
       return on_row(&row, user_data) == 0;
     });
     if (!completed) dn::fail(DN_EABORTED, "stopped by the row callback");

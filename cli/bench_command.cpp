@@ -210,7 +210,7 @@ struct NnBenchOptions {
 
 // A row copied out of the row callback (whose name is borrowed for the callback only).
 struct OwnedRow {
-  std::string name;
+  std::string name, cpu_model;
   dn_bench_row row;
 };
 
@@ -227,24 +227,46 @@ std::vector<OwnedRow> run_ours_nn(int threads, int repeats, uint32_t rows, const
   check(dn_bench_nn_run(
       &p,
       [](const dn_bench_row* row, void* user) -> int32_t {
-        static_cast<std::vector<OwnedRow>*>(user)->push_back({row->name, *row});
+        static_cast<std::vector<OwnedRow>*>(user)->push_back({row->name, row->cpu_model ? row->cpu_model : "", *row});
         return 0;
       },
       &collected));
-  for (auto& r : collected) r.row.name = nullptr;  // use OwnedRow::name
+  for (auto& r : collected) r.row.name = r.row.cpu_model = nullptr;  // borrowed for the callback only: use OwnedRow's
   return collected;
+}
+
+// The roofline fields of a row as JSON members: ", \"flops\": ..., \"peak_fraction\": ..." .
+std::string roofline_json(const dn_bench_row& r, const std::string& cpu_model) {
+  char buf[384];
+  std::snprintf(buf, sizeof buf, ", \"flops\": %.6g, \"gflops\": %.2f, \"peak_gflops\": %.2f, \"peak_fraction\": %.4f, \"cpu_model\": \"%s\"",
+                r.flops, r.gflops, r.peak_gflops, r.peak_fraction, json_escape(cpu_model).c_str());
+  return buf;
+}
+
+// "  12.3 GFLOP  45.6 GFLOP/s  38% of peak" for text rows.
+std::string roofline_text(double flops, double gflops, double peak_fraction) {
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "  %8.2f GFLOP  %7.2f GFLOP/s  %3.0f%% of peak", flops * 1e-9, gflops, 100.0 * peak_fraction);
+  return buf;
+}
+
+// Printed once before the rows of a thread count: what the percentages are of.
+void print_machine_line(const std::string& cpu_model, int threads, double peak_gflops, const char* where) {
+  std::printf("# CPU %s; fp32 GEMM peak on %d threads: %.1f GFLOP/s (Eigen, n = 1024 and 2048, measured %s)\n",
+              cpu_model.empty() ? "(unknown)" : cpu_model.c_str(), threads, peak_gflops, where);
 }
 
 void print_nn_row(const OwnedRow& owned, bool json) {
   const dn_bench_row& r = owned.row;
   const char* name = owned.name.c_str();
   if (json)
-    std::printf("{\"name\": \"%s\", \"frames\": %lld, \"threads\": %d, \"ms\": %.3f, \"ms_min\": %.3f, \"gflops\": %.2f, "
-                "\"repeats\": %d, \"impl\": \"denoise\"}\n",
-                name, static_cast<long long>(r.frames), r.threads, r.ms, r.ms_min, r.gflops, r.repeats);
+    std::printf("{\"name\": \"%s\", \"frames\": %lld, \"threads\": %d, \"ms\": %.3f, \"ms_min\": %.3f, "
+                "\"repeats\": %d%s, \"impl\": \"denoise\"}\n",
+                name, static_cast<long long>(r.frames), r.threads, r.ms, r.ms_min, r.repeats,
+                roofline_json(r, owned.cpu_model).c_str());
   else
-    std::printf("%-26s frames %6lld  threads %d  %10.2f ms (min %.2f)  %7.2f GFLOP/s\n", name,
-                static_cast<long long>(r.frames), r.threads, r.ms, r.ms_min, r.gflops);
+    std::printf("%-26s frames %6lld  threads %d  %10.2f ms (min %.2f)%s\n", name, static_cast<long long>(r.frames),
+                r.threads, r.ms, r.ms_min, roofline_text(r.flops, r.gflops, r.peak_fraction).c_str());
   std::fflush(stdout);
 }
 
@@ -257,6 +279,8 @@ struct Comparison {
   int threads = 0;
   int batch = 0, chunk = 0;
   std::vector<double> ours, torch, ratios, ours_rss, torch_rss;
+  double flops = 0;                    // of one run (the same every round)
+  std::vector<double> peak_fractions;  // ours, per round: GFLOP/s over that process's measured GEMM peak
 };
 
 void print_comparison(const Comparison& c, bool json, bool train) {
@@ -272,14 +296,18 @@ void print_comparison(const Comparison& c, bool json, bool train) {
                 c.threads, ours, torch, ratio, ours / torch, c.ours.size());
     if (train)
       std::printf(", \"peak_rss_mb\": %.1f, \"torch_peak_rss_mb\": %.1f", median(c.ours_rss), median(c.torch_rss));
+    if (!c.peak_fractions.empty())
+      std::printf(", \"flops\": %.6g, \"peak_fraction\": %.4f", c.flops, median(c.peak_fractions));
     std::printf(", \"impl\": \"denoise_vs_pytorch\"}\n");
   } else {
     if (train)
-      std::printf("%-24s %3dx%-3d threads %d  ours %10.1f ms  torch %10.1f ms  ours/torch %.3f  peak RSS ours %.0f MiB, torch %.0f MiB\n",
-                  c.name.c_str(), c.batch, c.chunk, c.threads, ours, torch, ratio, median(c.ours_rss), median(c.torch_rss));
+      std::printf("%-24s %3dx%-3d threads %d  ours %10.1f ms  torch %10.1f ms  ours/torch %.3f  peak RSS ours %.0f MiB, torch %.0f MiB%s\n",
+                  c.name.c_str(), c.batch, c.chunk, c.threads, ours, torch, ratio, median(c.ours_rss), median(c.torch_rss),
+                  roofline_text(c.flops, c.flops / ours * 1e-6, median(c.peak_fractions)).c_str());
     else
-      std::printf("%-26s frames %6lld  threads %d  ours %10.2f ms  torch %10.2f ms  ours/torch %.3f  (%zu rounds)\n",
-                  c.name.c_str(), static_cast<long long>(c.frames), c.threads, ours, torch, ratio, c.ours.size());
+      std::printf("%-26s frames %6lld  threads %d  ours %10.2f ms  torch %10.2f ms  ours/torch %.3f  (%zu rounds)%s\n",
+                  c.name.c_str(), static_cast<long long>(c.frames), c.threads, ours, torch, ratio, c.ours.size(),
+                  roofline_text(c.flops, c.flops / ours * 1e-6, median(c.peak_fractions)).c_str());
   }
   std::fflush(stdout);
 }
@@ -302,8 +330,12 @@ uint32_t nn_row_bits(const std::vector<std::string>& names) {
 void run_nn_bench(const NnBenchOptions& o) {
   const uint32_t bits = nn_row_bits(o.rows);
   if (!o.torch.enabled) {
-    for (int threads : o.threads)
-      for (const auto& r : run_ours_nn(threads, o.repeats, bits, o.frames)) print_nn_row(r, o.json);
+    for (int threads : o.threads) {
+      const auto rows = run_ours_nn(threads, o.repeats, bits, o.frames);
+      if (!rows.empty() && !o.json)  // JSON rows carry cpu_model and peak_gflops themselves
+        print_machine_line(rows.front().cpu_model, threads, rows.front().row.peak_gflops, "in this run");
+      for (const auto& r : rows) print_nn_row(r, o.json);
+    }
     return;
   }
   // Alternate ours and torch on each configuration, round by round, so machine load hits both alike.
@@ -319,13 +351,19 @@ void run_nn_bench(const NnBenchOptions& o) {
     for (auto& c : rows) {
       double ours = 0, torch = 0;
       if (c.name == "encoder_decoder_fwd_bwd") {
-        ours = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_ENCODER_DECODER, {c.frames}).at(0).row.ms;
+        const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_ENCODER_DECODER, {c.frames}).at(0).row;
+        ours = row.ms;
+        c.flops = row.flops;
+        c.peak_fractions.push_back(row.peak_fraction);
         const std::string out = run_command(o.torch.command(
             c.threads, "encdec.py",
             std::to_string(c.frames) + " " + std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
         torch = json_number(last_line_with(out, "\"ms\"", "encdec.py"), "ms");
       } else if (c.name == "gru_mlp_fwd_bwd") {
-        ours = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_GRU_MLP, {}).at(0).row.ms;
+        const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_GRU_MLP, {}).at(0).row;
+        ours = row.ms;
+        c.flops = row.flops;
+        c.peak_fractions.push_back(row.peak_fraction);
         // bench/nn/gru_mlp.py, the twin of our row, lives beside this tool's sources; look next to torch_ref too
         std::string script = o.torch.resolved_dir() + "/gru_mlp.py";
         if (access(script.c_str(), R_OK) != 0) script = "bench/nn/gru_mlp.py";
@@ -335,7 +373,10 @@ void run_nn_bench(const NnBenchOptions& o) {
                                             std::to_string(torch_repeats) + " 2>&1");
         torch = json_number(last_line_with(out, "\"ms\"", "gru_mlp.py"), "ms");
       } else {
-        ours = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_MATMUL, {}).at(0).row.ms;
+        const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_MATMUL, {}).at(0).row;
+        ours = row.ms;
+        c.flops = row.flops;
+        c.peak_fractions.push_back(row.peak_fraction);
         const std::string out = run_command(o.torch.command(
             c.threads, "bench_wm.py", "--mode matmul --pin none --threads " + std::to_string(c.threads)));
         torch = 1000.0 * json_number(last_line_with(out, "RESULT ", "bench_wm.py"), "median_s");
@@ -377,12 +418,22 @@ uint32_t train_row_bit(const std::string& name) {
 void print_train_row(const dn_bench_row& r, bool json) {
   if (json)
     std::printf("{\"name\": \"%s\", \"batch\": %d, \"chunk\": %d, \"threads\": %d, \"ms\": %.3f, \"ms_min\": %.3f, "
-                "\"repeats\": %d, \"peak_rss_mb\": %.1f, \"impl\": \"denoise\"}\n",
-                r.name, r.batch, r.chunk, r.threads, r.ms, r.ms_min, r.repeats, r.peak_rss_mb);
+                "\"repeats\": %d, \"peak_rss_mb\": %.1f%s, \"impl\": \"denoise\"}\n",
+                r.name, r.batch, r.chunk, r.threads, r.ms, r.ms_min, r.repeats, r.peak_rss_mb,
+                roofline_json(r, r.cpu_model ? r.cpu_model : "").c_str());
   else
-    std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB\n", r.name, r.batch, r.chunk,
-                r.threads, r.ms, r.ms_min, r.peak_rss_mb);
+    std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB%s\n", r.name, r.batch, r.chunk,
+                r.threads, r.ms, r.ms_min, r.peak_rss_mb, roofline_text(r.flops, r.gflops, r.peak_fraction).c_str());
   std::fflush(stdout);
+}
+
+// The cpu_model member of a one-line JSON object.
+std::string json_cpu_model(const std::string& line) {
+  const std::string key = "\"cpu_model\": \"";
+  const auto at = line.find(key);
+  if (at == std::string::npos) return "";
+  const auto end = line.find('"', at + key.size());
+  return line.substr(at + key.size(), end == std::string::npos ? std::string::npos : end - at - key.size());
 }
 
 // Runs the rows in this process and prints them.
@@ -451,17 +502,26 @@ void run_train_bench(const TrainBenchOptions& o) {
     for (const auto& [b, l] : shapes)
       for (const auto& r : o.rows) rows.emplace_back(r, b * l, threads, b, l);
   const int rounds = o.torch.enabled ? o.rounds : 1;
+  int machine_line_threads = 0;  // the thread count whose machine line was printed last
   for (int round = 0; round < rounds; ++round)
     for (auto& c : rows) {
       const std::string ours = run_train_row_child(o, c.threads, c.batch, c.chunk, c.name);
       c.ours.push_back(json_number(ours, "ms"));
       c.ours_rss.push_back(json_number(ours, "peak_rss_mb"));
+      c.flops = json_number(ours, "flops");
+      c.peak_fractions.push_back(json_number(ours, "peak_fraction"));
+      if (!o.json && machine_line_threads != c.threads) {
+        // Each row's percentage is of the peak measured in its own process; this line shows the first.
+        print_machine_line(json_cpu_model(ours), c.threads, json_number(ours, "peak_gflops"), "in each row's process");
+        machine_line_threads = c.threads;
+      }
       if (!o.torch.enabled) {
         if (o.json)
           std::printf("%s\n", ours.c_str());
         else
-          std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB\n", c.name.c_str(), c.batch,
-                      c.chunk, c.threads, c.ours.back(), json_number(ours, "ms_min"), c.ours_rss.back());
+          std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB%s\n", c.name.c_str(), c.batch,
+                      c.chunk, c.threads, c.ours.back(), json_number(ours, "ms_min"), c.ours_rss.back(),
+                      roofline_text(c.flops, json_number(ours, "gflops"), c.peak_fractions.back()).c_str());
         std::fflush(stdout);
         continue;
       }

@@ -42,8 +42,16 @@ typedef struct dn_bench_row {
   int32_t repeats;      /* timed runs behind the median */
   double ms;            /* median wall-clock milliseconds of one run */
   double ms_min;        /* fastest run */
-  double gflops;        /* analytic FLOPs / median time, or 0 where not computed */
+  double gflops;        /* flops / median time, in GFLOP/s */
   double peak_rss_mb;   /* peak resident set of this process so far (VmHWM), MiB; 0 if unavailable */
+  /* Appended in 0.3.0 (struct_size tells whether a row has them): the roofline. */
+  double flops;         /* FLOPs of one run: 2*m*n*k of every matrix product it runs (dense layers, GRU gates,
+                           the GEMM inside each convolution; forward and backward), counted from the operand
+                           shapes. Elementwise work, im2col and reductions are not counted. */
+  double peak_gflops;   /* this machine's fp32 GEMM peak on `threads` threads, measured by the same call before
+                           its rows: the best GFLOP/s of square Eigen products with n = 1024 and 2048 */
+  double peak_fraction; /* gflops / peak_gflops: the share of the GEMM peak this row reaches */
+  const char* cpu_model; /* /proc/cpuinfo "model name", or ""; borrowed for the callback's duration */
 } dn_bench_row;
 
 /* Called once per row, in order. Return 0 to continue, non-zero to stop (the call then returns
@@ -73,7 +81,8 @@ typedef struct dn_bench_nn_params {
 DN_API void dn_bench_nn_params_init(dn_bench_nn_params* params);
 
 /* Forward + backward of the 64x64 conv encoder and decoder (algorithm.md §1.5-1.6) on each frame count,
- * the GRU/MLP stack, and a plain matmul; one row each through on_row (not NULL). params may be NULL
+ * the GRU/MLP stack, and a plain matmul; one row each through on_row (not NULL). The GEMM peak of the
+ * rows' roofline fields is measured first (about a second). params may be NULL
  * (defaults). Errors: DN_EINVAL (on_row NULL, threads < 1, repeats < 1, a frame count < 1), DN_EVERSION
  * (unknown struct_size), DN_ENOMEM, DN_EABORTED (on_row returned non-zero). */
 DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_fn on_row, void* user_data);
@@ -107,7 +116,8 @@ typedef struct dn_bench_train_params {
 DN_API void dn_bench_train_params_init(dn_bench_train_params* params);
 
 /* One world-model update and one policy update on synthetic uint8 batches of batch x chunk frames (64x64),
- * timed as in training; one row each through on_row (not NULL). peak_rss_mb is the process's VmHWM after
+ * timed as in training; one row each through on_row (not NULL). The GEMM peak of the rows' roofline
+ * fields is measured first (about a second; VmHWM restarts after it). peak_rss_mb is the process's VmHWM after
  * the row, so run one configuration per process to attribute it (a policy row run alone restarts VmHWM
  * after the untimed forward pass that makes its start states). params may be NULL (defaults). Errors:
  * DN_EINVAL (on_row NULL, bad sizes, unknown preset or model, a bad setting: the message names the key), DN_EVERSION, DN_ENOMEM, DN_EABORTED. */

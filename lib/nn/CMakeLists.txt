@@ -6,6 +6,7 @@ add_library(dn_nn STATIC
   arena.cpp
   bench.cpp
   distributions.cpp
+  flops.cpp
   modules.cpp
   ops_conv.cpp
   ops_dense.cpp

@@ -4,10 +4,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 
 #include "core/rng.h"
 #include "nn/distributions.h"
+#include "nn/flops.h"
 #include "nn/modules.h"
 #include "nn/threads.h"
 
@@ -18,11 +20,14 @@ namespace {
 struct Timing {
   double median, min;
   int repeats;
+  double flops;  // counted in the warm-up run (every run does the same products)
 };
 
 // Median and fastest milliseconds of `repeats` runs after one warm-up (which also grows the tape arenas).
 Timing time_runs(int repeats, const std::function<void()>& run) {
+  const double before = gemm_flops();
   run();
+  const double flops = gemm_flops() - before;
   std::vector<double> ms;
   for (int i = 0; i < std::max(1, repeats); ++i) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -30,7 +35,7 @@ Timing time_runs(int repeats, const std::function<void()>& run) {
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
   std::sort(ms.begin(), ms.end());
-  return Timing{ms[ms.size() / 2], ms.front(), static_cast<int>(ms.size())};
+  return Timing{ms[ms.size() / 2], ms.front(), static_cast<int>(ms.size()), flops};
 }
 
 BenchRow make_row(const char* name, int64_t frames, int threads, const Timing& t, double flops) {
@@ -39,6 +44,7 @@ BenchRow make_row(const char* name, int64_t frames, int threads, const Timing& t
   row.frames = frames;
   row.threads = threads;
   row.ms = t.median;
+  row.flops = flops;
   row.gflops = flops / t.median * 1e-6;
   row.repeats = t.repeats;
   row.ms_min = t.min;
@@ -134,12 +140,15 @@ struct SequenceModel : Module {
 
 }  // namespace
 
-bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(const BenchRow&)>& on_row) {
+bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(const BenchRow&)>& on_row_in) {
+  const double peak = measure_gemm_peak_gflops(options.threads);
+  const auto on_row = [&](BenchRow row) {
+    row.peak_gflops = peak;
+    return on_row_in(row);
+  };
   set_num_threads(options.threads);
   Rng rng(derive_seed(0, 1));
 
-  // Analytic forward FLOPs per frame (torch_ref/README.md): encoder 31.5 M, decoder 48.5 M; backward ~2x forward.
-  const double encdec_flops_per_frame = 3.0 * (31.5e6 + 48.5e6);
   Tape tape;
   if (options.encoder_decoder) {
     EncoderDecoder net(rng);
@@ -151,7 +160,7 @@ bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(con
         tape.clear();
         tape.backward(net.loss(tape.constant(obs), tape.constant(feat)));
       });
-      if (!on_row(make_row("encoder_decoder_fwd_bwd", frames, options.threads, t, encdec_flops_per_frame * frames)))
+      if (!on_row(make_row("encoder_decoder_fwd_bwd", frames, options.threads, t, t.flops)))
         return false;
     }
   }
@@ -162,15 +171,12 @@ bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(con
     const Tensor embeds = random_tensor(Shape{l, b, 1024}, rng, -1.0, 1.0);
     const Tensor actions = random_tensor(Shape{l, b, 6}, rng, -1.0, 1.0);
     Rng noise(derive_seed(0, 2));
-    double flops = 0.0;  // 2 * weights per row and step, times 3 for forward + backward
-    for (const Parameter* p : model.parameters())
-      if (p->value.shape().rank() == 2) flops += 6.0 * static_cast<double>(p->value.numel()) * b * l;
     const Timing t = time_runs(options.repeats, [&] {
       for (Parameter* p : model.parameters()) p->grad.fill(0.0f);
       tape.clear();
       tape.backward(model.loss(tape, embeds, actions, b, l, noise));
     });
-    if (!on_row(make_row("gru_mlp_fwd_bwd", b * l, options.threads, t, flops))) return false;
+    if (!on_row(make_row("gru_mlp_fwd_bwd", b * l, options.threads, t, t.flops))) return false;
   }
 
   if (options.matmul) {
@@ -181,6 +187,35 @@ bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(con
     if (!on_row(make_row("matmul_1024", 0, options.threads, t, 2.0 * n * n * n))) return false;
   }
   return true;
+}
+
+double measure_gemm_peak_gflops(int threads, int repeats) {
+  set_num_threads(threads);
+  double best = 0.0;
+  for (const int n : {1024, 2048}) {
+    const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
+    Eigen::MatrixXf c(n, n);
+    const Timing t = time_runs(repeats, [&] { c.noalias() = a * b; });
+    best = std::max(best, 2.0 * n * n * n / t.min * 1e-6);
+  }
+  return best;
+}
+
+std::string cpu_model() {
+  std::FILE* f = std::fopen("/proc/cpuinfo", "r");
+  if (!f) return "";
+  char line[512];
+  std::string model;
+  while (std::fgets(line, sizeof line, f))
+    if (std::strncmp(line, "model name", 10) == 0) {
+      const char* colon = std::strchr(line, ':');
+      if (colon) model = colon + 1;
+      break;
+    }
+  std::fclose(f);
+  while (!model.empty() && (model.front() == ' ' || model.front() == '\t')) model.erase(model.begin());
+  while (!model.empty() && (model.back() == '\n' || model.back() == ' ')) model.pop_back();
+  return model;
 }
 
 std::vector<BenchRow> run_nn_benchmarks(const BenchOptions& options) {
@@ -196,9 +231,9 @@ std::string bench_row_json(const BenchRow& row) {
   char buf[320];
   std::snprintf(buf, sizeof buf,
                 "{\"name\": \"%s\", \"frames\": %lld, \"threads\": %d, \"ms\": %.3f, \"gflops\": %.2f, "
-                "\"ms_min\": %.3f, \"repeats\": %d}",
+                "\"ms_min\": %.3f, \"repeats\": %d, \"flops\": %.6g}",
                 row.name.c_str(), static_cast<long long>(row.frames), row.threads, row.ms, row.gflops, row.ms_min,
-                row.repeats);
+                row.repeats, row.flops);
   return buf;
 }
 

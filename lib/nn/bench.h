@@ -17,7 +17,16 @@ struct BenchRow {
   double gflops = 0.0;  // analytic FLOPs / median time
   int repeats = 0;      // timed runs behind the median
   double ms_min = 0.0;  // fastest timed run
+  double flops = 0.0;   // FLOPs of one run: its matrix products, counted from their shapes (nn/flops.h)
+  double peak_gflops = 0.0;  // the GEMM peak at `threads`, measured before the rows of the same call
 };
+
+// This machine's fp32 GEMM peak on `threads` threads: the best GFLOP/s of square Eigen products
+// (n = 1024 and 2048, the fastest of `repeats` runs each, after a warm-up). The yardstick of the
+// roofline columns; measure it in the same process as the rows it is held against.
+double measure_gemm_peak_gflops(int threads, int repeats = 3);
+// /proc/cpuinfo's "model name" (the first CPU), or "" where unavailable.
+std::string cpu_model();
 
 struct BenchOptions {
   int threads = 2;

@@ -5,6 +5,7 @@
 
 #include "core/error.h"
 #include "nn/activation_kernels.h"
+#include "nn/flops.h"
 #include "nn/ops.h"
 #include "nn/threads.h"
 
@@ -25,8 +26,14 @@ void matmul_backward(Tape& t, int32_t id) {
   const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
   const CMap g(n.grad, m, nn), a(t.node(ia).value, m, k), b(t.node(ib).value, k, nn);
   const GemmThreads threads(m, k, nn);
-  if (float* ga = t.grad_of(ia)) Map(ga, m, k).noalias() += g * b.transpose();
-  if (float* gb = t.grad_of(ib)) Map(gb, k, nn).noalias() += a.transpose() * g;
+  if (float* ga = t.grad_of(ia)) {
+    Map(ga, m, k).noalias() += g * b.transpose();
+    add_gemm_flops(m, k, nn);
+  }
+  if (float* gb = t.grad_of(ib)) {
+    Map(gb, k, nn).noalias() += a.transpose() * g;
+    add_gemm_flops(m, k, nn);
+  }
 }
 
 // Gradient at the pre-activation, derived from the stored output; grows once per thread and is reused.
@@ -50,8 +57,14 @@ void linear_backward(Tape& t, int32_t id) {
   const float* gy = act == Activation::none ? n.grad : preactivation_grad(n.grad, n.value, rows * out, act);
   const CMap g(gy, rows, out), x(t.node(ix).value, rows, in), w(t.node(iw).value, out, in);
   const GemmThreads threads(rows, in, out);
-  if (float* gx = t.grad_of(ix)) Map(gx, rows, in).noalias() += g * w;
-  if (float* gw = t.grad_of(iw)) Map(gw, out, in).noalias() += g.transpose() * x;
+  if (float* gx = t.grad_of(ix)) {
+    Map(gx, rows, in).noalias() += g * w;
+    add_gemm_flops(rows, in, out);
+  }
+  if (float* gw = t.grad_of(iw)) {
+    Map(gw, out, in).noalias() += g.transpose() * x;
+    add_gemm_flops(rows, in, out);
+  }
   if (n.input_count == 3)
     if (float* gb = t.grad_of(t.input(n, 2))) Vec(gb, out) += g.colwise().sum();
 }
@@ -68,6 +81,7 @@ Var matmul(Var a, Var b) {
   n.ints = {as[0], as[1], bs[1], 0};
   const GemmThreads threads(as[0], as[1], bs[1]);
   Map(n.value, as[0], bs[1]).noalias() = CMap(a.data(), as[0], as[1]) * CMap(b.data(), bs[0], bs[1]);
+  add_gemm_flops(as[0], as[1], bs[1]);
   return y;
 }
 
@@ -89,6 +103,7 @@ Var linear(Var x, Var w, Var b, Activation act) {
   Map yv(n.value, rows, out);
   const GemmThreads threads(rows, in, out);
   yv.noalias() = CMap(x.data(), rows, in) * CMap(w.data(), out, in).transpose();
+  add_gemm_flops(rows, in, out);
   if (b.valid()) yv.rowwise() += CVec(b.data(), out);
   float* v = n.value;
   const int64_t count = rows * out;

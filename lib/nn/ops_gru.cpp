@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "nn/flops.h"
 #include "nn/ops.h"
 #include "nn/threads.h"
 
@@ -50,10 +51,22 @@ void gru_backward(Tape& t, int32_t id) {
   }
   const CMap Di(dgi, rows, 3 * H), Dh(dgh, rows, 3 * H);
   const GemmThreads threads(rows, 3 * H, std::max(in, H));
-  if (float* gx = t.grad_of(ix)) Map(gx, rows, in).noalias() += Di * CMap(t.node(iwi).value, 3 * H, in);
-  if (gh_prev) Map(gh_prev, rows, H).noalias() += Dh * CMap(t.node(iwh).value, 3 * H, H);
-  if (float* g = t.grad_of(iwi)) Map(g, 3 * H, in).noalias() += Di.transpose() * CMap(t.node(ix).value, rows, in);
-  if (float* g = t.grad_of(iwh)) Map(g, 3 * H, H).noalias() += Dh.transpose() * CMap(h, rows, H);
+  if (float* gx = t.grad_of(ix)) {
+    Map(gx, rows, in).noalias() += Di * CMap(t.node(iwi).value, 3 * H, in);
+    add_gemm_flops(rows, 3 * H, in);
+  }
+  if (gh_prev) {
+    Map(gh_prev, rows, H).noalias() += Dh * CMap(t.node(iwh).value, 3 * H, H);
+    add_gemm_flops(rows, 3 * H, H);
+  }
+  if (float* g = t.grad_of(iwi)) {
+    Map(g, 3 * H, in).noalias() += Di.transpose() * CMap(t.node(ix).value, rows, in);
+    add_gemm_flops(rows, 3 * H, in);
+  }
+  if (float* g = t.grad_of(iwh)) {
+    Map(g, 3 * H, H).noalias() += Dh.transpose() * CMap(h, rows, H);
+    add_gemm_flops(rows, 3 * H, H);
+  }
   if (float* g = t.grad_of(ibi)) Vec(g, 3 * H) += Di.colwise().sum();
   if (float* g = t.grad_of(ibh)) Vec(g, 3 * H) += Dh.colwise().sum();
 }
@@ -82,6 +95,7 @@ Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh) {
   Gi.noalias() = CMap(x.data(), rows, in) * CMap(w_ih.data(), 3 * H, in).transpose();
   Gi.rowwise() += CVec(b_ih.data(), 3 * H);
   Gh.noalias() = CMap(h.data(), rows, H) * CMap(w_hh.data(), 3 * H, H).transpose();
+  add_gemm_flops(rows, 3 * H, in + H);
   Gh.rowwise() += CVec(b_hh.data(), 3 * H);
   // The gates on whole rows with Eigen's vectorised exp and tanh (libm's scalar tanhf cost ~5% of a run).
   using Arr = Eigen::Map<Eigen::ArrayXf>;

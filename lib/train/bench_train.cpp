@@ -8,6 +8,8 @@
 #include <vector>
 
 #include "core/error.h"
+#include "nn/bench.h"
+#include "nn/flops.h"
 #include "nn/threads.h"
 #include "train/trainer.h"
 
@@ -15,10 +17,17 @@ namespace dn::train {
 
 namespace {
 
+struct Timing {
+  double median, min;
+  double flops;  // counted in the warm-up (every update runs the same products)
+};
+
 // Median and minimum milliseconds of `repeats` runs after one warm-up (which also grows the tape arenas).
 template <typename Fn>
-std::pair<double, double> time_runs(int repeats, Fn&& run) {
+Timing time_runs(int repeats, Fn&& run) {
+  const double before = nn::gemm_flops();
   run();
+  const double flops = nn::gemm_flops() - before;
   std::vector<double> ms;
   for (int i = 0; i < repeats; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -26,7 +35,7 @@ std::pair<double, double> time_runs(int repeats, Fn&& run) {
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
   std::sort(ms.begin(), ms.end());
-  return {ms[ms.size() / 2], ms.front()};
+  return {ms[ms.size() / 2], ms.front(), flops};
 }
 
 }  // namespace
@@ -64,6 +73,8 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
   config.validate();
   const int64_t B = config.get_int("train.batch_size"), L = config.get_int("train.chunk_length");
   const int S = 64;
+  const double peak = nn::measure_gemm_peak_gflops(o.threads);
+  reset_peak_rss();  // the peak's matrices are not the rows' memory
   nn::set_num_threads(o.threads);
 
   Networks nets(config, o.action_dim, S);
@@ -103,8 +114,8 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
   };
   auto policy_update = [&] { nets.policy.update(tape, start_features, L * B, noise_rng); };
 
-  auto emit = [&](const char* name, std::pair<double, double> t) {
-    return on_row(TrainBenchRow{name, B, L, o.threads, o.repeats, t.first, t.second, peak_rss_mb()});
+  auto emit = [&](const char* name, const Timing& t) {
+    return on_row(TrainBenchRow{name, B, L, o.threads, o.repeats, t.median, t.min, peak_rss_mb(), t.flops, peak});
   };
   if (o.model_update) {
     if (!emit("model_update", time_runs(o.repeats, model_update))) return false;

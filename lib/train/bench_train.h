@@ -31,6 +31,8 @@ struct TrainBenchRow {
   double ms = 0, ms_min = 0;  // median and fastest of `repeats` runs after one warm-up
   double peak_rss_mb = 0;     // this process's VmHWM after the row (MiB); 0 if unavailable. A policy row
                               // run alone excludes the forward pass that makes its start states.
+  double flops = 0;           // FLOPs of one update: its matrix products, counted from their shapes (nn/flops.h)
+  double peak_gflops = 0;     // the GEMM peak at `threads`, measured before the rows (nn::measure_gemm_peak_gflops)
 };
 
 // Runs the rows in order and hands each to on_row; stops early when on_row returns false.

@@ -1,9 +1,10 @@
 // Conv2d and ConvTranspose2d: shape rules of the 64x64 encoder/decoder, values against direct loops,
-// finite-difference gradients with stride, and bitwise reproducibility.
+// finite-difference gradients with stride, bitwise reproducibility, and the counted FLOPs of products.
 #include <cstring>
 #include <functional>
 
 #include "gradcheck.h"
+#include "nn/flops.h"
 #include "nn/modules.h"
 #include "nn/threads.h"
 
@@ -221,4 +222,40 @@ TEST_CASE("deconv with fused ReLU and threaded linear layers are bitwise reprodu
   const auto a = run(), b = run();
   REQUIRE(a.size() == b.size());
   CHECK(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+}
+
+TEST_CASE("flops: every matrix product adds 2*m*n*k from its shapes, forward and for each gradient it makes") {
+  Rng rng(derive_seed(7, 7));
+  Tape t;
+  // Linear [5, 3] x [4, 3]^T: forward 2*5*3*4; backward the input and the weight gradient, the same each.
+  auto w = random_param(Shape{4, 3}, rng), b = random_param(Shape{4}, rng);
+  Var x = t.param(*random_param(Shape{5, 3}, rng));
+  double before = gemm_flops();
+  Var y = linear(x, t.param(*w), t.param(*b));
+  CHECK(gemm_flops() - before == 2.0 * 5 * 3 * 4);
+  before = gemm_flops();
+  t.backward(sum(y));
+  CHECK(gemm_flops() - before == 2 * 2.0 * 5 * 3 * 4);
+  // A constant input has no gradient: only the weight's product runs.
+  t.clear();
+  y = linear(t.constant(random_tensor(Shape{5, 3}, rng)), t.param(*w), t.param(*b));
+  before = gemm_flops();
+  t.backward(sum(y));
+  CHECK(gemm_flops() - before == 2.0 * 5 * 3 * 4);
+
+  // conv2d: 2 frames of [3, 8, 8], 4 filters 3x3, stride 1: output 6x6; the GEMM is [4, 27] x [27, 2*36].
+  t.clear();
+  auto cw = random_param(Shape{4, 3, 3, 3}, rng), cb = random_param(Shape{4}, rng);
+  before = gemm_flops();
+  Var c = conv2d(t.constant(random_tensor(Shape{2, 3, 8, 8}, rng)), t.param(*cw), t.param(*cb), 1);
+  CHECK(gemm_flops() - before == 2.0 * 4 * 27 * 72);
+  // Transposed: [2, 4, 6, 6] to 3 channels with 3x3 kernels: columns [27, 2*36] = [27, 4] x [4, 72].
+  auto dw = random_param(Shape{4, 3, 3, 3}, rng), db = random_param(Shape{3}, rng);
+  before = gemm_flops();
+  Var d = conv_transpose2d(c, t.param(*dw), t.param(*db), 1);
+  CHECK(gemm_flops() - before == 2.0 * 27 * 4 * 72);
+  before = gemm_flops();
+  t.backward(sum(d));
+  // deconv: weight and input gradients; conv: the weight gradient only (its input is a constant).
+  CHECK(gemm_flops() - before == 2 * 2.0 * 27 * 4 * 72 + 2.0 * 4 * 27 * 72);
 }
