@@ -48,40 +48,89 @@ struct Geometry {
   int64_t rows() const { return channels * kh * kw; }
 };
 
-// Writes frame columns into cols[:, 0:patches] of a matrix with leading dimension ld. With a mask, an
-// entry is zero where the mask (the ReLU output) is not positive.
-void im2col(const Geometry& g, const float* image, const float* mask, float* cols, int64_t ld) {
+// Column phases of an image for a strided window: phase r (0 <= r < stride) holds the columns r, r + s,
+// r + 2s, ... of every row, as [C, IH, width(r)], the phases one after another. A window row that starts
+// at column kj reads phase kj % s contiguously from kj / s, so im2col copies and col2im adds whole runs
+// (vectorised) instead of touching every s-th float (perf: the strided loops were 38% of a quick model
+// update). Stride 1 needs no split: its one phase is the image itself.
+constexpr int64_t kMaxStride = 8;
+
+struct Phases {
+  int64_t offset[kMaxStride] = {}, width[kMaxStride] = {};
+  explicit Phases(const Geometry& g) {
+    int64_t at = 0;
+    for (int64_t r = 0; r < g.stride; ++r) {
+      offset[r] = at;
+      width[r] = (g.iw - r + g.stride - 1) / g.stride;
+      at += g.channels * g.ih * width[r];
+    }
+  }
+  // Where the window row of channel c, kernel offsets (ki, kj), output row p starts.
+  int64_t at(const Geometry& g, int64_t c, int64_t ki, int64_t kj, int64_t p) const {
+    const int64_t r = kj % g.stride;
+    return offset[r] + (c * g.ih + p * g.stride + ki) * width[r] + kj / g.stride;
+  }
+};
+
+// Per-thread scratch that grows once and is reused by every later call: no allocation on the hot path.
+float* thread_scratch(int slot, int64_t count) {
+  thread_local std::vector<float> buffers[4];
+  auto& b = buffers[slot];
+  if (static_cast<int64_t>(b.size()) < count) b.resize(static_cast<size_t>(count));
+  return b.data();
+}
+
+// Writes frame columns into cols[:, 0:patches] of a matrix with leading dimension ld.
+void im2col(const Geometry& g, const float* image, float* cols, int64_t ld) {
+  const Phases ph(g);
+  const float* phases = image;
+  if (g.stride > 1) {
+    float* split = thread_scratch(3, g.image_size());
+    for (int64_t row = 0; row < g.channels * g.ih; ++row)
+      for (int64_t r = 0; r < g.stride; ++r) {
+        const float* src = image + row * g.iw + r;
+        float* dst = split + ph.offset[r] + row * ph.width[r];
+        for (int64_t j = 0; j < ph.width[r]; ++j) dst[j] = src[j * g.stride];
+      }
+    phases = split;
+  }
   for (int64_t c = 0; c < g.channels; ++c)
     for (int64_t ki = 0; ki < g.kh; ++ki)
       for (int64_t kj = 0; kj < g.kw; ++kj) {
         float* row = cols + ((c * g.kh + ki) * g.kw + kj) * ld;
         for (int64_t p = 0; p < g.ph; ++p) {
-          const int64_t offset = (c * g.ih + p * g.stride + ki) * g.iw + kj;
-          const float* src = image + offset;
+          // runs are short (2 to 32 floats): an inline loop beats a memcpy call
+          const float* src = phases + ph.at(g, c, ki, kj, p);
           float* dst = row + p * g.pw;
-          if (mask) {
-            const float* m = mask + offset;
-            for (int64_t q = 0; q < g.pw; ++q) dst[q] = m[q * g.stride] > 0.0f ? src[q * g.stride] : 0.0f;
-          } else if (g.stride == 1) {
-            std::memcpy(dst, src, static_cast<size_t>(g.pw) * sizeof(float));
-          } else {
-            for (int64_t q = 0; q < g.pw; ++q) dst[q] = src[q * g.stride];
-          }
+          for (int64_t q = 0; q < g.pw; ++q) dst[q] = src[q];
         }
       }
 }
 
 // Adds frame columns back into the image (the adjoint of im2col).
 void col2im(const Geometry& g, const float* cols, int64_t ld, float* image) {
+  const Phases ph(g);
+  float* phases = image;
+  if (g.stride > 1) {
+    phases = thread_scratch(3, g.image_size());
+    std::memset(phases, 0, static_cast<size_t>(g.image_size()) * sizeof(float));
+  }
   for (int64_t c = 0; c < g.channels; ++c)
     for (int64_t ki = 0; ki < g.kh; ++ki)
       for (int64_t kj = 0; kj < g.kw; ++kj) {
         const float* row = cols + ((c * g.kh + ki) * g.kw + kj) * ld;
         for (int64_t p = 0; p < g.ph; ++p) {
-          float* dst = image + (c * g.ih + p * g.stride + ki) * g.iw + kj;
+          float* dst = phases + ph.at(g, c, ki, kj, p);
           const float* src = row + p * g.pw;
-          for (int64_t q = 0; q < g.pw; ++q) dst[q * g.stride] += src[q];
+          for (int64_t q = 0; q < g.pw; ++q) dst[q] += src[q];
         }
+      }
+  if (g.stride > 1)
+    for (int64_t row = 0; row < g.channels * g.ih; ++row)
+      for (int64_t r = 0; r < g.stride; ++r) {
+        const float* src = phases + ph.offset[r] + row * ph.width[r];
+        float* dst = image + row * g.iw + r;
+        for (int64_t j = 0; j < ph.width[r]; ++j) dst[j * g.stride] += src[j];
       }
 }
 
@@ -89,14 +138,6 @@ void col2im(const Geometry& g, const float* cols, int64_t ld, float* image) {
 int64_t chunk_frames(const Geometry& g) {
   const int64_t per_frame = std::max<int64_t>(1, g.rows() * g.patches());
   return std::clamp<int64_t>((int64_t{1} << 18) / per_frame, 1, std::max<int64_t>(g.frames, 1));
-}
-
-// Per-thread scratch that grows once and is reused by every later call: no allocation on the hot path.
-float* thread_scratch(int slot, int64_t count) {
-  thread_local std::vector<float> buffers[3];
-  auto& b = buffers[slot];
-  if (static_cast<int64_t>(b.size()) < count) b.resize(static_cast<size_t>(count));
-  return b.data();
 }
 
 float activate(float v, bool relu) { return relu && v < 0.0f ? 0.0f : v; }
@@ -135,7 +176,7 @@ void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const flo
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* cols = thread_scratch(0, K * ld);
     float* res = thread_scratch(1, out_ch * ld);
-    for (int64_t f = 0; f < nf; ++f) im2col(g, x + (f0 + f) * g.image_size(), nullptr, cols + f * P, ld);
+    for (int64_t f = 0; f < nf; ++f) im2col(g, x + (f0 + f) * g.image_size(), cols + f * P, ld);
     Map(res, out_ch, ld).noalias() = CMap(w, out_ch, K) * CMap(cols, K, ld);
     for (int64_t f = 0; f < nf; ++f)
       for (int64_t o = 0; o < out_ch; ++o) {
@@ -172,7 +213,7 @@ void conv2d_backward(Tape& t, int32_t id) {
     if (gb_part) Eigen::Map<Eigen::VectorXf>(gb_part + tid * O, O) += G.rowwise().sum();
     float* cols = thread_scratch(0, K * ld);
     if (gw_part) {
-      for (int64_t f = 0; f < nf; ++f) im2col(g, c.x + (f0 + f) * g.image_size(), nullptr, cols + f * P, ld);
+      for (int64_t f = 0; f < nf; ++f) im2col(g, c.x + (f0 + f) * g.image_size(), cols + f * P, ld);
       Map(gw_part + tid * O * K, O, K).noalias() += G * CMap(cols, K, ld).transpose();
     }
     if (c.gx) {
@@ -248,7 +289,7 @@ void deconv_backward(Tape& t, int32_t id) {
         for (int64_t i = 0; i < g.image_size(); ++i) masked[i] = y[i] > 0.0f ? gy[i] : 0.0f;
         gy = masked;
       }
-      im2col(g, gy, nullptr, gcols + f * P, ld);
+      im2col(g, gy, gcols + f * P, ld);
       if (gb_part)
         for (int64_t ch = 0; ch < g.channels; ++ch) {
           float s = 0.0f;
@@ -285,9 +326,10 @@ Var record_conv(Var x, Var w, Var b, const Shape& out, BackwardFn backward, int 
 
 void check_conv_args(Var x, Var w, Var b, int stride, int64_t bias_size, const char* op) {
   check_same_tape(x, w, op);
-  if (x.shape().rank() != 4 || w.shape().rank() != 4 || stride < 1)
-    fail(DN_EINVAL, std::string(op) + ": needs x [N, C, H, W], w of rank 4 and stride >= 1; got " + x.shape().str() +
-                        ", " + w.shape().str());
+  if (x.shape().rank() != 4 || w.shape().rank() != 4 || stride < 1 || stride > kMaxStride)
+    fail(DN_EINVAL, std::string(op) + ": needs x [N, C, H, W], w of rank 4 and a stride in [1, " +
+                        std::to_string(kMaxStride) + "]; got " + x.shape().str() + ", " + w.shape().str() +
+                        ", stride " + std::to_string(stride));
   if (b.valid()) {
     check_same_tape(x, b, op);
     if (!(b.shape() == Shape{bias_size}))

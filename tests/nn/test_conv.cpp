@@ -228,8 +228,8 @@ TEST_CASE("flops: every matrix product adds 2*m*n*k from its shapes, forward and
   Rng rng(derive_seed(7, 7));
   Tape t;
   // Linear [5, 3] x [4, 3]^T: forward 2*5*3*4; backward the input and the weight gradient, the same each.
-  auto w = random_param(Shape{4, 3}, rng), b = random_param(Shape{4}, rng);
-  Var x = t.param(*random_param(Shape{5, 3}, rng));
+  auto w = random_param(Shape{4, 3}, rng), b = random_param(Shape{4}, rng), xp = random_param(Shape{5, 3}, rng);
+  Var x = t.param(*xp);
   double before = gemm_flops();
   Var y = linear(x, t.param(*w), t.param(*b));
   CHECK(gemm_flops() - before == 2.0 * 5 * 3 * 4);
