@@ -66,6 +66,15 @@ add_subdirectory(lib)
 add_subdirectory(envs)
 add_subdirectory(bindings_c)
 add_subdirectory(cli)
+
+# The PyTorch references of `denoise bench ... --torch`: copied next to the build's bin/ as they are
+# installed (share/denoise/torch), so the CLI finds them from a build tree and from an install alike.
+set(DENOISE_TORCH_SCRIPTS bench/torch/denoise_torch.py bench/nn/encdec_torch.py bench/nn/gru_mlp.py)
+foreach(script IN LISTS DENOISE_TORCH_SCRIPTS)
+  get_filename_component(script_name ${script} NAME)
+  configure_file(${script} ${PROJECT_BINARY_DIR}/share/denoise/torch/${script_name} COPYONLY)
+endforeach()
+install(PROGRAMS ${DENOISE_TORCH_SCRIPTS} DESTINATION ${CMAKE_INSTALL_DATADIR}/denoise/torch)
 if(DENOISE_BUILD_BENCH)
   add_subdirectory(bench/nn)
   add_subdirectory(bench/envs)

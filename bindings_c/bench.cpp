@@ -61,32 +61,50 @@ DN_API void dn_bench_train_params_init(dn_bench_train_params* params) {
                                     DN_BENCH_TRAIN_ALL, 0, 1, nullptr, 0};
 }
 
+namespace {
+
+// The options of dn_bench_train_params, checked.
+dn::train::TrainBenchOptions train_options(const dn_bench_train_params* params) {
+  dn_bench_train_params p;
+  dn_bench_train_params_init(&p);
+  if (params) {
+    check_struct_size(params->struct_size, sizeof(dn_bench_train_params), "dn_bench_train_params");
+    p = *params;
+  }
+  dn::train::TrainBenchOptions o;
+  if (p.preset) o.preset = p.preset;
+  if (p.model) o.model = p.model;
+  o.batch = p.batch;
+  o.chunk = p.chunk;
+  o.action_dim = p.action_dim;
+  o.threads = p.threads;
+  o.repeats = p.repeats;
+  o.model_update = (p.rows & DN_BENCH_TRAIN_MODEL) != 0;
+  o.policy_update = (p.rows & DN_BENCH_TRAIN_POLICY) != 0;
+  o.seed = p.seed;
+  o.release_grads = p.release_grads != 0;
+  if (p.settings_count > 0) require(p.settings, "dn_bench_train_params.settings");
+  for (size_t i = 0; i < p.settings_count; ++i) {
+    require(p.settings[i], "dn_bench_train_params.settings[i]");
+    o.settings.emplace_back(p.settings[i]);
+  }
+  return o;
+}
+
+}  // namespace
+
+DN_API dn_status dn_bench_train_write_case(const dn_bench_train_params* params, const char* path) {
+  return guard(__func__, [&]() -> dn_status {
+    require(path, "path");
+    dn::train::write_torch_case(train_options(params), path);
+    return DN_OK;
+  });
+}
+
 DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_bench_row_fn on_row, void* user_data) {
   return guard(__func__, [&]() -> dn_status {
     require(reinterpret_cast<const void*>(on_row), "on_row");
-    dn_bench_train_params p;
-    dn_bench_train_params_init(&p);
-    if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_bench_train_params), "dn_bench_train_params");
-      p = *params;
-    }
-    dn::train::TrainBenchOptions o;
-    if (p.preset) o.preset = p.preset;
-    if (p.model) o.model = p.model;
-    o.batch = p.batch;
-    o.chunk = p.chunk;
-    o.action_dim = p.action_dim;
-    o.threads = p.threads;
-    o.repeats = p.repeats;
-    o.model_update = (p.rows & DN_BENCH_TRAIN_MODEL) != 0;
-    o.policy_update = (p.rows & DN_BENCH_TRAIN_POLICY) != 0;
-    o.seed = p.seed;
-    o.release_grads = p.release_grads != 0;
-    if (p.settings_count > 0) require(p.settings, "dn_bench_train_params.settings");
-    for (size_t i = 0; i < p.settings_count; ++i) {
-      require(p.settings[i], "dn_bench_train_params.settings[i]");
-      o.settings.emplace_back(p.settings[i]);
-    }
+    const dn::train::TrainBenchOptions o = train_options(params);
     const std::string cpu = dn::nn::cpu_model();
     const bool completed = dn::train::run_train_benchmarks(o, [&](const dn::train::TrainBenchRow& r) {
       const double gflops = r.flops / r.ms * 1e-6;

@@ -1,5 +1,5 @@
 // denoise bench: timing of environments (single-threaded), of the network engine and of one training
-// iteration, optionally side by side with the PyTorch reference (torch_ref/) run interleaved with ours.
+// iteration, optionally side by side with the PyTorch reference (bench/torch, bench/nn) run interleaved with ours.
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -154,23 +154,35 @@ std::string shell_quote(const std::string& s) {
   return q + "'";
 }
 
-// How the PyTorch reference is run: Debian's python3-torch with OpenBLAS, `threads` threads.
+// The directory of this executable (from /proc/self/exe).
+std::string executable_dir() {
+  std::array<char, 4096> self{};
+  const ssize_t n = readlink("/proc/self/exe", self.data(), self.size() - 1);
+  if (n <= 0) throw CliError("cannot find this executable (/proc/self/exe)");
+  std::string path(self.data(), static_cast<size_t>(n));
+  return path.substr(0, path.find_last_of('/'));
+}
+
+// How the PyTorch reference is run: Debian's python3-torch with OpenBLAS, `threads` threads. The scripts
+// (bench/torch/denoise_torch.py, bench/nn/encdec_torch.py, bench/nn/gru_mlp.py) sit in share/denoise/torch
+// beside bin/, in the build tree as in an install.
 struct TorchRef {
   bool enabled = false;
   int repeats = 0;                        // timed torch runs per measurement; 0: the same as ours
-  std::string dir;                        // holds encdec.py, bench_wm.py
+  std::string dir;                        // --torch-ref; empty: $DENOISE_TORCH_REF, then BIN/../share/denoise/torch
   std::string python = "/usr/bin/python3";
   std::string blas_dir = "/usr/lib/x86_64-linux-gnu/openblas-pthread";
 
   std::string resolved_dir() const {
     if (!dir.empty()) return dir;
     if (const char* e = std::getenv("DENOISE_TORCH_REF"); e && *e) return e;
-    throw CliError("--torch needs the PyTorch reference scripts (encdec.py, bench_wm.py): pass --torch-ref DIR or set DENOISE_TORCH_REF");
+    return executable_dir() + "/../share/denoise/torch";
   }
   std::string script(const char* name) const {
     const std::string path = resolved_dir() + "/" + name;
     if (access(path.c_str(), R_OK) != 0)
-      throw CliError("PyTorch reference " + path + " not found (use --torch-ref DIR or DENOISE_TORCH_REF)");
+      throw CliError("PyTorch reference " + path + " not found (it is built and installed into share/denoise/torch "
+                     "beside bin/; --torch-ref DIR or DENOISE_TORCH_REF point elsewhere)");
     return path;
   }
   // Environment prefix: OpenBLAS first on the library path, thread counts for OpenMP and OpenBLAS.
@@ -192,7 +204,7 @@ void add_torch_options(CLI::App* cmd, TorchRef& torch, int& rounds) {
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   cmd->add_option("--torch-ref", torch.dir,
-                  "Directory of the PyTorch reference scripts (default $DENOISE_TORCH_REF; no built-in default)");
+                  "Directory of the PyTorch reference scripts (default $DENOISE_TORCH_REF, else share/denoise/torch beside bin/)");
   cmd->add_option("--python", torch.python, "Python with torch (Debian python3-torch)")->capture_default_str();
 }
 
@@ -356,30 +368,25 @@ void run_nn_bench(const NnBenchOptions& o) {
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
         const std::string out = run_command(o.torch.command(
-            c.threads, "encdec.py",
-            std::to_string(c.frames) + " " + std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
-        torch = json_number(last_line_with(out, "\"ms\"", "encdec.py"), "ms");
+            c.threads, "encdec_torch.py",
+            "encdec " + std::to_string(c.frames) + " " + std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
+        torch = json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms");
       } else if (c.name == "gru_mlp_fwd_bwd") {
         const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_GRU_MLP, {}).at(0).row;
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        // bench/nn/gru_mlp.py, the twin of our row, lives beside this tool's sources; look next to torch_ref too
-        std::string script = o.torch.resolved_dir() + "/gru_mlp.py";
-        if (access(script.c_str(), R_OK) != 0) script = "bench/nn/gru_mlp.py";
-        if (access(script.c_str(), R_OK) != 0) continue;
-        const std::string out = run_command(o.torch.env(c.threads) + shell_quote(o.torch.python) + " " +
-                                            shell_quote(script) + " " + std::to_string(c.threads) + " " +
-                                            std::to_string(torch_repeats) + " 2>&1");
+        const std::string out = run_command(
+            o.torch.command(c.threads, "gru_mlp.py", std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
         torch = json_number(last_line_with(out, "\"ms\"", "gru_mlp.py"), "ms");
       } else {
         const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_MATMUL, {}).at(0).row;
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        const std::string out = run_command(o.torch.command(
-            c.threads, "bench_wm.py", "--mode matmul --pin none --threads " + std::to_string(c.threads)));
-        torch = 1000.0 * json_number(last_line_with(out, "RESULT ", "bench_wm.py"), "median_s");
+        const std::string out = run_command(
+            o.torch.command(c.threads, "encdec_torch.py", "matmul " + std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
+        torch = json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms");
       }
       c.ours.push_back(ours);
       c.torch.push_back(torch);
@@ -407,6 +414,8 @@ struct TrainBenchOptions {
   std::vector<std::string> settings;  // --set key=value
   int rounds = 1;
   TorchRef torch;
+  std::string write_case;  // --write-case FILE: write the PyTorch reference's input and stop
+  bool torch_check = false;  // --torch-check: write a case and have the reference check its losses
 };
 
 uint32_t train_row_bit(const std::string& name) {
@@ -436,8 +445,9 @@ std::string json_cpu_model(const std::string& line) {
   return line.substr(at + key.size(), end == std::string::npos ? std::string::npos : end - at - key.size());
 }
 
-// Runs the rows in this process and prints them.
-void run_train_rows_here(const TrainBenchOptions& o, int threads, int batch, int chunk, uint32_t rows, bool json) {
+// The C API's parameters for one configuration; `settings` holds the pointers and must outlive them.
+dn_bench_train_params train_params(const TrainBenchOptions& o, int threads, int batch, int chunk, uint32_t rows,
+                                   std::vector<const char*>& settings) {
   dn_bench_train_params p;
   dn_bench_train_params_init(&p);
   p.preset = o.preset.c_str();
@@ -448,10 +458,17 @@ void run_train_rows_here(const TrainBenchOptions& o, int threads, int batch, int
   p.repeats = o.repeats;
   p.rows = rows;
   p.release_grads = o.keep_grads ? 0 : 1;
-  std::vector<const char*> settings;
+  settings.clear();
   for (const auto& s : o.settings) settings.push_back(s.c_str());
   p.settings = settings.data();
   p.settings_count = settings.size();
+  return p;
+}
+
+// Runs the rows in this process and prints them.
+void run_train_rows_here(const TrainBenchOptions& o, int threads, int batch, int chunk, uint32_t rows, bool json) {
+  std::vector<const char*> settings;
+  const dn_bench_train_params p = train_params(o, threads, batch, chunk, rows, settings);
   bool as_json = json;
   check(dn_bench_train_run(
       &p,
@@ -462,7 +479,7 @@ void run_train_rows_here(const TrainBenchOptions& o, int threads, int batch, int
       &as_json));
 }
 
-// One row in a fresh child process of this tool, so its peak RSS is the row's alone (as bench_wm.py
+// One row in a fresh child process of this tool, so its peak RSS is the row's alone (as the reference
 // runs one configuration per process). Returns the child's JSON line.
 std::string run_train_row_child(const TrainBenchOptions& o, int threads, int batch, int chunk, const std::string& row) {
   std::array<char, 4096> self{};
@@ -478,12 +495,43 @@ std::string run_train_row_child(const TrainBenchOptions& o, int threads, int bat
   return last_line_with(run_command(cmd + " 2>&1"), "\"ms\"", "denoise bench train --child");
 }
 
+// A temporary directory for case files, removed with its files when the object goes.
+struct TempDir {
+  std::string path;
+  TempDir() {
+    std::string tmpl = (std::getenv("TMPDIR") ? std::string(std::getenv("TMPDIR")) : std::string("/tmp")) + "/denoise-bench-XXXXXX";
+    if (!mkdtemp(tmpl.data())) throw CliError("cannot create a temporary directory " + tmpl);
+    path = tmpl;
+  }
+  ~TempDir() { std::system(("rm -rf " + shell_quote(path)).c_str()); }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+};
+
+void write_case(const TrainBenchOptions& o, int threads, int batch, int chunk, const std::string& path) {
+  std::vector<const char*> settings;
+  const dn_bench_train_params p = train_params(o, threads, batch, chunk, DN_BENCH_TRAIN_ALL, settings);
+  check(dn_bench_train_write_case(&p, path.c_str()));
+}
+
 void run_train_bench(const TrainBenchOptions& o) {
   uint32_t bits = 0;
   for (const auto& r : o.rows) bits |= train_row_bit(r);
-  if (o.torch.enabled && !o.settings.empty())
-    throw CliError("--set changes the networks or batch, and the PyTorch reference runs the preset's architecture: "
-                   "drop --torch or --set");
+  if (!o.write_case.empty()) {
+    write_case(o, o.threads.front(), o.batch, o.chunk, o.write_case);
+    std::fprintf(stderr, "wrote %s\n", o.write_case.c_str());
+    return;
+  }
+  if (o.torch_check) {
+    // Our losses, gradient norms and updated parameters against the PyTorch reference's on one case.
+    TempDir dir;
+    const std::string path = dir.path + "/case.safetensors";
+    write_case(o, o.threads.front(), o.batch, o.chunk, path);
+    const std::string out =
+        run_command(o.torch.command(1, "denoise_torch.py", "check " + shell_quote(path)));
+    std::printf("%s", out.c_str());
+    return;
+  }
   for (const auto& s : o.settings)
     if (s.rfind("train.batch_size", 0) == 0 || s.rfind("train.chunk_length", 0) == 0)
       throw CliError("--set " + s + ": use --batch and --chunk for the batch shape");
@@ -502,6 +550,7 @@ void run_train_bench(const TrainBenchOptions& o) {
     for (const auto& [b, l] : shapes)
       for (const auto& r : o.rows) rows.emplace_back(r, b * l, threads, b, l);
   const int rounds = o.torch.enabled ? o.rounds : 1;
+  TempDir cases;  // the reference's input, one case per batch shape
   int machine_line_threads = 0;  // the thread count whose machine line was printed last
   for (int round = 0; round < rounds; ++round)
     for (auto& c : rows) {
@@ -525,13 +574,15 @@ void run_train_bench(const TrainBenchOptions& o) {
         std::fflush(stdout);
         continue;
       }
-      const std::string mode = c.name == "model_update" ? "wm" : "ac";
+      // The reference runs the same networks, settings and batch: the case our side writes for the shape.
+      const std::string case_path = cases.path + "/case-" + std::to_string(c.batch) + "x" + std::to_string(c.chunk) + ".safetensors";
+      if (access(case_path.c_str(), R_OK) != 0) write_case(o, c.threads, c.batch, c.chunk, case_path);
+      const std::string mode = c.name == "model_update" ? "model" : "policy";
       const std::string out = run_command(o.torch.command(
-          c.threads, "bench_wm.py",
-          "--mode " + mode + " --batch " + std::to_string(c.batch) + " --seq " + std::to_string(c.chunk) +
-              " --threads " + std::to_string(c.threads) + " --steps " +
-              std::to_string(o.torch.repeats > 0 ? o.torch.repeats : o.repeats) + " --pin none"));
-      const std::string line = last_line_with(out, "RESULT ", "bench_wm.py");
+          c.threads, "denoise_torch.py",
+          "time " + shell_quote(case_path) + " --mode " + mode + " --threads " + std::to_string(c.threads) +
+              " --repeats " + std::to_string(o.torch.repeats > 0 ? o.torch.repeats : o.repeats)));
+      const std::string line = last_line_with(out, "RESULT ", "denoise_torch.py");
       c.torch.push_back(1000.0 * json_number(line, "median_s"));
       c.torch_rss.push_back(json_number(line, "peak_rss_mib"));
       c.ratios.push_back(c.ours.back() / c.torch.back());
@@ -597,7 +648,11 @@ void add_bench_command(CLI::App& app) {
   train->add_option("--rows", train_opts->rows, "Rows to run: model_update, policy_update")
       ->delimiter(',')
       ->capture_default_str();
-  train->add_option("--set", train_opts->settings, "Config setting key=value on the preset (repeatable; not with --torch)");
+  train->add_option("--set", train_opts->settings, "Config setting key=value on the preset (repeatable)");
+  train->add_option("--write-case", train_opts->write_case,
+                    "Write the PyTorch reference's input for this configuration (networks, batch, our losses) and stop");
+  train->add_flag("--torch-check", train_opts->torch_check,
+                  "Check the PyTorch reference's losses, gradient norms and updated parameters against ours on this configuration");
   train->add_flag("--json", train_opts->json, "One JSON object per line");
   train->add_flag("--keep-grads", train_opts->keep_grads,
                   "Keep every intermediate gradient until the update ends (default: recycle them, as PyTorch frees them)");

@@ -3,58 +3,36 @@
 
 It trains a fresh world model alone on the replay episodes of a run directory, holds the last E episodes
 out, and every K updates prints the train and held-out reward MSE and R^2 (the fraction of reward variance
-explained), in model_fit's format. The networks, loss and optimiser step are the PyTorch reference in
-/work/shared/anchors/torch_ref/bench_wm.py, which mirrors the official Denoised MDP code. This script does
-not copy them: it imports that module and reuses World, Encoder, Decoder, wm_forward_loss and OptimWrapper's
-Adam. Compare the two learning curves update by update. If torch generalises reward to held-out episodes
-and our C++ world model does not, our model has a bug. If neither does, the cause is the data or the compute.
+explained), in model_fit's format. The world model is the project's PyTorch reference
+(bench/torch/denoise_torch.py, checked loss-equal to ours by the cli_torch_reference test), built from the
+run's own config.toml with the --set overrides, as model_fit builds ours. If torch generalises reward to
+held-out episodes and our C++ world model does not, our model has a bug; if neither does, the cause is the
+data or the compute.
 
-Run it next to model_fit with the same arguments. Use Debian's python3-torch: /usr/bin/python3 has torch
-1.13 and numpy. Torch's BLAS should be OpenBLAS (libopenblas0-pthread, the Debian alternative in use here),
-not the reference BLAS.
+Run it next to model_fit with the same arguments, with Debian's python3-torch (/usr/bin/python3) and
+OpenBLAS as torch's BLAS (libopenblas0-pthread), not the reference BLAS:
 
   build/bin/model_fit /work/runs/Q --batch 16 --chunk 32 --updates 3000 --eval-every 250 --holdout 8 --threads 2
   /usr/bin/python3 bench/train/torch_model_fit.py /work/runs/Q --batch 16 --chunk 32 --updates 3000 --eval-every 250 --holdout 8 --threads 2
 
-(build/bin/model_fit is where the default build puts it.) For model_fit's `--set model.cnn_depth=16`, pass
-`--cnn-depth 16` here (`--set model.cnn_depth=16` is also accepted). bench_wm's Encoder and Decoder take a
-filter base `fb`, but its World always builds the default of 32. So for another depth this script replaces
-world.encoder_model and world.observation_model with bench_wm.Encoder(fb=D) and bench_wm.Decoder(fb=D).
-
-What it mirrors, from model_fit and our quick preset with beta_y = 1:
-  * Episodes: RUN/replay/episode-NNNNNN.safetensors, read from index 0 up to the first missing file. The
-    safetensors format is parsed with numpy: an 8-byte little-endian header length, a JSON header, then raw
-    bytes. The files hold actions F32 [N, A], rewards F32 [N] and frames U8 [N, 64, 64, 3]. Entry t holds
-    (a_{t-1}, r_t, o_t), and entry 0 is (0, 0, reset frame). The last E episodes are held out. Reward mean
-    and variance are taken per step over entries t >= 1 of each split.
+What it mirrors of model_fit:
+  * Episodes: RUN/replay/episode-NNNNNN.safetensors, read from index 0 up to the first missing file (actions
+    F32 [N, A], rewards F32 [N], frames U8 [N, 64, 64, 3]; entry t holds (a_{t-1}, r_t, o_t)). The last E
+    episodes are held out. Reward mean and variance are taken per step over entries t >= 1 of each split.
   * Chunks, as in lib/train/replay.cpp: an episode of N entries has weight N - L + 1 and a uniform start in
-    [0, N - L]. One uniform draw over all chunk starts picks both. `--official-sampling` gives the
-    official rule instead (algorithm.md section 3): weight max(0, N - L), start in [0, N - L).
-    The batch is time-major: actions [L, B, A], rewards [L, B], and obs [L, B, 3, 64, 64] =
-    uint8 / 255 - 0.5, as in model::frames_to_model_input. This is the layout bench_wm.make_data builds.
-  * Loss: bench_wm.wm_forward_loss, i.e. -log N(o; mu, 1) summed over pixels, plus -log N(r; r_x + r_y, 1),
-    plus alpha * (mean max(KL_x, 3) + beta_y * mean KL_y).
-  * Optimiser: Adam, lr 6e-4, eps 1e-7, betas (0.9, 0.999), over the transition, reward, encoder and
-    decoder, with the global gradient norm clipped to 100.
-  * Defaults: alpha 1, beta_y 1 (bench_wm's own default is 0.25), free nats 3 on KL_x, batch 16,
-    chunk 32.
-  * Printed terms are window means since the last eval. kl_x is printed without the clamp, as model_fit
-    prints it; bench_wm's own kl_x term is the clamped one. The grad norm is the norm before clipping.
-  * Held-out reward MSE: 4 batches, drawn each eval by a sampler reseeded with 13, so every eval sees the
-    same chunks. They go through a no-grad forward pass whose posterior noise comes from the training noise
-    stream, as in model_fit.
-  * Timing: after each eval line the seconds per update go to stderr, so stdout matches model_fit's
-    format line for line.
+    [0, N - L]; `--official-sampling` gives the official rule (weight max(0, N - L), start in [0, N - L)).
+    Batches are time-major, frames as uint8 / 255 - 0.5.
+  * Loss, Adam and clipping: the reference's, with the run's config (model.lr, model.adam_eps,
+    model.grad_clip, the KL weights and sizes).
+  * Printed terms are window means since the last eval; kl_x is unclamped; the grad norm is before clipping.
+  * Held-out reward MSE: 4 batches, drawn each eval by a sampler reseeded with 13 (the same chunks every
+    eval), through a no-grad forward pass.
+  * Timing: after each eval line the seconds per update go to stderr.
 
-The two programs' random streams differ (parameter init, replay sampling, noise). Compare the curves, not
-single numbers. bench_wm fixes the latent sizes (x and y: belief 120, state 20; no z), the embedding
-(1024), the decoder hidden layer (1024), the reward hidden layers (400), min_std (0.1) and 64x64 frames.
-If RUN/config.toml asks for anything else, the script warns on stderr, because model_fit would then train a
-different model.
+The random streams differ from model_fit's (init, replay sampling, noise): compare curves, not numbers.
 
 Options: RUN [--batch B] [--chunk L] [--updates N] [--eval-every K] [--holdout E] [--threads T]
-         [--seed S] [--lr X] [--beta-y X] [--cnn-depth D] [--set key=value]... [--official-sampling]
-         [--no-jit] [--torch-ref DIR]
+         [--seed S] [--set key=value]... [--official-sampling]
 """
 
 import argparse
@@ -65,31 +43,13 @@ import time
 
 import numpy as np
 
-DEFAULT_TORCH_REF = '/work/shared/anchors/torch_ref'
-
-# --set keys this twin understands (model_fit's config names) -> attribute of the parsed options.
-SET_KEYS = {
-    'model.cnn_depth': ('cnn_depth', int),
-    'model.lr': ('lr', float),
-    'model.adam_eps': ('adam_eps', float),
-    'model.grad_clip': ('grad_clip', float),
-    'model.kl.alpha': ('alpha', float),
-    'model.kl.beta_y': ('beta_y', float),
-    'model.kl.free_nats_x': ('free_nats_x', float),
-}
-
-# Keys of RUN/config.toml that bench_wm cannot change; a run asking for other values gets a warning.
-FIXED_KEYS = {
-    'model.x.belief_size': 120, 'model.x.state_size': 20, 'model.y.belief_size': 120, 'model.y.state_size': 20,
-    'model.z.belief_size': 0, 'model.z.state_size': 0, 'model.embedding_size': 1024, 'model.decoder_hidden': 1024,
-    'model.reward_hidden': 400, 'model.min_std': 0.1, 'model.kl.beta_x': 1.0, 'model.kl.beta_free_nats_x': -1.0,
-    'model.kl.free_nats_y': 0.0, 'model.kind': 'denoised',
-}
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'torch'))
+import denoise_torch  # noqa: E402  (bench/torch/denoise_torch.py)
 
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('run', help='run directory holding replay/episode-NNNNNN.safetensors')
+    p.add_argument('run', help='run directory holding config.toml and replay/episode-NNNNNN.safetensors')
     p.add_argument('--batch', type=int, default=16)
     p.add_argument('--chunk', type=int, default=32)
     p.add_argument('--updates', type=int, default=2000)
@@ -97,29 +57,31 @@ def parse_args(argv=None):
     p.add_argument('--holdout', type=int, default=3)
     p.add_argument('--threads', type=int, default=2)
     p.add_argument('--seed', type=int, default=1, help='parameter init and noise (torch) and replay sampling')
-    p.add_argument('--lr', type=float, default=6e-4)
-    p.add_argument('--beta-y', type=float, default=1.0)
-    p.add_argument('--alpha', type=float, default=1.0)
-    p.add_argument('--free-nats-x', type=float, default=3.0)
-    p.add_argument('--adam-eps', type=float, default=1e-7)
-    p.add_argument('--grad-clip', type=float, default=100.0)
-    p.add_argument('--cnn-depth', type=int, default=32, help='filter base of encoder and decoder (bench_wm fb)')
-    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
-                   help='model_fit-style override, one of: ' + ', '.join(SET_KEYS))
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE', help='a config key of the run, as model_fit takes it')
     p.add_argument('--official-sampling', action='store_true',
                    help='official chunk starts [0, N-L) weighted by N-L instead of replay.cpp\'s [0, N-L]')
-    p.add_argument('--no-jit', action='store_true', help='run the RSSM loop eagerly instead of TorchScript')
-    p.add_argument('--torch-ref', default=DEFAULT_TORCH_REF, help='directory holding bench_wm.py')
     a = p.parse_args(argv)
-    for s in a.set:
-        key, eq, value = s.partition('=')
-        if not eq or key.strip() not in SET_KEYS:
-            p.error(f'--set {s}: supported keys are {", ".join(SET_KEYS)}')
-        attr, cast = SET_KEYS[key.strip()]
-        setattr(a, attr, cast(value.strip()))
     if a.batch < 1 or a.chunk < 1 or a.updates < 1 or a.eval_every < 1 or a.holdout < 1 or a.threads < 1:
         p.error('batch, chunk, updates, eval-every, holdout and threads must be positive')
     return a
+
+
+def run_config(run, settings):
+    """RUN/config.toml as dotted keys, with --set key=value applied (typed like the run's value)."""
+    import tomllib
+    path = os.path.join(run, 'config.toml')
+    if not os.path.exists(path):
+        raise SystemExit(f'torch_model_fit: no {path}')
+    with open(path, 'rb') as f:
+        config = denoise_torch.flatten(tomllib.load(f))
+    for s in settings:
+        key, eq, value = s.partition('=')
+        key = key.strip()
+        if not eq or key not in config:
+            raise SystemExit(f'--set {s}: not a key of {path}')
+        old = config[key]
+        config[key] = (value.strip().lower() == 'true') if isinstance(old, bool) else type(old)(value.strip().strip('"'))
+    return config
 
 
 # ----------------------------------------------------------------------------------------------
@@ -168,7 +130,7 @@ def load_episodes(run):
         if t['rewards'].ndim != 1 or t['frames'].shape != (n, 64, 64, 3) or t['actions'].ndim != 2 or \
                 t['actions'].shape[0] != n or t['frames'].dtype != np.uint8:
             raise ValueError(f'{path}: shapes {t["frames"].shape} {t["actions"].shape} {t["rewards"].shape} '
-                             'are not [N, 64, 64, 3] uint8, [N, A], [N] (bench_wm is 64x64x3 only)')
+                             'are not [N, 64, 64, 3] uint8, [N, A], [N] (the reference is 64x64x3 here)')
         episodes.append(dict(frames=t['frames'], actions=t['actions'].astype(np.float32),
                              rewards=t['rewards'].astype(np.float32)))
     return episodes
@@ -211,60 +173,11 @@ class Sampler:
 
 
 def to_model_batch(torch, sample):
-    """(actions [L,B,A], rewards [L,B], obs [L,B,3,64,64] in [-0.5, 0.5]): bench_wm.make_data's layout."""
+    """(actions [L,B,A], rewards [L,B], obs [L,B,3,64,64] in [-0.5, 0.5]), time-major."""
     frames, actions, rewards = sample
     obs = torch.from_numpy(frames).permute(0, 1, 4, 2, 3).float().div_(255).sub_(0.5).contiguous()
     return torch.from_numpy(actions), torch.from_numpy(rewards), obs
 
-
-# ----------------------------------------------------------------------------------------------
-# bench_wm import and the model
-# ----------------------------------------------------------------------------------------------
-def import_bench_wm(torch_ref, threads):
-    """bench_wm parses sys.argv when it is imported and sets OMP_NUM_THREADS before it imports torch. So
-    give it an argv of its own."""
-    if not os.path.exists(os.path.join(torch_ref, 'bench_wm.py')):
-        raise SystemExit(f'torch_model_fit: no bench_wm.py in {torch_ref} (see --torch-ref)')
-    os.environ['OMP_NUM_THREADS'] = str(threads)
-    sys.path.insert(0, torch_ref)
-    saved = sys.argv
-    sys.argv = [os.path.join(torch_ref, 'bench_wm.py'), '--threads', str(threads)]
-    try:
-        import bench_wm
-    finally:
-        sys.argv = saved
-    return bench_wm
-
-
-def check_run_config(run, a):
-    path = os.path.join(run, 'config.toml')
-    if not os.path.exists(path):
-        return
-    try:
-        import tomllib
-        with open(path, 'rb') as f:
-            cfg = tomllib.load(f)
-    except Exception as e:  # noqa: BLE001  (advisory check only)
-        print(f'# warning: cannot read {path}: {e}', file=sys.stderr)
-        return
-
-    def flat(d, prefix=''):
-        for k, v in d.items():
-            if isinstance(v, dict):
-                yield from flat(v, prefix + k + '.')
-            else:
-                yield prefix + k, v
-    values = dict(flat(cfg))
-    used = {k: getattr(a, attr) for k, (attr, _) in SET_KEYS.items()}
-    for k, want in list(used.items()) + list(FIXED_KEYS.items()):
-        if k not in values:
-            continue
-        have = values[k]
-        same = have == want if isinstance(want, str) else abs(float(have) - float(want)) <= 1e-6 * max(1.0, abs(float(want)))
-        if not same:
-            fixed = ' (fixed in bench_wm)' if k in FIXED_KEYS else ''
-            print(f'# warning: {path} has {k} = {have}, this twin uses {want}{fixed}; model_fit uses the run\'s value'
-                  ' unless it is given the matching --set', file=sys.stderr)
 
 
 def main():
@@ -277,59 +190,21 @@ def main():
     te_mean, te_var = reward_stats(te)
     print('episodes: %d train (reward mean %.3f var %.3f), %d held out (mean %.3f var %.3f)'
           % (len(tr), tr_mean, tr_var, len(te), te_mean, te_var), flush=True)
-    check_run_config(a.run, a)
+    config = run_config(a.run, a.set)
 
-    bw = import_bench_wm(a.torch_ref, a.threads)
-    torch = bw.torch
+    torch = denoise_torch.torch
     torch.set_num_threads(a.threads)
-    try:
-        torch.set_num_interop_threads(1)
-    except RuntimeError:
-        pass
-    bw.no_jit_fuser()
-    # Loss weights and Adam eps are module globals that bench_wm reads at call time.
-    bw.ALPHA, bw.BETA_X, bw.BETA_Y, bw.FREE_NATS_X, bw.ADAM_EPS = a.alpha, 1.0, a.beta_y, a.free_nats_x, a.adam_eps
-
-    class World(bw.World):
-        """bench_wm.World with a chosen CNN depth, and the last RSSM roll-out kept so that we can log the
-        unclamped KL_x the way model_fit does."""
-
-        def __init__(self, action_size, cnn_depth, use_jit):
-            super().__init__(action_size, use_jit=use_jit)
-            if cnn_depth != bw.FILTER_BASE:
-                self.encoder_model = bw.Encoder(fb=cnn_depth)
-                self.observation_model = bw.Decoder(fb=cnn_depth)
-            self.last_rollout = None
-
-        @property
-        def trans(self):
-            inner = bw.World.trans.fget(self)
-
-            def run(*args):
-                out = inner(*args)
-                self.last_rollout = out
-                return out
-            return run
-
-    def raw_kls(world):
-        with torch.no_grad():
-            (_xb, _xpst, xpm, xps, _xqst, xqm, xqs, _yb, _ypst, ypm, yps, _yqst, yqm, yqs) = world.last_rollout
-            kl = lambda qm, qs, pm, ps: bw.D.kl_divergence(bw.D.Normal(qm, qs), bw.D.Normal(pm, ps)).sum(-1).mean()
-            return float(kl(xqm, xqs, xpm, xps)), float(kl(yqm, yqs, ypm, yps))
-
-    A = tr[0]['actions'].shape[1]
     torch.manual_seed(a.seed)
-    world = World(A, a.cnn_depth, use_jit=not a.no_jit)
-    opt = bw.OptimWrapper(world.model_learning_parameters(), a.lr, clip=a.grad_clip)
+    A = tr[0]['actions'].shape[1]
+    world = denoise_torch.WorldModel(config, A, 64)
+    params = list(world.parameters())
+    opt = torch.optim.Adam(params, lr=config['model.lr'], eps=config['model.adam_eps'])
+    noise = denoise_torch.FastNoise()
 
-    def train_step(data):
-        # == bench_wm.wm_train_step (wm_forward_loss, then OptimWrapper.step), keeping the pre-clip norm.
-        total, losses, _ = bw.wm_forward_loss(world, data)
-        opt.opt.zero_grad()
-        torch.autograd.backward(total, inputs=opt.params)
-        norm = torch.nn.utils.clip_grad_norm_(opt.params, opt.clip, norm_type=2)
-        opt.opt.step()
-        return losses, float(norm)
+    def forward(batch):
+        actions, rewards, obs = batch
+        L, B = actions.shape[0], actions.shape[1]
+        return world.observe(obs.reshape(L * B, 3, 64, 64), actions, rewards, noise)
 
     train_sampler, test_sampler = Sampler(tr, a.official_sampling), Sampler(te, a.official_sampling)
     replay_rng = np.random.default_rng([a.seed, 11])
@@ -337,14 +212,16 @@ def main():
     window, t_window = 0, 0.0
     for u in range(1, a.updates + 1):
         t0 = time.perf_counter()
-        data = to_model_batch(torch, train_sampler.sample(a.batch, a.chunk, replay_rng))
-        losses, norm = train_step(data)
-        klx, kly = raw_kls(world)
+        loss, terms, _ = forward(to_model_batch(torch, train_sampler.sample(a.batch, a.chunk, replay_rng)))
+        opt.zero_grad()
+        loss.backward()
+        norm = float(torch.nn.utils.clip_grad_norm_(params, config['model.grad_clip']))
+        opt.step()
         t_window += time.perf_counter() - t0
-        rew_sum += float(losses['reward_mse'])
-        obs_sum += float(losses['obs_mse'])
-        klx_sum += klx
-        kly_sum += kly
+        rew_sum += terms['reward_mse']
+        obs_sum += terms['obs_mse']
+        klx_sum += terms['kl_x']
+        kly_sum += terms.get('kl_y', 0.0)
         norm_sum += norm
         window += 1
         if u % a.eval_every == 0 or u == a.updates:
@@ -355,9 +232,8 @@ def main():
             eval_batches = 4
             with torch.no_grad():
                 for _ in range(eval_batches):
-                    batch = to_model_batch(torch, test_sampler.sample(a.batch, a.chunk, eval_rng))
-                    _, l, _ = bw.wm_forward_loss(world, batch)
-                    test_mse += float(l['reward_mse']) / eval_batches
+                    _, t, _ = forward(to_model_batch(torch, test_sampler.sample(a.batch, a.chunk, eval_rng)))
+                    test_mse += t['reward_mse'] / eval_batches
             t_eval = time.perf_counter() - t1
             print('update %5d  train reward mse %.4f (R2 %.3f)  obs mse %.5f  kl_x %.2f kl_y %.2f  grad norm %.0f  '
                   '| held-out reward mse %.4f (R2 %.3f)'

@@ -123,6 +123,16 @@ DN_API void dn_bench_train_params_init(dn_bench_train_params* params);
  * DN_EINVAL (on_row NULL, bad sizes, unknown preset or model, a bad setting: the message names the key), DN_EVERSION, DN_ENOMEM, DN_EABORTED. */
 DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_bench_row_fn on_row, void* user_data);
 
+/* Writes the input of the PyTorch reference (bench/torch/denoise_torch.py, installed under
+ * share/denoise/torch) for the configuration of params (rows, repeats and release_grads are ignored) to
+ * the safetensors file `path` (not NULL; replaced if it exists): the networks' parameters before and after
+ * one world-model update and one policy update run as dn_bench_train_run times them, the synthetic batch,
+ * the policy's start states, and as metadata the resolved config, the seed of the noise stream and our
+ * loss terms and gradient norms. The reference checks its own losses against these and times its updates
+ * on the same case. Added in 0.3.0. Errors: as dn_bench_train_run, and DN_EIO when the file cannot be
+ * written. Not thread-safe with other benchmark calls (it sets the worker-thread count). */
+DN_API dn_status dn_bench_train_write_case(const dn_bench_train_params* params, const char* path);
+
 DN_END_DECL
 
 #endif /* DENOISE_BENCH_H */

@@ -11,6 +11,7 @@
 #include "nn/bench.h"
 #include "nn/flops.h"
 #include "nn/threads.h"
+#include "nn/safetensors.h"
 #include "train/trainer.h"
 
 namespace dn::train {
@@ -61,76 +62,140 @@ bool reset_peak_rss() {
   return std::fclose(f) == 0 && ok;
 }
 
-bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(const TrainBenchRow&)>& on_row) {
-  if (o.threads < 1 || o.repeats < 1 || o.action_dim < 1)
-    fail(DN_EINVAL, "bench train: threads, repeats and action_dim must be >= 1");
-  Config config = Config::preset(o.preset);
-  if (!o.model.empty()) config.apply_model_variant(o.model);
-  if (o.batch > 0) config.set("train.batch_size", std::to_string(o.batch));
-  if (o.chunk > 0) config.set("train.chunk_length", std::to_string(o.chunk));
-  for (const auto& s : o.settings) config.set(s);
-  config.resolve_env_defaults();
-  config.validate();
-  const int64_t B = config.get_int("train.batch_size"), L = config.get_int("train.chunk_length");
-  const int S = 64;
-  const double peak = nn::measure_gemm_peak_gflops(o.threads);
-  reset_peak_rss();  // the peak's matrices are not the rows' memory
-  nn::set_num_threads(o.threads);
+namespace {
 
-  Networks nets(config, o.action_dim, S);
-  const auto& sizes = nets.model.config().sizes;
-  const double clip = config.get_float("model.grad_clip");
-  Rng data_rng(derive_seed(o.seed, 101)), noise_rng(derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise)));
-
-  // Synthetic replay chunks, time-major as ReplayBuffer::sample gives them: uint8 frames [L, B, S, S, 3],
-  // actions [L, B, A] in [-1, 1], rewards [L, B] in [0, 1]. Converted to model input inside each timed
-  // update, as the trainer does.
-  std::vector<uint8_t> frames(static_cast<size_t>(L * B * S * S * 3));
-  for (auto& v : frames) v = static_cast<uint8_t>(data_rng.below(256));
+// One benchmark configuration: the networks, their optimisers and a synthetic batch, built from the
+// options alone (seeded), so the PyTorch reference can be given the same case (write_torch_case).
+struct BenchCase {
+  Config config;
+  int64_t B = 0, L = 0;
+  static constexpr int S = 64;
+  std::unique_ptr<Networks> nets;
+  std::vector<uint8_t> frames;  // [L, B, S, S, 3] uint8, time-major as ReplayBuffer::sample gives them
   model::SequenceBatch batch;
-  batch.time = L;
-  batch.batch = B;
-  batch.images.resize(static_cast<size_t>(L * B * 3 * S * S));
-  batch.actions.resize(static_cast<size_t>(L * B * o.action_dim));
-  batch.rewards.resize(static_cast<size_t>(L * B));
-  for (auto& a : batch.actions) a = static_cast<float>(data_rng.uniform(-1.0, 1.0));
-  for (auto& r : batch.rewards) r = static_cast<float>(data_rng.uniform());
+  std::vector<float> start_features;  // [L * B, x_feature]: the policy's start states
+  Rng noise_rng;
+  double clip = 0;
 
-  nn::Tape tape;
-  tape.set_release_grads(o.release_grads);
-  std::vector<float> start_features(static_cast<size_t>(L * B * sizes.x_feature()));
+  explicit BenchCase(const TrainBenchOptions& o) {
+    if (o.threads < 1 || o.repeats < 1 || o.action_dim < 1)
+      fail(DN_EINVAL, "bench train: threads, repeats and action_dim must be >= 1");
+    config = Config::preset(o.preset);
+    if (!o.model.empty()) config.apply_model_variant(o.model);
+    if (o.batch > 0) config.set("train.batch_size", std::to_string(o.batch));
+    if (o.chunk > 0) config.set("train.chunk_length", std::to_string(o.chunk));
+    for (const auto& s : o.settings) config.set(s);
+    config.resolve_env_defaults();
+    config.validate();
+    B = config.get_int("train.batch_size");
+    L = config.get_int("train.chunk_length");
+    nets = std::make_unique<Networks>(config, o.action_dim, S);
+    clip = config.get_float("model.grad_clip");
+    Rng data_rng(derive_seed(o.seed, 101));
+    noise_rng.reseed(derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise)));
+    // Actions [L, B, A] in [-1, 1], rewards [L, B] in [0, 1]; frames converted inside each timed model
+    // update, as the trainer does.
+    frames.resize(static_cast<size_t>(L * B * S * S * 3));
+    for (auto& v : frames) v = static_cast<uint8_t>(data_rng.below(256));
+    batch.time = L;
+    batch.batch = B;
+    batch.images.resize(static_cast<size_t>(L * B * 3 * S * S));
+    batch.actions.resize(static_cast<size_t>(L * B * o.action_dim));
+    batch.rewards.resize(static_cast<size_t>(L * B));
+    for (auto& a : batch.actions) a = static_cast<float>(data_rng.uniform(-1.0, 1.0));
+    for (auto& r : batch.rewards) r = static_cast<float>(data_rng.uniform());
+    start_features.resize(static_cast<size_t>(L * B * nets->model.config().sizes.x_feature()));
+  }
   // Posterior x features of every (t, b), detached: the policy's start states.
-  auto copy_start_features = [&](const model::ObserveResult& r) {
+  void copy_start_features(const model::ObserveResult& r) {
+    const auto& sizes = nets->model.config().sizes;
     float* dst = start_features.data();
     for (const auto& post : r.posteriors)
       for (int64_t b = 0; b < B; ++b) {
         dst = std::copy_n(post.hx.data() + b * sizes.x_belief, sizes.x_belief, dst);
         dst = std::copy_n(post.sx.data() + b * sizes.x_state, sizes.x_state, dst);
       }
-  };
-  auto model_update = [&] {
+  }
+  model::ObserveResult model_update(nn::Tape& tape) {
     model::frames_to_model_input(frames.data(), L * B, S, batch.images.data());
-    copy_start_features(nets.model_step(tape, batch, noise_rng, clip));
-  };
-  auto policy_update = [&] { nets.policy.update(tape, start_features, L * B, noise_rng); };
+    model::ObserveResult r = nets->model_step(tape, batch, noise_rng, clip);
+    copy_start_features(r);
+    return r;
+  }
+  agent::PolicyTerms policy_update(nn::Tape& tape) { return nets->policy.update(tape, start_features, L * B, noise_rng); }
+};
 
+}  // namespace
+
+bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(const TrainBenchRow&)>& on_row) {
+  BenchCase c(o);
+  const double peak = nn::measure_gemm_peak_gflops(o.threads);
+  reset_peak_rss();  // the peak's matrices are not the rows' memory
+  nn::set_num_threads(o.threads);
+  nn::Tape tape;
+  tape.set_release_grads(o.release_grads);
   auto emit = [&](const char* name, const Timing& t) {
-    return on_row(TrainBenchRow{name, B, L, o.threads, o.repeats, t.median, t.min, peak_rss_mb(), t.flops, peak});
+    return on_row(TrainBenchRow{name, c.B, c.L, o.threads, o.repeats, t.median, t.min, peak_rss_mb(), t.flops, peak});
   };
   if (o.model_update) {
-    if (!emit("model_update", time_runs(o.repeats, model_update))) return false;
+    if (!emit("model_update", time_runs(o.repeats, [&] { c.model_update(tape); }))) return false;
   } else if (o.policy_update) {
     // Start states from a forward pass only, on a tape that is freed before the policy row; the peak of
     // that pass is not the policy's, so VmHWM restarts after it (PyTorch takes them under no_grad).
-    model::frames_to_model_input(frames.data(), L * B, S, batch.images.data());
+    model::frames_to_model_input(c.frames.data(), c.L * c.B, BenchCase::S, c.batch.images.data());
     {
       nn::Tape forward_tape;
-      copy_start_features(nets.model.observe(forward_tape, batch, noise_rng));
+      c.copy_start_features(c.nets->model.observe(forward_tape, c.batch, c.noise_rng));
     }
     reset_peak_rss();
   }
-  if (o.policy_update && !emit("policy_update", time_runs(o.repeats, policy_update))) return false;
+  if (o.policy_update && !emit("policy_update", time_runs(o.repeats, [&] { c.policy_update(tape); }))) return false;
   return true;
+}
+
+void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
+  BenchCase c(o);
+  nn::set_num_threads(o.threads);
+  // Parameters before the updates, copied (the updates change them in place).
+  std::vector<std::pair<std::string, nn::Tensor>> before;
+  for (const auto& [name, t] : c.nets->parameter_tensors()) before.emplace_back("before." + name, *t);
+  const uint64_t noise_seed = derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise));
+  nn::Tape tape;
+  tape.set_release_grads(o.release_grads);
+  const model::ObserveResult r = c.model_update(tape);
+  const nn::Tensor start(nn::Shape{c.L * c.B, c.nets->model.config().sizes.x_feature()}, c.start_features);
+  const agent::PolicyTerms p = c.policy_update(tape);
+
+  const int64_t A = o.action_dim, S = BenchCase::S;
+  const nn::Tensor images(nn::Shape{c.L * c.B, 3, S, S}, c.batch.images), actions(nn::Shape{c.L, c.B, A}, c.batch.actions),
+      rewards(nn::Shape{c.L, c.B}, c.batch.rewards);
+  nn::TensorRefs tensors{{"batch.images", &images}, {"batch.actions", &actions}, {"batch.rewards", &rewards},
+                         {"policy.start", &start}};
+  for (const auto& [name, t] : before) tensors.emplace_back(name, &t);
+  for (const auto& [name, t] : c.nets->parameter_tensors()) tensors.emplace_back("after." + name, t);
+  auto number = [](double v) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    return std::string(buf);
+  };
+  nn::Metadata meta{{"config", c.config.to_toml()},
+                    {"action_dim", std::to_string(A)},
+                    {"image_size", std::to_string(S)},
+                    {"noise_seed", std::to_string(noise_seed)},
+                    {"model.total", number(r.terms.total)},
+                    {"model.obs_nll", number(r.terms.obs_nll)},
+                    {"model.reward_nll", number(r.terms.reward_nll)},
+                    {"model.kl_x", number(r.terms.kl_x)},
+                    {"model.kl_y", number(r.terms.kl_y)},
+                    {"model.kl_z", number(r.terms.kl_z)},
+                    {"model.grad_norm", number(r.grad_norm)},
+                    {"policy.actor_loss", number(p.actor_loss)},
+                    {"policy.value_loss", number(p.value_loss)},
+                    {"policy.actor_grad_norm", number(p.actor_grad_norm)},
+                    {"policy.value_grad_norm", number(p.value_grad_norm)},
+                    {"policy.imagined_reward", number(p.imagined_reward)},
+                    {"policy.entropy", number(p.entropy)}};
+  nn::save_safetensors(path, tensors, meta);
 }
 
 }  // namespace dn::train

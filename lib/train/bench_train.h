@@ -39,6 +39,12 @@ struct TrainBenchRow {
 // Returns false if stopped.
 bool run_train_benchmarks(const TrainBenchOptions& options, const std::function<bool(const TrainBenchRow&)>& on_row);
 
+// The input of the PyTorch reference (bench/torch/denoise_torch.py): the configuration's networks before
+// one model update and one policy update, the synthetic batch and the policy's start states, the
+// parameters after both updates, and as metadata the resolved config (TOML), the noise stream's seed and
+// our loss terms and gradient norms. Runs the two updates exactly as run_train_benchmarks times them.
+void write_torch_case(const TrainBenchOptions& options, const std::string& path);
+
 // Peak resident set (VmHWM) of this process in MiB, or 0 when /proc is not available.
 double peak_rss_mb();
 // Restart VmHWM at the current resident set (Linux clear_refs); false if not possible.

@@ -3,3 +3,7 @@ add_test(NAME cli_eval_threads
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_threads_test.sh $<TARGET_FILE:denoise_cli>
                  ${PROJECT_BINARY_DIR}/examples/example_debug_run)
 set_tests_properties(cli_eval_threads PROPERTIES FIXTURES_REQUIRED example_run)
+
+# Our world-model and policy updates against the PyTorch reference on the same case (skips without torch).
+add_test(NAME cli_torch_reference COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/torch_reference_test.sh $<TARGET_FILE:denoise_cli>)
+set_tests_properties(cli_torch_reference PROPERTIES SKIP_RETURN_CODE 77)
