@@ -70,7 +70,12 @@ static void* play_episode(void* arg) {
 }
 
 static int32_t count_row(const dn_bench_row* row, void* user) {
-  (void)row;
+  /* 0.3.0 rows carry the roofline: the counted FLOPs, the peak measured in the same call, their ratio. */
+  if (row->struct_size >= sizeof(dn_bench_row)) {
+    EXPECT(row->flops > 0 && row->peak_gflops > 0 && row->cpu_model != NULL);
+    EXPECT(fabs(row->gflops - row->flops / row->ms * 1e-6) <= 1e-6 * row->gflops);
+    EXPECT(fabs(row->peak_fraction - row->gflops / row->peak_gflops) <= 1e-9);
+  }
   ++*(int*)user;
   return 0;
 }
@@ -146,6 +151,25 @@ int main(void) {
     bp.settings_count = 2;
     i = 0;
     EXPECT(dn_bench_train_run(&bp, count_row, &i) == DN_OK && i == 1);
+
+    /* The PyTorch reference's input: written where asked, errors named. */
+    {
+      char case_path[sizeof run_dir + 32];
+      FILE* f;
+      snprintf(case_path, sizeof case_path, "%s/case.safetensors", run_dir);
+      EXPECT(dn_bench_train_write_case(&bp, NULL) == DN_EINVAL);
+      EXPECT(contains(dn_last_error(), "path"));
+      EXPECT(dn_bench_train_write_case(&bp, "/nonexistent-dir/case.safetensors") == DN_EIO);
+      EXPECT(dn_bench_train_write_case(&bp, case_path) == DN_OK);
+      f = fopen(case_path, "rb");
+      EXPECT(f != NULL);
+      if (f) {
+        char magic[16] = {0};
+        EXPECT(fread(magic, 1, 9, f) == 9 && magic[8] == '{'); /* 8-byte header length, then the JSON header */
+        fclose(f);
+      }
+      remove(case_path);
+    }
   }
 
   /* Train with a callback that stops: the run ends at its episode's end (2000) with a checkpoint. */
