@@ -250,7 +250,9 @@ std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& o, cons
                           std::to_string(image_size) + " images, the encoder of " + o.encoder_run + " takes " +
                           std::to_string(c.image_size) + "x" + std::to_string(c.image_size));
   } else {
-    const train::Config c = train::Config::preset(o.preset);
+    train::Config c = train::Config::preset(o.preset);
+    c.set("env.id", o.env_id);
+    c.resolve_network_defaults();
     arch = {image_size, c.get_int("model.cnn_depth"), c.get_int("model.embedding_size")};
     if (image_size != 64 && image_size != 96)
       fail(DN_EINVAL, "regress: " + o.env_id + " gives " + std::to_string(image_size) + "x" + std::to_string(image_size) +

@@ -34,14 +34,14 @@ const std::vector<KeySpec>& schema() {
       {"model.z.state_size", int64_t{0}, "state width of z (0 disables z)", 0, 1024},
       {"model.z.prior_uses_y", true, "the z prior also sees [h^y, s^y]"},
       {"model.embedding_size", int64_t{1024}, "encoder output width E", 1, 65536},
-      {"model.cnn_depth", int64_t{32}, "channels of the first conv; doubled per layer", 1, 512},
+      {"model.cnn_depth", int64_t{32}, "channels of the first conv, doubled per layer; -1: per env (quick: 16 with a video background, else 8)", -1, 512},
       {"model.decoder_hidden", int64_t{1024}, "width of the decoder's first Linear", 1, 65536},
       {"model.cnn_activation", std::string("relu"),
-       "activation of the conv encoder and decoder: relu (the paper's code) or elu (DreamerV2's)", -kInf, kInf,
-       {"relu", "elu"}},
+       "activation of the conv encoder and decoder: relu (the paper's code), elu (DreamerV2's) or auto (elu with a "
+       "video background, else relu)", -kInf, kInf, {"relu", "elu", "auto"}},
       {"model.cnn_norm", std::string("none"),
-       "normalisation of the conv nets' hidden layers: none (the paper's code) or channel (DreamerV3's LayerNorm over channels)",
-       -kInf, kInf, {"none", "channel"}},
+       "normalisation of the conv nets' hidden layers: none (the paper's code), channel (DreamerV3's LayerNorm over "
+       "channels) or auto (channel with a video background, else none)", -kInf, kInf, {"none", "channel", "auto"}},
       {"model.reward_hidden", int64_t{400}, "hidden width of the reward heads", 1, 65536},
       {"model.reward_scale", 1.0, "weight of the reward log-likelihood in the world-model loss (1: the paper)", 0.0, 1e6},
       {"model.min_std", 0.1, "std = softplus(raw) + min_std for every latent Gaussian", 0.0, 10.0},
@@ -198,7 +198,13 @@ Config Config::preset(const std::string& name) {
     // (tests keep 1000): ten times the initial poses and targets per env step. Measured on reacher_easy
     // at 100k env steps, mean of 100 test episodes (random 64.5): 1000-step training episodes 138.7 and
     // 159.4 (seeds 1, 2), 200 steps 250.2 and 233.0, 100 steps 281.9. README, "Status of learning".
-    c.values_["model.cnn_depth"] = int64_t{8};
+    // Conv nets per env: with a video background the quick nets learn the arm only with ELU, the channel
+    // LayerNorm and depth 16 (README, "Noisy observations": probe R^2 of the agent state from x 0.62 at
+    // 100k env steps, against 0.40 at depth 8 and 0.16 with the plain nets); noiseless envs keep the nets
+    // their measured returns were made with (depth 8, ReLU, no norm).
+    c.values_["model.cnn_depth"] = int64_t{-1};
+    c.values_["model.cnn_activation"] = std::string("auto");
+    c.values_["model.cnn_norm"] = std::string("auto");
     c.values_["model.embedding_size"] = int64_t{256};
     c.values_["model.decoder_hidden"] = int64_t{256};
     c.values_["model.reward_hidden"] = int64_t{200};
@@ -410,9 +416,30 @@ void Config::resolve_env_defaults() {
   resolve("model.kl.alpha", kl.alpha);
   resolve("model.kl.beta_y", kl.beta);
   resolve("model.kl.beta_z", kl.beta);
+  resolve_network_defaults();
+}
+
+void Config::resolve_network_defaults() {
+  const bool video = has_video_background(get_string("env.id"));
+  if (get_int("model.cnn_depth") == -1) values_["model.cnn_depth"] = int64_t{video ? 16 : 8};
+  if (get_string("model.cnn_activation") == "auto") values_["model.cnn_activation"] = std::string(video ? "elu" : "relu");
+  if (get_string("model.cnn_norm") == "auto") values_["model.cnn_norm"] = std::string(video ? "channel" : "none");
+}
+
+bool Config::has_video_background(const std::string& env_id) {
+  return env_id.find("_video_background") != std::string::npos;
+}
+
+void Config::require_resolved() const {
+  if (get_int("model.cnn_depth") == 0 || get_int("model.cnn_depth") < 0 || get_string("model.cnn_activation") == "auto" ||
+      get_string("model.cnn_norm") == "auto")
+    fail(DN_EINVAL, "config keys model.cnn_depth (-1), model.cnn_activation or model.cnn_norm (auto) are per-env "
+                    "values that were not resolved for env '" + get_string("env.id") + "' (Config::resolve_env_defaults)");
 }
 
 void Config::validate() const {
+  if (get_int("model.cnn_depth") == 0)
+    fail(DN_EINVAL, "config key 'model.cnn_depth' must be -1 (per env) or >= 1");
   for (const char* key : {"model.kl.alpha", "model.kl.beta_y", "model.kl.beta_z"}) {
     const double v = get_float(key);
     if (v < 0 && v != -1.0) fail(DN_EINVAL, std::string("config key '") + key + "' must be -1 (the paper's choice for the env) or >= 0");

@@ -34,9 +34,16 @@ class Config {
   bool get_bool(const std::string& key) const;
   const std::string& get_string(const std::string& key) const;
 
-  // Replace the keys set to -1 ("the paper's choice for the env": model.kl.alpha, beta_y, beta_z) by the
-  // paper's values for env.id. Throws DN_EINVAL naming the key when the paper has no value for the env.
+  // Replace the per-env values by the ones for env.id: -1 KL weights ("the paper's choice for the env":
+  // model.kl.alpha, beta_y, beta_z) by the paper's, throwing DN_EINVAL naming the key when the paper has none;
+  // model.cnn_depth -1 and model.cnn_activation / model.cnn_norm "auto" by the conv nets for the env's
+  // observations (16, elu, channel with a video background; else 8, relu, none).
   void resolve_env_defaults();
+  // The network part of resolve_env_defaults alone (it never throws).
+  void resolve_network_defaults();
+  // Throws DN_EINVAL when a per-env network value is still unresolved (before networks are built from it).
+  void require_resolved() const;
+  static bool has_video_background(const std::string& env_id);
   // Cross-key checks (for example beta_free_nats_x <= beta_x). Throws DN_EINVAL naming the keys.
   void validate() const;
 

@@ -41,6 +41,7 @@ nn::SafetensorsContent under(const nn::SafetensorsContent& content, const std::s
 }  // namespace
 
 model::WorldModelConfig Networks::model_config(const Config& c, int64_t action_dim, int image_size) {
+  c.require_resolved();
   model::WorldModelConfig m;
   m.sizes = {c.get_int("model.x.belief_size"), c.get_int("model.x.state_size"), c.get_int("model.y.belief_size"),
              c.get_int("model.y.state_size"),  c.get_int("model.z.belief_size"), c.get_int("model.z.state_size"),

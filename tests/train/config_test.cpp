@@ -1,5 +1,7 @@
 #include <doctest/doctest.h>
 
+#include <tuple>
+
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -87,6 +89,40 @@ TEST_CASE("config: -1 KL weights resolve to the paper's per-environment choice")
   Config negative = Config::preset("paper");
   negative.set("model.kl.beta_y=-0.5");
   CHECK(message_of([&] { negative.validate(); }).find("model.kl.beta_y") != std::string::npos);
+}
+
+TEST_CASE("config: quick's conv nets resolve per env: ELU, channel norm and depth 16 in front of a video") {
+  auto resolved = [](const std::string& env) {
+    Config c = Config::preset("quick");
+    c.set("env.id", env);
+    c.resolve_env_defaults();
+    c.validate();
+    c.require_resolved();
+    return std::tuple{c.get_int("model.cnn_depth"), c.get_string("model.cnn_activation"), c.get_string("model.cnn_norm")};
+  };
+  CHECK(resolved("reacher_easy") == std::tuple{int64_t{8}, std::string("relu"), std::string("none")});
+  CHECK(resolved("desk_tv_green_hue_noisy") == std::tuple{int64_t{8}, std::string("relu"), std::string("none")});
+  for (const char* env : {"reacher_easy_video_background", "cheetah_run_video_background_noisy_sensor",
+                          "walker_walk_video_background_camera_jitter"})
+    CHECK(resolved(env) == std::tuple{int64_t{16}, std::string("elu"), std::string("channel")});
+  // Explicit values stay; the paper preset has fixed nets; unresolved values cannot build networks.
+  Config c = Config::preset("quick");
+  c.set("env.id", "reacher_easy_video_background");
+  c.set("model.cnn_depth=8");
+  c.set("model.cnn_norm=none");
+  c.resolve_env_defaults();
+  CHECK(c.get_int("model.cnn_depth") == 8);
+  CHECK(c.get_string("model.cnn_norm") == "none");
+  CHECK(c.get_string("model.cnn_activation") == "elu");
+  Config paper = Config::preset("paper");
+  paper.set("env.id", "reacher_easy_video_background");
+  paper.resolve_env_defaults();
+  CHECK(paper.get_int("model.cnn_depth") == 32);
+  CHECK(paper.get_string("model.cnn_activation") == "relu");
+  CHECK(message_of([] { Config::preset("quick").require_resolved(); }).find("model.cnn_depth") != std::string::npos);
+  Config zero = Config::preset("quick");
+  zero.set("model.cnn_depth=0");
+  CHECK(message_of([&] { zero.validate(); }).find("model.cnn_depth") != std::string::npos);
 }
 
 TEST_CASE("config: dreamer variant") {
