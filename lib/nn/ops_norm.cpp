@@ -28,11 +28,16 @@ void channel_norm_backward(Tape& t, int32_t id) {
     // Per channel in a fixed order: the sums do not depend on threads.
 #pragma omp parallel for schedule(static) if (N * C * inner >= kParallelGrain)
     for (int64_t c = 0; c < C; ++c) {
+      // Float sums over one plane (vectorised), added up in double across the batch.
       double sg = 0.0, sgx = 0.0;
       for (int64_t b = 0; b < N; ++b) {
         const float* gp = g + (b * C + c) * inner;
         const float* hp = xhat + (b * C + c) * inner;
-        for (int64_t p = 0; p < inner; ++p) sg += gp[p], sgx += gp[p] * hp[p];
+        float pg = 0.0f, pgx = 0.0f;
+#pragma omp simd reduction(+ : pg, pgx)
+        for (int64_t p = 0; p < inner; ++p) pg += gp[p], pgx += gp[p] * hp[p];
+        sg += pg;
+        sgx += pgx;
       }
       if (ggain) ggain[c] += static_cast<float>(sgx);
       if (gbias) gbias[c] += static_cast<float>(sg);
