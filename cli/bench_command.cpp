@@ -264,7 +264,7 @@ std::string roofline_text(double flops, double gflops, double peak_fraction) {
 
 // Printed once before the rows of a thread count: what the percentages are of.
 void print_machine_line(const std::string& cpu_model, int threads, double peak_gflops, const char* where) {
-  std::printf("# CPU %s; fp32 GEMM peak on %d threads: %.1f GFLOP/s (Eigen, n = 1024 and 2048, measured %s)\n",
+  std::printf("# CPU %s; fp32 GEMM peak on %d threads: %.1f GFLOP/s (the ops' GEMM, n = 1024 and 2048, measured %s)\n",
               cpu_model.empty() ? "(unknown)" : cpu_model.c_str(), threads, peak_gflops, where);
 }
 

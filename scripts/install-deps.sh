@@ -7,6 +7,7 @@ packages=(
   build-essential cmake ninja-build pkg-config ccache
   libode-dev          # physics
   libeigen3-dev       # tensors and linear algebra
+  libdnnl-dev         # oneDNN: the matrix products (lib/nn/gemm.cpp; without it, Eigen's)
   libopencv-dev       # image and video I/O
   libosmesa6-dev      # offscreen OpenGL rendering
   libcli11-dev        # command-line parsing

@@ -49,7 +49,8 @@ typedef struct dn_bench_row {
                            the GEMM inside each convolution; forward and backward), counted from the operand
                            shapes. Elementwise work, im2col and reductions are not counted. */
   double peak_gflops;   /* this machine's fp32 GEMM peak on `threads` threads, measured by the same call before
-                           its rows: the best GFLOP/s of square Eigen products with n = 1024 and 2048 */
+                           its rows: the best GFLOP/s of square products with n = 1024 and 2048 through the
+                           GEMM the library's ops use (oneDNN's sgemm where built with it, else Eigen's) */
   double peak_fraction; /* gflops / peak_gflops: the share of the GEMM peak this row reaches */
   const char* cpu_model; /* /proc/cpuinfo "model name", or ""; borrowed for the callback's duration */
 } dn_bench_row;
@@ -61,7 +62,7 @@ typedef int32_t (*dn_bench_row_fn)(const dn_bench_row* row, void* user_data);
 /* Rows of dn_bench_nn_run, as bits of dn_bench_nn_params.rows. */
 #define DN_BENCH_NN_ENCODER_DECODER 1u /* "encoder_decoder_fwd_bwd": conv encoder + decoder, one row per frame count */
 #define DN_BENCH_NN_GRU_MLP 2u         /* "gru_mlp_fwd_bwd": the x/y RSSM GRU/MLP stack, batch x length steps */
-#define DN_BENCH_NN_MATMUL 4u          /* "matmul_1024": a plain 1024^3 Eigen matmul (the machine's GEMM yardstick) */
+#define DN_BENCH_NN_MATMUL 4u          /* "matmul_1024": a plain 1024^3 matmul through the ops' GEMM */
 #define DN_BENCH_NN_ALL 7u
 
 /* Options of dn_bench_nn_run. Initialise with dn_bench_nn_params_init, then change fields. */

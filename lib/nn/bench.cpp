@@ -10,6 +10,7 @@
 #include "core/rng.h"
 #include "nn/distributions.h"
 #include "nn/flops.h"
+#include "nn/gemm.h"
 #include "nn/modules.h"
 #include "nn/threads.h"
 
@@ -183,7 +184,7 @@ bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(con
     const int n = 1024;
     const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
     Eigen::MatrixXf c(n, n);
-    const Timing t = time_runs(options.repeats, [&] { c.noalias() = a * b; });
+    const Timing t = time_runs(options.repeats, [&] { gemm(false, false, n, n, n, 1.0f, a.data(), n, b.data(), n, 0.0f, c.data(), n); });
     if (!on_row(make_row("matmul_1024", 0, options.threads, t, 2.0 * n * n * n))) return false;
   }
   return true;
@@ -195,7 +196,8 @@ double measure_gemm_peak_gflops(int threads, int repeats) {
   for (const int n : {1024, 2048}) {
     const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
     Eigen::MatrixXf c(n, n);
-    const Timing t = time_runs(repeats, [&] { c.noalias() = a * b; });
+    // The GEMM the ops run (nn::gemm: oneDNN's sgemm, or Eigen's without it).
+    const Timing t = time_runs(repeats, [&] { gemm(false, false, n, n, n, 1.0f, a.data(), n, b.data(), n, 0.0f, c.data(), n); });
     best = std::max(best, 2.0 * n * n * n / t.min * 1e-6);
   }
   return best;

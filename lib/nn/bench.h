@@ -1,5 +1,5 @@
 // Benchmarks of the engine (`denoise bench nn`): the 64x64 conv encoder+decoder of algorithm.md §1.5-1.6,
-// the RSSM-like GRU/MLP stack, and a plain Eigen matmul as the machine's GEMM yardstick.
+// the RSSM-like GRU/MLP stack, and a plain matmul through the ops' GEMM (nn::gemm).
 #pragma once
 
 #include <cstdint>
@@ -21,8 +21,9 @@ struct BenchRow {
   double peak_gflops = 0.0;  // the GEMM peak at `threads`, measured before the rows of the same call
 };
 
-// This machine's fp32 GEMM peak on `threads` threads: the best GFLOP/s of square Eigen products
-// (n = 1024 and 2048, the fastest of `repeats` runs each, after a warm-up). The yardstick of the
+// This machine's fp32 GEMM peak on `threads` threads: the best GFLOP/s of square products through
+// nn::gemm, the GEMM the ops run (oneDNN's sgemm, or Eigen's without it; n = 1024 and 2048, the fastest
+// of `repeats` runs each, after a warm-up). The yardstick of the
 // roofline columns; measure it in the same process as the rows it is held against.
 double measure_gemm_peak_gflops(int threads, int repeats = 3);
 // /proc/cpuinfo's "model name" (the first CPU), or "" where unavailable.

@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "nn/flops.h"
+#include "nn/gemm.h"
 #include "nn/ops.h"
 
 #ifdef _OPENMP
@@ -177,7 +178,7 @@ void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const flo
     float* cols = thread_scratch(0, K * ld);
     float* res = thread_scratch(1, out_ch * ld);
     for (int64_t f = 0; f < nf; ++f) im2col(g, x + (f0 + f) * g.image_size(), cols + f * P, ld);
-    Map(res, out_ch, ld).noalias() = CMap(w, out_ch, K) * CMap(cols, K, ld);
+    gemm(false, false, out_ch, ld, K, 1.0f, w, K, cols, ld, 0.0f, res, ld);
     for (int64_t f = 0; f < nf; ++f)
       for (int64_t o = 0; o < out_ch; ++o) {
         float* dst = y + ((f0 + f) * out_ch + o) * P;
@@ -214,10 +215,10 @@ void conv2d_backward(Tape& t, int32_t id) {
     float* cols = thread_scratch(0, K * ld);
     if (gw_part) {
       for (int64_t f = 0; f < nf; ++f) im2col(g, c.x + (f0 + f) * g.image_size(), cols + f * P, ld);
-      Map(gw_part + tid * O * K, O, K).noalias() += G * CMap(cols, K, ld).transpose();
+      gemm(false, true, O, K, ld, 1.0f, gres, ld, cols, ld, 1.0f, gw_part + tid * O * K, K);
     }
     if (c.gx) {
-      Map(cols, K, ld).noalias() = CMap(c.w, O, K).transpose() * G;
+      gemm(true, false, K, ld, O, 1.0f, c.w, K, gres, ld, 0.0f, cols, ld);
       for (int64_t f = 0; f < nf; ++f) col2im(g, cols + f * P, ld, c.gx + (f0 + f) * g.image_size());
     }
   }
@@ -249,7 +250,7 @@ void deconv_forward(const Geometry& g, int64_t cin, const float* x, const float*
     float* xin = thread_scratch(1, cin * ld);
     float* cols = thread_scratch(0, K * ld);
     gather_frames(x, f0, nf, cin, P, xin);
-    Map(cols, K, ld).noalias() = CMap(w, cin, K).transpose() * CMap(xin, cin, ld);
+    gemm(true, false, K, ld, cin, 1.0f, w, K, xin, ld, 0.0f, cols, ld);
     for (int64_t f = 0; f < nf; ++f) {
       float* img = y + (f0 + f) * g.image_size();
       std::memset(img, 0, static_cast<size_t>(g.image_size()) * sizeof(float));
@@ -297,14 +298,13 @@ void deconv_backward(Tape& t, int32_t id) {
           gb_part[tid * g.channels + ch] += s;
         }
     }
-    const CMap G(gcols, K, ld);
     float* xin = thread_scratch(1, cin * ld);
     if (gw_part) {
       gather_frames(c.x, f0, nf, cin, P, xin);
-      Map(gw_part + tid * cin * K, cin, K).noalias() += CMap(xin, cin, ld) * G.transpose();
+      gemm(false, true, cin, K, ld, 1.0f, xin, ld, gcols, ld, 1.0f, gw_part + tid * cin * K, K);
     }
     if (c.gx) {
-      Map(xin, cin, ld).noalias() = CMap(c.w, cin, K) * G;
+      gemm(false, false, cin, ld, K, 1.0f, c.w, K, gcols, ld, 0.0f, xin, ld);
       for (int64_t f = 0; f < nf; ++f)
         for (int64_t ch = 0; ch < cin; ++ch) {
           float* dst = c.gx + ((f0 + f) * cin + ch) * P;

@@ -6,6 +6,7 @@
 #include "core/error.h"
 #include "nn/activation_kernels.h"
 #include "nn/flops.h"
+#include "nn/gemm.h"
 #include "nn/ops.h"
 #include "nn/threads.h"
 
@@ -24,14 +25,14 @@ void matmul_backward(Tape& t, int32_t id) {
   const Node& n = t.node(id);
   const int64_t m = n.ints[0], k = n.ints[1], nn = n.ints[2];
   const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
-  const CMap g(n.grad, m, nn), a(t.node(ia).value, m, k), b(t.node(ib).value, k, nn);
+  const float *g = n.grad, *a = t.node(ia).value, *b = t.node(ib).value;
   const GemmThreads threads(m, k, nn);
   if (float* ga = t.grad_of(ia)) {
-    Map(ga, m, k).noalias() += g * b.transpose();
+    gemm(false, true, m, k, nn, 1.0f, g, nn, b, nn, 1.0f, ga, k);  // ga += g b^T
     add_gemm_flops(m, k, nn);
   }
   if (float* gb = t.grad_of(ib)) {
-    Map(gb, k, nn).noalias() += a.transpose() * g;
+    gemm(true, false, k, nn, m, 1.0f, a, k, g, nn, 1.0f, gb, nn);  // gb += a^T g
     add_gemm_flops(m, k, nn);
   }
 }
@@ -55,18 +56,18 @@ void linear_backward(Tape& t, int32_t id) {
   const auto act = static_cast<Activation>(n.ints[3]);
   const int32_t ix = t.input(n, 0), iw = t.input(n, 1);
   const float* gy = act == Activation::none ? n.grad : preactivation_grad(n.grad, n.value, rows * out, act);
-  const CMap g(gy, rows, out), x(t.node(ix).value, rows, in), w(t.node(iw).value, out, in);
+  const float *x = t.node(ix).value, *w = t.node(iw).value;
   const GemmThreads threads(rows, in, out);
   if (float* gx = t.grad_of(ix)) {
-    Map(gx, rows, in).noalias() += g * w;
+    gemm(false, false, rows, in, out, 1.0f, gy, out, w, in, 1.0f, gx, in);  // gx += g w
     add_gemm_flops(rows, in, out);
   }
   if (float* gw = t.grad_of(iw)) {
-    Map(gw, out, in).noalias() += g.transpose() * x;
+    gemm(true, false, out, in, rows, 1.0f, gy, out, x, in, 1.0f, gw, in);  // gw += g^T x
     add_gemm_flops(rows, in, out);
   }
   if (n.input_count == 3)
-    if (float* gb = t.grad_of(t.input(n, 2))) Vec(gb, out) += g.colwise().sum();
+    if (float* gb = t.grad_of(t.input(n, 2))) Vec(gb, out) += CMap(gy, rows, out).colwise().sum();
 }
 
 }  // namespace
@@ -80,7 +81,7 @@ Var matmul(Var a, Var b) {
   Node& n = a.tape->node(y.id);
   n.ints = {as[0], as[1], bs[1], 0};
   const GemmThreads threads(as[0], as[1], bs[1]);
-  Map(n.value, as[0], bs[1]).noalias() = CMap(a.data(), as[0], as[1]) * CMap(b.data(), bs[0], bs[1]);
+  gemm(false, false, as[0], bs[1], as[1], 1.0f, a.data(), as[1], b.data(), bs[1], 0.0f, n.value, bs[1]);
   add_gemm_flops(as[0], as[1], bs[1]);
   return y;
 }
@@ -102,7 +103,7 @@ Var linear(Var x, Var w, Var b, Activation act) {
   n.ints = {rows, in, out, static_cast<int64_t>(act)};
   Map yv(n.value, rows, out);
   const GemmThreads threads(rows, in, out);
-  yv.noalias() = CMap(x.data(), rows, in) * CMap(w.data(), out, in).transpose();
+  gemm(false, true, rows, out, in, 1.0f, x.data(), in, w.data(), in, 0.0f, n.value, out);  // y = x w^T
   add_gemm_flops(rows, in, out);
   if (b.valid()) yv.rowwise() += CVec(b.data(), out);
   float* v = n.value;

@@ -5,6 +5,7 @@
 
 #include "gradcheck.h"
 #include "nn/flops.h"
+#include "nn/gemm.h"
 #include "nn/modules.h"
 #include "nn/threads.h"
 
@@ -258,4 +259,24 @@ TEST_CASE("flops: every matrix product adds 2*m*n*k from its shapes, forward and
   t.backward(sum(d));
   // deconv: weight and input gradients; conv: the weight gradient only (its input is a constant).
   CHECK(gemm_flops() - before == 2 * 2.0 * 27 * 4 * 72 + 2.0 * 4 * 27 * 72);
+}
+
+TEST_CASE("gemm: every transpose case with alpha, beta and row strides matches a triple loop") {
+  const int64_t m = 5, n = 7, k = 3, pad = 2;  // C's rows are strided (ldc = n + pad)
+  for (const bool ta : {false, true})
+    for (const bool tb : {false, true}) {
+      std::vector<float> a(m * k), b(k * n), c(m * (n + pad), 1.0f);
+      for (size_t i = 0; i < a.size(); ++i) a[i] = 0.1f * static_cast<float>(i) - 0.3f;
+      for (size_t i = 0; i < b.size(); ++i) b[i] = 0.05f * static_cast<float>(i) + 0.2f;
+      gemm(ta, tb, m, n, k, 2.0f, a.data(), ta ? m : k, b.data(), tb ? k : n, 0.5f, c.data(), n + pad);
+      INFO("backend " << gemm_backend() << ", transposes " << ta << tb);
+      for (int64_t i = 0; i < m; ++i) {
+        for (int64_t j = 0; j < n; ++j) {
+          double s = 0;
+          for (int64_t p = 0; p < k; ++p) s += double(ta ? a[p * m + i] : a[i * k + p]) * (tb ? b[j * k + p] : b[p * n + j]);
+          CHECK(c[i * (n + pad) + j] == doctest::Approx(2.0 * s + 0.5).epsilon(1e-6));
+        }
+        for (int64_t j = n; j < n + pad; ++j) CHECK(c[i * (n + pad) + j] == 1.0f);  // the padding is untouched
+      }
+    }
 }
