@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -503,7 +504,10 @@ struct TempDir {
     if (!mkdtemp(tmpl.data())) throw CliError("cannot create a temporary directory " + tmpl);
     path = tmpl;
   }
-  ~TempDir() { std::system(("rm -rf " + shell_quote(path)).c_str()); }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path, ec);  // best effort: a leftover temporary directory is harmless
+  }
   TempDir(const TempDir&) = delete;
   TempDir& operator=(const TempDir&) = delete;
 };
