@@ -425,6 +425,13 @@ uint32_t train_row_bit(const std::string& name) {
   throw CliError("unknown row '" + name + "' (model_update, policy_update)");
 }
 
+// One text row of `bench train` (ours alone).
+void print_train_line(const std::string& name, int batch, int chunk, int threads, double ms, double ms_min,
+                      double rss_mb, const std::string& roofline) {
+  std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB%s\n", name.c_str(), batch, chunk,
+              threads, ms, ms_min, rss_mb, roofline.c_str());
+}
+
 void print_train_row(const dn_bench_row& r, bool json) {
   if (json)
     std::printf("{\"name\": \"%s\", \"batch\": %d, \"chunk\": %d, \"threads\": %d, \"ms\": %.3f, \"ms_min\": %.3f, "
@@ -432,8 +439,8 @@ void print_train_row(const dn_bench_row& r, bool json) {
                 r.name, r.batch, r.chunk, r.threads, r.ms, r.ms_min, r.repeats, r.peak_rss_mb,
                 roofline_json(r, r.cpu_model ? r.cpu_model : "").c_str());
   else
-    std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB%s\n", r.name, r.batch, r.chunk,
-                r.threads, r.ms, r.ms_min, r.peak_rss_mb, roofline_text(r.flops, r.gflops, r.peak_fraction).c_str());
+    print_train_line(r.name, r.batch, r.chunk, r.threads, r.ms, r.ms_min, r.peak_rss_mb,
+                     roofline_text(r.flops, r.gflops, r.peak_fraction));
   std::fflush(stdout);
 }
 
@@ -572,9 +579,8 @@ void run_train_bench(const TrainBenchOptions& o) {
         if (o.json)
           std::printf("%s\n", ours.c_str());
         else
-          std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB%s\n", c.name.c_str(), c.batch,
-                      c.chunk, c.threads, c.ours.back(), json_number(ours, "ms_min"), c.ours_rss.back(),
-                      roofline_text(c.flops, json_number(ours, "gflops"), c.peak_fractions.back()).c_str());
+          print_train_line(c.name, c.batch, c.chunk, c.threads, c.ours.back(), json_number(ours, "ms_min"),
+                           c.ours_rss.back(), roofline_text(c.flops, json_number(ours, "gflops"), c.peak_fractions.back()));
         std::fflush(stdout);
         continue;
       }

@@ -1,14 +1,12 @@
 // bf16_gemm: does bf16 GEMM with fp32 accumulation pay on this CPU? (issue 22, item 3)
 //
 // Times, side by side in one process, the matrix products that dominate the paper-size updates in three
-// forms: our path (Eigen fp32, row-major maps as lib/nn runs them), oneDNN's fp32 matmul, and oneDNN's
+// forms: Eigen fp32 (what lib/nn ran before nn::gemm moved to oneDNN), oneDNN's fp32 matmul, and oneDNN's
 // bf16 matmul (bf16 inputs, fp32 accumulation and output; the inputs converted beforehand, untimed).
 // Prints per shape the median milliseconds and the ratios to Eigen fp32. Debian: libdnnl-dev (oneDNN 2.6).
 //
 //   bench/nn/bf16_gemm [--quick] [--threads T] [--repeats R]
 #include <Eigen/Core>
-#include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -19,21 +17,13 @@
 #include <oneapi/dnnl/dnnl.hpp>
 #include <omp.h>
 
+#include "nn/bench.h"
+
 namespace {
 
 using MatR = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-double median_ms(int repeats, const std::function<void()>& run) {
-  run();
-  std::vector<double> ms;
-  for (int i = 0; i < repeats; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    run();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  std::sort(ms.begin(), ms.end());
-  return ms[ms.size() / 2];
-}
+double median_ms(int repeats, const std::function<void()>& run) { return dn::nn::time_runs(repeats, run).median; }
 
 struct Shape {
   const char* what;

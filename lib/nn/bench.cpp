@@ -16,15 +16,6 @@
 
 namespace dn::nn {
 
-namespace {
-
-struct Timing {
-  double median, min;
-  int repeats;
-  double flops;  // counted in the warm-up run (every run does the same products)
-};
-
-// Median and fastest milliseconds of `repeats` runs after one warm-up (which also grows the tape arenas).
 Timing time_runs(int repeats, const std::function<void()>& run) {
   const double before = gemm_flops();
   run();
@@ -39,14 +30,16 @@ Timing time_runs(int repeats, const std::function<void()>& run) {
   return Timing{ms[ms.size() / 2], ms.front(), static_cast<int>(ms.size()), flops};
 }
 
-BenchRow make_row(const char* name, int64_t frames, int threads, const Timing& t, double flops) {
+namespace {
+
+BenchRow make_row(const char* name, int64_t frames, int threads, const Timing& t) {
   BenchRow row;
   row.name = name;
   row.frames = frames;
   row.threads = threads;
   row.ms = t.median;
-  row.flops = flops;
-  row.gflops = flops / t.median * 1e-6;
+  row.flops = t.flops;
+  row.gflops = t.flops / t.median * 1e-6;
   row.repeats = t.repeats;
   row.ms_min = t.min;
   return row;
@@ -161,7 +154,7 @@ bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(con
         tape.clear();
         tape.backward(net.loss(tape.constant(obs), tape.constant(feat)));
       });
-      if (!on_row(make_row("encoder_decoder_fwd_bwd", frames, options.threads, t, t.flops)))
+      if (!on_row(make_row("encoder_decoder_fwd_bwd", frames, options.threads, t)))
         return false;
     }
   }
@@ -177,7 +170,7 @@ bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(con
       tape.clear();
       tape.backward(model.loss(tape, embeds, actions, b, l, noise));
     });
-    if (!on_row(make_row("gru_mlp_fwd_bwd", b * l, options.threads, t, t.flops))) return false;
+    if (!on_row(make_row("gru_mlp_fwd_bwd", b * l, options.threads, t))) return false;
   }
 
   if (options.matmul) {
@@ -185,7 +178,7 @@ bool run_nn_benchmarks(const BenchOptions& options, const std::function<bool(con
     const Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
     Eigen::MatrixXf c(n, n);
     const Timing t = time_runs(options.repeats, [&] { gemm(false, false, n, n, n, 1.0f, a.data(), n, b.data(), n, 0.0f, c.data(), n); });
-    if (!on_row(make_row("matmul_1024", 0, options.threads, t, 2.0 * n * n * n))) return false;
+    if (!on_row(make_row("matmul_1024", 0, options.threads, t))) return false;
   }
   return true;
 }

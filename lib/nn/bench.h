@@ -21,6 +21,15 @@ struct BenchRow {
   double peak_gflops = 0.0;  // the GEMM peak at `threads`, measured before the rows of the same call
 };
 
+// Median and fastest milliseconds of `repeats` runs of `run` after one warm-up (which also grows tape
+// arenas), and the FLOPs the warm-up counted (nn/flops.h; every run does the same products).
+struct Timing {
+  double median = 0, min = 0;
+  int repeats = 0;
+  double flops = 0;
+};
+Timing time_runs(int repeats, const std::function<void()>& run);
+
 // This machine's fp32 GEMM peak on `threads` threads: the best GFLOP/s of square products through
 // nn::gemm, the GEMM the ops run (oneDNN's sgemm, or Eigen's without it; n = 1024 and 2048, the fastest
 // of `repeats` runs each, after a warm-up). The yardstick of the

@@ -1,7 +1,6 @@
 // Counted floating-point work of matrix products, for the benchmarks' roofline (`denoise bench`).
-// Every product an op runs adds 2*m*n*k (one multiply and one add per term) from its operand shapes:
-// dense layers, matmul, the GRU's gate products and the GEMM inside each convolution, forward and
-// backward. Elementwise work, im2col/col2im and reductions are not counted: they are memory-bound, and
+// nn::gemm, which every op's product goes through (dense layers, matmul, the GRU's gates, the GEMM inside
+// each convolution; forward and backward), adds 2*m*n*k (one multiply and one add per term) per call. Elementwise work, im2col/col2im and reductions are not counted: they are memory-bound, and
 // the yardstick these FLOPs are held against is the machine's GEMM peak.
 #pragma once
 

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "core/error.h"
+#include "nn/flops.h"
 
 #ifdef DENOISE_HAVE_ONEDNN
 #include <oneapi/dnnl/dnnl.h>
@@ -39,6 +40,7 @@ void eigen_gemm(bool ta, bool tb, int64_t m, int64_t n, int64_t k, float alpha, 
 void gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda,
           const float* b, int64_t ldb, float beta, float* c, int64_t ldc) {
   if (m <= 0 || n <= 0) return;
+  add_gemm_flops(m, n, k);
   if (k <= 0) {  // an empty sum: C = beta * C
     for (int64_t i = 0; i < m; ++i)
       for (int64_t j = 0; j < n; ++j) c[i * ldc + j] = beta == 0.0f ? 0.0f : beta * c[i * ldc + j];

@@ -1,8 +1,9 @@
 // One matrix product for every op: C = alpha * op(A) * op(B) + beta * C, all row-major, op = transpose
 // when the flag is set (A is M x K after op, B is K x N, C is M x N; lda, ldb, ldc are row strides).
-// Runs oneDNN's sgemm where the build found it (DENOISE_HAVE_ONEDNN: 0.5-0.7x Eigen's time on the products
-// of our updates, bench/nn/bf16_gemm), else Eigen. Threads: the calling thread's OpenMP count, as
+// Runs oneDNN's sgemm where the build found it (DENOISE_HAVE_ONEDNN: 0.24-0.71x Eigen's time on the quick
+// update's products, `bench/nn/bf16_gemm --quick`, measured under load), else Eigen. Threads: the calling thread's OpenMP count, as
 // GemmThreads sets it; inside a parallel region, one thread. Deterministic for a fixed thread count.
+// Every call adds its 2*m*n*k to the FLOP count of nn/flops.h.
 #pragma once
 
 #include <cstdint>

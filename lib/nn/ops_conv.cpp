@@ -8,7 +8,6 @@
 #include <vector>
 
 #include "core/error.h"
-#include "nn/flops.h"
 #include "nn/gemm.h"
 #include "nn/ops.h"
 
@@ -21,7 +20,6 @@ namespace dn::nn {
 namespace {
 
 using MatR = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using Map = Eigen::Map<MatR>;
 using CMap = Eigen::Map<const MatR>;
 
 int thread_id() {
@@ -171,7 +169,6 @@ Geometry conv_geometry(const Shape& x, const Shape& w, int64_t stride) {
 void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
                     float* y) {
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
-  add_gemm_flops(out_ch, K, g.frames * P);
 #pragma omp parallel for schedule(static)
   for (int64_t c = 0; c < chunks; ++c) {
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
@@ -198,7 +195,6 @@ void conv2d_backward(Tape& t, int32_t id) {
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * O * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(threads * O) : nullptr;
-  add_gemm_flops(O, K, g.frames * P * ((gw_part ? 1 : 0) + (c.gx ? 1 : 0)));
 #pragma omp parallel for schedule(static)
   for (int64_t ci = 0; ci < chunks; ++ci) {
     const int tid = thread_id();
@@ -243,7 +239,6 @@ void deconv_forward(const Geometry& g, int64_t cin, const float* x, const float*
                     float* y) {
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
   const int64_t plane = g.ih * g.iw;
-  add_gemm_flops(K, cin, g.frames * P);
 #pragma omp parallel for schedule(static)
   for (int64_t c = 0; c < chunks; ++c) {
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
@@ -274,7 +269,6 @@ void deconv_backward(Tape& t, int32_t id) {
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * cin * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(threads * g.channels) : nullptr;
-  add_gemm_flops(cin, K, g.frames * P * ((gw_part ? 1 : 0) + (c.gx ? 1 : 0)));
 #pragma omp parallel for schedule(static)
   for (int64_t ci = 0; ci < chunks; ++ci) {
     const int tid = thread_id();

@@ -5,7 +5,6 @@
 
 #include "core/error.h"
 #include "nn/activation_kernels.h"
-#include "nn/flops.h"
 #include "nn/gemm.h"
 #include "nn/ops.h"
 #include "nn/threads.h"
@@ -27,14 +26,10 @@ void matmul_backward(Tape& t, int32_t id) {
   const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
   const float *g = n.grad, *a = t.node(ia).value, *b = t.node(ib).value;
   const GemmThreads threads(m, k, nn);
-  if (float* ga = t.grad_of(ia)) {
+  if (float* ga = t.grad_of(ia))
     gemm(false, true, m, k, nn, 1.0f, g, nn, b, nn, 1.0f, ga, k);  // ga += g b^T
-    add_gemm_flops(m, k, nn);
-  }
-  if (float* gb = t.grad_of(ib)) {
+  if (float* gb = t.grad_of(ib))
     gemm(true, false, k, nn, m, 1.0f, a, k, g, nn, 1.0f, gb, nn);  // gb += a^T g
-    add_gemm_flops(m, k, nn);
-  }
 }
 
 // Gradient at the pre-activation, derived from the stored output; grows once per thread and is reused.
@@ -58,14 +53,10 @@ void linear_backward(Tape& t, int32_t id) {
   const float* gy = act == Activation::none ? n.grad : preactivation_grad(n.grad, n.value, rows * out, act);
   const float *x = t.node(ix).value, *w = t.node(iw).value;
   const GemmThreads threads(rows, in, out);
-  if (float* gx = t.grad_of(ix)) {
+  if (float* gx = t.grad_of(ix))
     gemm(false, false, rows, in, out, 1.0f, gy, out, w, in, 1.0f, gx, in);  // gx += g w
-    add_gemm_flops(rows, in, out);
-  }
-  if (float* gw = t.grad_of(iw)) {
+  if (float* gw = t.grad_of(iw))
     gemm(true, false, out, in, rows, 1.0f, gy, out, x, in, 1.0f, gw, in);  // gw += g^T x
-    add_gemm_flops(rows, in, out);
-  }
   if (n.input_count == 3)
     if (float* gb = t.grad_of(t.input(n, 2))) Vec(gb, out) += CMap(gy, rows, out).colwise().sum();
 }
@@ -82,7 +73,6 @@ Var matmul(Var a, Var b) {
   n.ints = {as[0], as[1], bs[1], 0};
   const GemmThreads threads(as[0], as[1], bs[1]);
   gemm(false, false, as[0], bs[1], as[1], 1.0f, a.data(), as[1], b.data(), bs[1], 0.0f, n.value, bs[1]);
-  add_gemm_flops(as[0], as[1], bs[1]);
   return y;
 }
 
@@ -104,7 +94,6 @@ Var linear(Var x, Var w, Var b, Activation act) {
   Map yv(n.value, rows, out);
   const GemmThreads threads(rows, in, out);
   gemm(false, true, rows, out, in, 1.0f, x.data(), in, w.data(), in, 0.0f, n.value, out);  // y = x w^T
-  add_gemm_flops(rows, in, out);
   if (b.valid()) yv.rowwise() += CVec(b.data(), out);
   float* v = n.value;
   const int64_t count = rows * out;

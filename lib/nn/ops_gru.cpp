@@ -5,7 +5,6 @@
 #include <cmath>
 
 #include "core/error.h"
-#include "nn/flops.h"
 #include "nn/gemm.h"
 #include "nn/ops.h"
 #include "nn/threads.h"
@@ -52,22 +51,14 @@ void gru_backward(Tape& t, int32_t id) {
   }
   const CMap Di(dgi, rows, 3 * H), Dh(dgh, rows, 3 * H);
   const GemmThreads threads(rows, 3 * H, std::max(in, H));
-  if (float* gx = t.grad_of(ix)) {
+  if (float* gx = t.grad_of(ix))
     gemm(false, false, rows, in, 3 * H, 1.0f, dgi, 3 * H, t.node(iwi).value, in, 1.0f, gx, in);  // gx += Di W_ih
-    add_gemm_flops(rows, 3 * H, in);
-  }
-  if (gh_prev) {
+  if (gh_prev)
     gemm(false, false, rows, H, 3 * H, 1.0f, dgh, 3 * H, t.node(iwh).value, H, 1.0f, gh_prev, H);  // += Dh W_hh
-    add_gemm_flops(rows, 3 * H, H);
-  }
-  if (float* g = t.grad_of(iwi)) {
+  if (float* g = t.grad_of(iwi))
     gemm(true, false, 3 * H, in, rows, 1.0f, dgi, 3 * H, t.node(ix).value, in, 1.0f, g, in);  // += Di^T x
-    add_gemm_flops(rows, 3 * H, in);
-  }
-  if (float* g = t.grad_of(iwh)) {
+  if (float* g = t.grad_of(iwh))
     gemm(true, false, 3 * H, H, rows, 1.0f, dgh, 3 * H, h, H, 1.0f, g, H);  // += Dh^T h
-    add_gemm_flops(rows, 3 * H, H);
-  }
   if (float* g = t.grad_of(ibi)) Vec(g, 3 * H) += Di.colwise().sum();
   if (float* g = t.grad_of(ibh)) Vec(g, 3 * H) += Dh.colwise().sum();
 }
@@ -96,7 +87,6 @@ Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh) {
   gemm(false, true, rows, 3 * H, in, 1.0f, x.data(), in, w_ih.data(), in, 0.0f, gi, 3 * H);
   Gi.rowwise() += CVec(b_ih.data(), 3 * H);
   gemm(false, true, rows, 3 * H, H, 1.0f, h.data(), H, w_hh.data(), H, 0.0f, gh, 3 * H);
-  add_gemm_flops(rows, 3 * H, in + H);
   Gh.rowwise() += CVec(b_hh.data(), 3 * H);
   // The gates on whole rows with Eigen's vectorised exp and tanh (libm's scalar tanhf cost ~5% of a run).
   using Arr = Eigen::Map<Eigen::ArrayXf>;

@@ -1,7 +1,5 @@
 #include "train/bench_train.h"
 
-#include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -9,37 +7,11 @@
 
 #include "core/error.h"
 #include "nn/bench.h"
-#include "nn/flops.h"
-#include "nn/threads.h"
 #include "nn/safetensors.h"
+#include "nn/threads.h"
 #include "train/trainer.h"
 
 namespace dn::train {
-
-namespace {
-
-struct Timing {
-  double median, min;
-  double flops;  // counted in the warm-up (every update runs the same products)
-};
-
-// Median and minimum milliseconds of `repeats` runs after one warm-up (which also grows the tape arenas).
-template <typename Fn>
-Timing time_runs(int repeats, Fn&& run) {
-  const double before = nn::gemm_flops();
-  run();
-  const double flops = nn::gemm_flops() - before;
-  std::vector<double> ms;
-  for (int i = 0; i < repeats; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    run();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  std::sort(ms.begin(), ms.end());
-  return {ms[ms.size() / 2], ms.front(), flops};
-}
-
-}  // namespace
 
 double peak_rss_mb() {
   std::FILE* f = std::fopen("/proc/self/status", "r");
@@ -104,17 +76,9 @@ struct BenchCase {
     batch.rewards.resize(static_cast<size_t>(L * B));
     for (auto& a : batch.actions) a = static_cast<float>(data_rng.uniform(-1.0, 1.0));
     for (auto& r : batch.rewards) r = static_cast<float>(data_rng.uniform());
-    start_features.resize(static_cast<size_t>(L * B * nets->model.config().sizes.x_feature()));
   }
-  // Posterior x features of every (t, b), detached: the policy's start states.
   void copy_start_features(const model::ObserveResult& r) {
-    const auto& sizes = nets->model.config().sizes;
-    float* dst = start_features.data();
-    for (const auto& post : r.posteriors)
-      for (int64_t b = 0; b < B; ++b) {
-        dst = std::copy_n(post.hx.data() + b * sizes.x_belief, sizes.x_belief, dst);
-        dst = std::copy_n(post.sx.data() + b * sizes.x_state, sizes.x_state, dst);
-      }
+    posterior_x_features(r, nets->model.config().sizes, B, start_features);
   }
   model::ObserveResult model_update(nn::Tape& tape) {
     model::frames_to_model_input(frames.data(), L * B, S, batch.images.data());
@@ -134,11 +98,11 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
   nn::set_num_threads(o.threads);
   nn::Tape tape;
   tape.set_release_grads(o.release_grads);
-  auto emit = [&](const char* name, const Timing& t) {
+  auto emit = [&](const char* name, const nn::Timing& t) {
     return on_row(TrainBenchRow{name, c.B, c.L, o.threads, o.repeats, t.median, t.min, peak_rss_mb(), t.flops, peak});
   };
   if (o.model_update) {
-    if (!emit("model_update", time_runs(o.repeats, [&] { c.model_update(tape); }))) return false;
+    if (!emit("model_update", nn::time_runs(o.repeats, [&] { c.model_update(tape); }))) return false;
   } else if (o.policy_update) {
     // Start states from a forward pass only, on a tape that is freed before the policy row; the peak of
     // that pass is not the policy's, so VmHWM restarts after it (PyTorch takes them under no_grad).
@@ -149,7 +113,7 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
     }
     reset_peak_rss();
   }
-  if (o.policy_update && !emit("policy_update", time_runs(o.repeats, [&] { c.policy_update(tape); }))) return false;
+  if (o.policy_update && !emit("policy_update", nn::time_runs(o.repeats, [&] { c.policy_update(tape); }))) return false;
   return true;
 }
 

@@ -431,7 +431,7 @@ bool Config::has_video_background(const std::string& env_id) {
 }
 
 void Config::require_resolved() const {
-  if (get_int("model.cnn_depth") == 0 || get_int("model.cnn_depth") < 0 || get_string("model.cnn_activation") == "auto" ||
+  if (get_int("model.cnn_depth") < 1 || get_string("model.cnn_activation") == "auto" ||
       get_string("model.cnn_norm") == "auto")
     fail(DN_EINVAL, "config keys model.cnn_depth (-1), model.cnn_activation or model.cnn_norm (auto) are per-env "
                     "values that were not resolved for env '" + get_string("env.id") + "' (Config::resolve_env_defaults)");

@@ -10,7 +10,7 @@ namespace dn::train {
 bool has_region_eval(const Config& config) {
   // Camera jitter moves every pixel, so equality with the twin no longer marks the agent.
   const std::string& id = config.get_string("env.id");
-  return id.find("video_background") != std::string::npos && id.find("camera_jitter") == std::string::npos;
+  return Config::has_video_background(id) && id.find("camera_jitter") == std::string::npos;
 }
 
 uint64_t region_eval_seed(const Config& config) {

@@ -98,6 +98,17 @@ model::ObserveResult Networks::model_step(nn::Tape& tape, const model::SequenceB
   return r;
 }
 
+void posterior_x_features(const model::ObserveResult& r, const model::LatentSizes& sizes, int64_t batch,
+                          std::vector<float>& out) {
+  out.resize(r.posteriors.size() * static_cast<size_t>(batch * sizes.x_feature()));
+  float* dst = out.data();
+  for (const auto& post : r.posteriors)
+    for (int64_t b = 0; b < batch; ++b) {
+      dst = std::copy_n(post.hx.data() + b * sizes.x_belief, sizes.x_belief, dst);
+      dst = std::copy_n(post.sx.data() + b * sizes.x_state, sizes.x_state, dst);
+    }
+}
+
 void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBatch& out) {
   const int64_t frames = static_cast<int64_t>(replay.chunk) * replay.batch;
   out.time = replay.chunk;
@@ -205,13 +216,7 @@ void Trainer::train_round(Metrics& metrics) {
     time_.model_update += seconds_since(t);
 
     // Policy step from every posterior x state, detached (values copied before the tape is reused).
-    start_features.resize(static_cast<size_t>(L) * B * sizes.x_feature());
-    float* dst = start_features.data();
-    for (const auto& post : r.posteriors)
-      for (int b = 0; b < B; ++b) {
-        dst = std::copy_n(post.hx.data() + b * sizes.x_belief, sizes.x_belief, dst);
-        dst = std::copy_n(post.sx.data() + b * sizes.x_state, sizes.x_state, dst);
-      }
+    posterior_x_features(r, sizes, B, start_features);
     t = std::chrono::steady_clock::now();
     const agent::PolicyTerms p = nets_->policy.update(tape_, start_features, static_cast<int64_t>(L) * B, noise_rng_);
     time_.policy_update += seconds_since(t);
@@ -221,7 +226,6 @@ void Trainer::train_round(Metrics& metrics) {
     policy_sum += p;
   }
   const double seconds = seconds_since(start);
-  train_seconds_ += seconds;
   const double n = static_cast<double>(iterations);
   metrics.insert(metrics.end(), {{"train/loss/total", sum.total / n},
                                  {"train/loss/obs", sum.obs_nll / n},

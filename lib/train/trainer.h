@@ -39,6 +39,11 @@ struct EvalResult {
 // A sampled replay batch as world-model input (uint8 HWC frames to float CHW in [-0.5, 0.5]).
 void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBatch& out);
 
+// The posterior x features [h^x, s^x] of every (t, b) of an observed batch, time-major [T * B, x_feature],
+// copied off the tape (detached): the policy's start states. `out` is resized.
+void posterior_x_features(const model::ObserveResult& r, const model::LatentSizes& sizes, int64_t batch,
+                          std::vector<float>& out);
+
 // Networks and their optimisers, built from a config: what a checkpoint stores and an agent loads.
 class Networks {
   Rng init_rng_;  // first: the networks below draw their initial weights from it
@@ -131,7 +136,7 @@ class Trainer {
   Metrics last_metrics_;
   std::unique_ptr<RegionSet> region_set_;  // video-background envs: frames for the per-region error
   bool resumed_ = false;
-  double train_seconds_ = 0, collect_seconds_ = 0;
+  double collect_seconds_ = 0;
   TimeSplit time_;  // of the current run call
 };
 
