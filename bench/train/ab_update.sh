@@ -3,6 +3,8 @@
 # the new one, so machine load hits both alike; prints each round and the median of the per-round ratios.
 #
 #   bench/train/ab_update.sh OLD_DENOISE NEW_DENOISE ROUNDS [bench train options, e.g. --rows model_update]
+#   env: NEW_OPTIONS: more options for the new side only, e.g. NEW_OPTIONS="--set nn.precision=bf16" with the
+#        same binary twice compares two settings of one build.
 set -eu
 [ $# -ge 3 ] || { echo "usage: $0 OLD_DENOISE NEW_DENOISE ROUNDS [bench train options]" >&2; exit 2; }
 old=$1 new=$2 rounds=$3
@@ -12,7 +14,8 @@ ratios=""
 i=1
 while [ "$i" -le "$rounds" ]; do
   a=$(ms "$old" "$@")
-  b=$(ms "$new" "$@")
+  # shellcheck disable=SC2086 # NEW_OPTIONS is split into words on purpose
+  b=$(ms "$new" "$@" ${NEW_OPTIONS:-})
   r=$(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.4f", b / a }')
   echo "round $i: old $a ms, new $b ms, new/old $r"
   ratios="$ratios $r"

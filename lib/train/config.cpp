@@ -100,6 +100,10 @@ const std::vector<KeySpec>& schema() {
       {"env.id", std::string("reacher_easy"), "environment id"},
       {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env)", 1,
        1000},
+      {"nn.precision", std::string("fp32"),
+       "precision of the matrix products in updates and test episodes: fp32, or bf16 (bfloat16 inputs, fp32 "
+       "accumulation; needs a build with oneDNN; fastest on CPUs with avx512_bf16). Weights, optimiser and all "
+       "other math stay fp32", -kInf, kInf, {"fp32", "bf16"}},
       {"model.kind", std::string("denoised"), "denoised (x and y latents) or dreamer (one latent)", -kInf, kInf,
        {"denoised", "dreamer"}},
   };

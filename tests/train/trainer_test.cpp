@@ -362,3 +362,43 @@ TEST_CASE("policy: the entropy bonus pulls a saturated actor off the tanh bounds
   CHECK(without.back().action_abs > with.back().action_abs + 0.3);  // measured: 0.93 against 0.40
   CHECK(std::isfinite(with.back().actor_loss));
 }
+
+TEST_CASE("trainer: nn.precision=bf16 updates the world model close to fp32, reproducibly, and is checked up front") {
+  Config c = debug_config();
+  c.resolve_env_defaults();
+  const int64_t T = 4, B = 3, A = 2;
+  const int S = 64;
+  dn::model::SequenceBatch batch;
+  batch.time = T;
+  batch.batch = B;
+  batch.images.resize(static_cast<size_t>(T * B * 3 * S * S));
+  batch.actions.resize(static_cast<size_t>(T * B * A));
+  batch.rewards.resize(static_cast<size_t>(T * B));
+  for (size_t i = 0; i < batch.images.size(); ++i) batch.images[i] = 0.4f * std::sin(0.001f * static_cast<float>(i));
+  for (size_t i = 0; i < batch.actions.size(); ++i) batch.actions[i] = std::cos(static_cast<float>(i));
+  for (size_t i = 0; i < batch.rewards.size(); ++i) batch.rewards[i] = 0.1f * static_cast<float>(i % 7);
+  // Two updates from the same initial weights and noise; returns the second update's loss and one weight.
+  auto run = [&](const char* precision) {
+    Config p = c;
+    p.set(std::string("nn.precision=") + precision);
+    dn::train::Networks nets(p, A, S);
+    const dn::nn::PrecisionScope scope(nets.precision);
+    dn::nn::Tape tape;
+    dn::Rng rng(7);
+    nets.model_step(tape, batch, rng, 100.0);
+    const double loss = nets.model_step(tape, batch, rng, 100.0).terms.total;
+    return std::pair<double, float>(loss, nets.model.parameters().front()->value.data()[0]);
+  };
+  if (!dn::nn::gemm_supports_bf16()) {
+    Config p = c;
+    p.set("nn.precision=bf16");
+    CHECK(status_of([&] { dn::train::Networks nets(p, A, S); }) == DN_EINVAL);
+    return;
+  }
+  const auto fp32 = run("fp32"), bf16 = run("bf16"), bf16_again = run("bf16");
+  CHECK(bf16.first != fp32.first);                                    // the products did run in bf16
+  CHECK(bf16.first == doctest::Approx(fp32.first).epsilon(2e-3));     // ... and change the loss by < 0.2%
+  CHECK(bf16.second == doctest::Approx(fp32.second).epsilon(1e-2));
+  CHECK(bf16_again.first == bf16.first);                              // bitwise reproducible
+  CHECK(bf16_again.second == bf16.second);
+}
