@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""PyTorch twins of two `denoise bench nn` rows (lib/nn/bench.cpp), timed like ours (median after a warm-up).
+"""PyTorch twins of two `denoise bench nn` rows (lib/nn/bench.cpp), timed like ours (median after two warm-ups).
 
   encdec_torch.py encdec FRAMES THREADS [REPEATS]   "encoder_decoder_fwd_bwd": the paper's 64x64 conv encoder
       (4 convs 4x4 stride 2, 32..256 channels, ReLU, Linear 1024 -> 1024) and decoder (Linear 280 -> 1024, ReLU,
@@ -20,6 +20,7 @@ import torch.nn.functional as F
 
 
 def timed(run, repeats):
+    run()  # two warm-ups, as ours (lib/nn/bench.cpp time_runs)
     run()
     ms = []
     for _ in range(repeats):

@@ -45,6 +45,7 @@ def step():
     loss = torch.stack(kls).clamp(min=3.0).mean() + r.square().mean()
     loss.backward()
 
+step()  # two warm-ups, as ours (lib/nn/bench.cpp time_runs)
 step()
 ts = []
 for _ in range(reps):

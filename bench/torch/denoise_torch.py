@@ -8,7 +8,7 @@ random draws, so that on the same case it computes the same losses:
   denoise_torch.py check CASE [--rtol R]     compare our losses, gradient norms and updated parameters
                                               with the ones recorded in CASE; exit 1 on a mismatch
   denoise_torch.py time CASE --mode model|policy --threads T --repeats R
-                                              time the update (median of R after one warm-up) and print
+                                              time the update (median of R after two warm-ups) and print
                                               one line 'RESULT {"median_s": ..., "peak_rss_mib": ...}'
 
 CASE is written by dn_bench_train_write_case (`denoise bench train --write-case FILE`): a safetensors file
@@ -563,7 +563,8 @@ def time_update(args):
         run = lambda: learner.model_update(images, actions, rewards, noise)
     else:
         run = lambda: learner.policy_update(start, noise)
-    run()  # warm-up
+    run()  # two warm-ups, as ours (lib/nn/bench.cpp time_runs)
+    run()
     times = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()

@@ -20,6 +20,7 @@ Timing time_runs(int repeats, const std::function<void()>& run) {
   const double before = gemm_flops();
   run();
   const double flops = gemm_flops() - before;
+  run();
   std::vector<double> ms;
   for (int i = 0; i < std::max(1, repeats); ++i) {
     const auto t0 = std::chrono::steady_clock::now();

@@ -21,8 +21,11 @@ struct BenchRow {
   double peak_gflops = 0.0;  // the GEMM peak at `threads`, measured before the rows of the same call
 };
 
-// Median and fastest milliseconds of `repeats` runs of `run` after one warm-up (which also grows tape
-// arenas), and the FLOPs the warm-up counted (nn/flops.h; every run does the same products).
+// Median and fastest milliseconds of `repeats` runs of `run` after two warm-ups, and the FLOPs the first
+// counted (nn/flops.h; every run does the same products). Two, because the first run grows the tape's
+// arenas in pieces (and oneDNN JITs its kernels) and the second first-touches the merged blocks: at the
+// paper's 50 x 50 the second model update took 8.1 s and the steady state 3.1-3.5 s (2 idle threads).
+// Training runs thousands of updates, so the steady state is what a row reports.
 struct Timing {
   double median = 0, min = 0;
   int repeats = 0;
