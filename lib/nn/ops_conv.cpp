@@ -146,13 +146,16 @@ struct ConvNode {
   const float *x, *w, *b, *y, *gy;
   float *gx, *gw, *gb;
   bool relu;
+  bool gx_fresh;  // gx is uninitialised: each frame's gradient is written, not added (Tape::grad_of)
 };
 
 ConvNode unpack(Tape& t, int32_t id) {
   const Node& n = t.node(id);
   const int32_t ix = t.input(n, 0), iw = t.input(n, 1), ib = n.input_count == 3 ? t.input(n, 2) : -1;
+  bool fresh = false;
+  float* gx = t.grad_of(ix, &fresh);
   return ConvNode{t.node(ix).value, t.node(iw).value, ib >= 0 ? t.node(ib).value : nullptr, n.value, n.grad,
-                  t.grad_of(ix),   t.grad_of(iw),     ib >= 0 ? t.grad_of(ib) : nullptr, n.ints[1] != 0};
+                  gx,   t.grad_of(iw),     ib >= 0 ? t.grad_of(ib) : nullptr, n.ints[1] != 0, fresh};
 }
 
 // Sums per-thread partials [threads][count] into dst in thread order.
@@ -219,7 +222,11 @@ void conv2d_backward(Tape& t, int32_t id) {
     }
     if (c.gx) {
       gemm(true, false, K, ld, O, 1.0f, c.w, K, gres, ld, 0.0f, cols, ld);
-      for (int64_t f = 0; f < nf; ++f) col2im(g, cols + f * P, ld, c.gx + (f0 + f) * g.image_size());
+      for (int64_t f = 0; f < nf; ++f) {
+        float* gx = c.gx + (f0 + f) * g.image_size();
+        if (c.gx_fresh) std::memset(gx, 0, static_cast<size_t>(g.image_size()) * sizeof(float));  // in cache, per thread
+        col2im(g, cols + f * P, ld, gx);
+      }
     }
   }
   if (gw_part) reduce_partials(gw_part, threads, O * K, c.gw);
@@ -311,7 +318,10 @@ void deconv_backward(Tape& t, int32_t id) {
         for (int64_t ch = 0; ch < cin; ++ch) {
           float* dst = c.gx + ((f0 + f) * cin + ch) * P;
           const float* src = xin + ch * ld + f * P;
-          for (int64_t p = 0; p < P; ++p) dst[p] += src[p];
+          if (c.gx_fresh)
+            std::memcpy(dst, src, static_cast<size_t>(P) * sizeof(float));
+          else
+            for (int64_t p = 0; p < P; ++p) dst[p] += src[p];
         }
     }
   }

@@ -26,10 +26,11 @@ void matmul_backward(Tape& t, int32_t id) {
   const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
   const float *g = n.grad, *a = t.node(ia).value, *b = t.node(ib).value;
   const GemmThreads threads(m, k, nn);
-  if (float* ga = t.grad_of(ia))
-    gemm(false, true, m, k, nn, 1.0f, g, nn, b, nn, 1.0f, ga, k);  // ga += g b^T
-  if (float* gb = t.grad_of(ib))
-    gemm(true, false, k, nn, m, 1.0f, a, k, g, nn, 1.0f, gb, nn);  // gb += a^T g
+  bool fresh = false;  // a fresh buffer is overwritten (beta 0) instead of zeroed and added to
+  if (float* ga = t.grad_of(ia, &fresh))
+    gemm(false, true, m, k, nn, 1.0f, g, nn, b, nn, fresh ? 0.0f : 1.0f, ga, k);  // ga += g b^T
+  if (float* gb = t.grad_of(ib, ia == ib ? nullptr : &fresh))
+    gemm(true, false, k, nn, m, 1.0f, a, k, g, nn, ia != ib && fresh ? 0.0f : 1.0f, gb, nn);  // gb += a^T g
 }
 
 // Gradient at the pre-activation, derived from the stored output; grows once per thread and is reused.
@@ -53,8 +54,9 @@ void linear_backward(Tape& t, int32_t id) {
   const float* gy = act == Activation::none ? n.grad : preactivation_grad(n.grad, n.value, rows * out, act);
   const float *x = t.node(ix).value, *w = t.node(iw).value;
   const GemmThreads threads(rows, in, out);
-  if (float* gx = t.grad_of(ix))
-    gemm(false, false, rows, in, out, 1.0f, gy, out, w, in, 1.0f, gx, in);  // gx += g w
+  bool fresh = false;
+  if (float* gx = t.grad_of(ix, &fresh))
+    gemm(false, false, rows, in, out, 1.0f, gy, out, w, in, fresh ? 0.0f : 1.0f, gx, in);  // gx += g w
   if (float* gw = t.grad_of(iw))
     gemm(true, false, out, in, rows, 1.0f, gy, out, x, in, 1.0f, gw, in);  // gw += g^T x
   if (n.input_count == 3)

@@ -67,13 +67,19 @@ struct MulScalar {
 template <class F>
 void unary_backward(Tape& t, int32_t id) {
   const Node& n = t.node(id);
-  float* gx = t.grad_of(t.input(n, 0));
+  bool fresh = false;
+  float* gx = t.grad_of(t.input(n, 0), &fresh);
   if (!gx) return;
   const float* x = t.node(t.input(n, 0)).value;
   const float* y = n.value;
   const float* g = n.grad;
   const float a = n.floats[0], b = n.floats[1];
   const int64_t count = n.shape.numel();
+  if (fresh) {
+#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
+    for (int64_t i = 0; i < count; ++i) gx[i] = g[i] * F::d(x[i], y[i], a, b);
+    return;
+  }
 #pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t i = 0; i < count; ++i) gx[i] += g[i] * F::d(x[i], y[i], a, b);
 }
@@ -185,19 +191,22 @@ void binary_backward(Tape& t, int32_t id) {
   const Node& n = t.node(id);
   const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
   const Node &na = t.node(ia), &nb = t.node(ib);
-  float* ga = t.grad_of(ia);
-  float* gb = ia == ib ? ga : t.grad_of(ib);
   const float *a = na.value, *b = nb.value, *y = n.value, *g = n.grad;
   const Broadcast bc = broadcast(na.shape, nb.shape, "binary op");
-  if (bc.same && ia != ib) {
+  if (bc.same && ia != ib) {  // one pass writes each gradient whole: fresh buffers need no zeroing
+    bool fa = false, fb = false;
+    float* ga = t.grad_of(ia, &fa);
+    float* gb = t.grad_of(ib, &fb);
     const int64_t count = n.shape.numel();
 #pragma omp parallel for schedule(static) if (count >= kParallelGrain)
     for (int64_t i = 0; i < count; ++i) {
-      if (ga) ga[i] += g[i] * F::da(a[i], b[i], y[i]);
-      if (gb) gb[i] += g[i] * F::db(a[i], b[i], y[i]);
+      if (ga) ga[i] = (fa ? 0.0f : ga[i]) + g[i] * F::da(a[i], b[i], y[i]);
+      if (gb) gb[i] = (fb ? 0.0f : gb[i]) + g[i] * F::db(a[i], b[i], y[i]);
     }
     return;
   }
+  float* ga = t.grad_of(ia);
+  float* gb = ia == ib ? ga : t.grad_of(ib);
   for_each_broadcast(bc, [&](int64_t k, int64_t i, int64_t j) {
     if (ga) ga[i] += g[k] * F::da(a[i], b[j], y[k]);
     if (gb) gb[j] += g[k] * F::db(a[i], b[j], y[k]);

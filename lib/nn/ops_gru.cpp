@@ -27,9 +27,10 @@ void gru_backward(Tape& t, int32_t id) {
   const int32_t ibi = t.input(n, 4), ibh = t.input(n, 5);
   const float* h = t.node(ih).value;
   // d(gi) and d(gh): pre-activation gradients of the input and hidden GEMMs, [rows, 3H] each.
-  float* dgi = t.scratch(rows * 3 * H);
-  float* dgh = t.scratch(rows * 3 * H);
-  float* gh_prev = t.grad_of(ih);
+  float* dgi = t.scratch(rows * 3 * H, false);  // every element is written below
+  float* dgh = t.scratch(rows * 3 * H, false);
+  bool gh_fresh = false;
+  float* gh_prev = t.grad_of(ih, &gh_fresh);
   for (int64_t r = 0; r < rows; ++r) {
     const float* s = n.saved + r * 4 * H;
     const float* g = n.grad + r * H;
@@ -46,13 +47,14 @@ void gru_backward(Tape& t, int32_t id) {
       dh[j] = dr;
       dh[H + j] = dz;
       dh[2 * H + j] = dn * rg;
-      if (gh_prev) gh_prev[r * H + j] += g[j] * zg;
+      if (gh_prev) gh_prev[r * H + j] = (gh_fresh ? 0.0f : gh_prev[r * H + j]) + g[j] * zg;
     }
   }
   const CMap Di(dgi, rows, 3 * H), Dh(dgh, rows, 3 * H);
   const GemmThreads threads(rows, 3 * H, std::max(in, H));
-  if (float* gx = t.grad_of(ix))
-    gemm(false, false, rows, in, 3 * H, 1.0f, dgi, 3 * H, t.node(iwi).value, in, 1.0f, gx, in);  // gx += Di W_ih
+  bool fresh = false;
+  if (float* gx = t.grad_of(ix, &fresh))
+    gemm(false, false, rows, in, 3 * H, 1.0f, dgi, 3 * H, t.node(iwi).value, in, fresh ? 0.0f : 1.0f, gx, in);  // gx += Di W_ih
   if (gh_prev)
     gemm(false, false, rows, H, 3 * H, 1.0f, dgh, 3 * H, t.node(iwh).value, H, 1.0f, gh_prev, H);  // += Dh W_hh
   if (float* g = t.grad_of(iwi))

@@ -42,14 +42,16 @@ void squared_distance_backward(Tape& t, int32_t id) {
   const Node& n = t.node(id);
   const int32_t ia = t.input(n, 0), ib = t.input(n, 1);
   const float *a = t.node(ia).value, *b = t.node(ib).value;
-  float *ga = t.grad_of(ia), *gb = t.grad_of(ib);
+  bool fa = false, fb = false;  // fresh buffers are written, not added to (one image-sized memset less)
+  float* ga = t.grad_of(ia, &fa);
+  float* gb = t.grad_of(ib, ia == ib ? nullptr : &fb);
   const float g = n.grad[0];
   const int64_t count = t.node(ia).shape.numel();
 #pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t i = 0; i < count; ++i) {
     const float gd = g * (2.0f * (a[i] - b[i]));
-    if (ga) ga[i] += gd;
-    if (gb) gb[i] -= gd;
+    if (ga) ga[i] = (fa ? 0.0f : ga[i]) + gd;
+    if (gb) gb[i] = (fb ? 0.0f : gb[i]) - gd;
   }
 }
 

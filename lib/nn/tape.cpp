@@ -98,7 +98,8 @@ Var Tape::param(Parameter& p) {
 
 Var Tape::detach(Var x) { return view(x, x.shape(), nullptr); }
 
-float* Tape::grad_of(int32_t id) {
+float* Tape::grad_of(int32_t id, bool* fresh) {
+  if (fresh) *fresh = false;
   Node& n = nodes_[id];
   if (!n.live) return nullptr;
   if (!n.grad) {
@@ -109,7 +110,7 @@ float* Tape::grad_of(int32_t id) {
     } else {
       const int64_t count = n.shape.numel();
       if (!release_grads_) {
-        n.grad = grads_.alloc_zeroed(count);
+        n.grad = fresh ? grads_.alloc(count) : grads_.alloc_zeroed(count);
       } else {
         // buffers of 2^k floats: a released one of the same class fits (the pages beyond `count` stay
         // untouched, so rounding up costs address space, not resident memory)
@@ -120,12 +121,12 @@ float* Tape::grad_of(int32_t id) {
         if (!list.empty()) {
           n.grad = list.back();
           list.pop_back();
-          std::memset(n.grad, 0, static_cast<size_t>(count) * sizeof(float));
         } else {
           n.grad = grads_.alloc(int64_t{1} << k);
-          std::memset(n.grad, 0, static_cast<size_t>(count) * sizeof(float));
         }
+        if (!fresh) std::memset(n.grad, 0, static_cast<size_t>(count) * sizeof(float));
       }
+      if (fresh) *fresh = true;
     }
   }
   return n.grad;

@@ -114,9 +114,14 @@ class Tape {
   Var view(Var x, const Shape& shape, BackwardFn backward);
   float* alloc(int64_t count) { return values_.alloc(count); }
   // Gradient buffer of node `id` during backward, zero-initialised on first use; nullptr if not live.
-  float* grad_of(int32_t id);
-  // Zeroed scratch that lives until the next backward() or clear().
-  float* scratch(int64_t count) { return grads_.alloc_zeroed(count); }
+  // With `fresh` (for an op that writes all of the gradient in one pass): a buffer this call creates for
+  // a non-parameter node is left uninitialised and *fresh is set; the op must then overwrite every
+  // element (GEMM beta 0, `=`) instead of adding. Saves a memset of the biggest buffers (perf: memset
+  // was 6-7% of the paper-size updates). *fresh is false when the buffer already holds gradient.
+  float* grad_of(int32_t id, bool* fresh = nullptr);
+  // Scratch that lives until the next backward() or clear(): zeroed, or uninitialised for a caller that
+  // writes all of it.
+  float* scratch(int64_t count, bool zeroed = true) { return zeroed ? grads_.alloc_zeroed(count) : grads_.alloc(count); }
 
  private:
   // Appends a node whose value is `value` (arena memory or a parameter's storage).

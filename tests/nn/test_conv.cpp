@@ -328,3 +328,36 @@ TEST_CASE("bf16: rounding to nearest even, and gemm in bf16 matches the triple l
       CHECK(max_diff_fp32 < 0.5);   // ... by about 2^-8 of each term
     }
 }
+
+TEST_CASE("fresh gradient buffers: a value consumed by several ops gets the sum of their gradients") {
+  // Tape::grad_of(id, &fresh) lets the first op to reach a gradient write it instead of zeroing and adding;
+  // here every intermediate feeds several ops, so both the written and the added paths are checked.
+  Rng rng(11);
+  auto X = random_param(Shape{2, 3, 6, 6}, rng, -1, 1, "X");
+  auto w = random_param(Shape{4, 3, 2, 2}, rng, -0.5, 0.5, "w");
+  auto D = random_param(Shape{2, 4, 3, 3}, rng, -1, 1, "D");
+  auto wd = random_param(Shape{4, 3, 3, 3}, rng, -0.5, 0.5, "wd");
+  auto M = random_param(Shape{4, 6}, rng, -1, 1, "M");
+  auto W = random_param(Shape{5, 6}, rng, -0.5, 0.5, "W");
+  auto wih = random_param(Shape{18, 6}, rng, -0.5, 0.5, "wih");
+  auto whh = random_param(Shape{18, 6}, rng, -0.5, 0.5, "whh");
+  auto bih = random_param(Shape{18}, rng, -0.5, 0.5, "bih");
+  auto bhh = random_param(Shape{18}, rng, -0.5, 0.5, "bhh");
+  const Tensor target = random_tensor(Shape{2, 3, 6, 6}, rng);
+  std::vector<Parameter*> all{X.get(), w.get(), D.get(), wd.get(), M.get(), W.get(), wih.get(), whh.get()};
+  check_gradients(all, [&](Tape& t) {
+    const Var a = tanh(t.param(*X));  // consumed by conv (relu fused), mul(a, a), squared_distance, exp
+    const Var d = tanh(t.param(*D));  // consumed by two transposed convs
+    const Var m = tanh(t.param(*M));  // consumed by linear, matmul, gru (as x and h) and relu
+    Var loss = sum(conv2d(a, t.param(*w), Var{}, 2, Activation::relu));
+    loss = add(loss, sum(mul(a, a)));
+    loss = add(loss, squared_distance(a, t.constant(target)));
+    loss = add(loss, sum(exp(a)));
+    loss = add(loss, sum(conv_transpose2d(d, t.param(*wd), Var{}, 2)));
+    loss = add(loss, sum(square(conv_transpose2d(d, t.param(*wd), Var{}, 1))));
+    loss = add(loss, sum(linear(m, t.param(*W), Var{}, Activation::elu)));
+    loss = add(loss, sum(square(matmul(m, reshape(m, Shape{6, 4})))));
+    loss = add(loss, sum(gru_cell(m, m, t.param(*wih), t.param(*whh), t.param(*bih), t.param(*bhh))));
+    return add(loss, sum(relu(m)));
+  });
+}
