@@ -109,7 +109,14 @@ Precision gemm_precision() { return current_precision; }
 
 bool gemm_supports_bf16() {
 #ifdef DENOISE_HAVE_ONEDNN
-  return true;
+  // oneDNN runs bf16 products on CPUs with AVX-512 (natively with avx512_bf16) and reports
+  // "unimplemented" elsewhere: ask it once with a 1 x 1 product.
+  static const bool supported = [] {
+    const uint16_t one = to_bf16(1.0f);
+    float c = 0.0f;
+    return dnnl_gemm_bf16bf16f32('N', 'N', 1, 1, 1, 1.0f, &one, 1, &one, 1, 0.0f, &c, 1) == dnnl_success && c == 1.0f;
+  }();
+  return supported;
 #else
   return false;
 #endif
@@ -126,7 +133,10 @@ Precision parse_precision(const char* name) {
 
 PrecisionScope::PrecisionScope(Precision p) : saved_(current_precision) {
   if (p == Precision::bf16 && !gemm_supports_bf16())
-    fail(DN_EINVAL, "nn.precision=bf16 needs a build with oneDNN (libdnnl-dev); this one multiplies with Eigen");
+    fail(DN_EINVAL, std::string("nn.precision=bf16 is not available here: ") +
+                        (std::strcmp(gemm_backend(), "onednn") == 0 ? "oneDNN has no bf16 product for this CPU (it needs AVX-512)"
+                                                                     : "this build multiplies with Eigen (bf16 needs oneDNN, libdnnl-dev)") +
+                        "; use nn.precision=fp32");
   current_precision = p;
 }
 

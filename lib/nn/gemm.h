@@ -22,14 +22,14 @@ const char* gemm_backend();
 // OpenMP workers hands its caller's precision to them (PrecisionScope inside the parallel region).
 enum class Precision { fp32, bf16 };
 Precision gemm_precision();
-// True when this build can run bf16 products (oneDNN was found).
+// True when this build and CPU can run bf16 products (oneDNN was found and runs bf16 here: AVX-512).
 bool gemm_supports_bf16();
 // "fp32" or "bf16" (the config's spelling); parse_precision fails with DN_EINVAL on any other name.
 const char* precision_name(Precision p);
 Precision parse_precision(const char* name);
 
-// Sets the calling thread's gemm precision for its scope and restores the previous one after. bf16 on a
-// build without oneDNN fails with DN_EINVAL.
+// Sets the calling thread's gemm precision for its scope and restores the previous one after. bf16 where
+// gemm_supports_bf16() is false fails with DN_EINVAL.
 class PrecisionScope {
  public:
   explicit PrecisionScope(Precision p);

@@ -295,7 +295,7 @@ TEST_CASE("bf16: rounding to nearest even, and gemm in bf16 matches the triple l
   CHECK(parse_precision("bf16") == Precision::bf16);
   CHECK_THROWS_WITH(parse_precision("fp16"), doctest::Contains("fp32 or bf16"));
   if (!gemm_supports_bf16()) {
-    CHECK_THROWS_WITH(PrecisionScope(Precision::bf16), doctest::Contains("oneDNN"));
+    CHECK_THROWS_WITH(PrecisionScope(Precision::bf16), doctest::Contains("nn.precision=fp32"));
     return;
   }
   const int64_t m = 6, n = 9, k = 37, pad = 3;
