@@ -48,7 +48,8 @@ ObserveResult WorldModel::observe(nn::Tape& tape, const SequenceBatch& batch, Rn
       static_cast<int64_t>(batch.rewards.size()) != T * B)
     fail(DN_EINVAL, "world model: batch arrays do not match time x batch");
 
-  const Var images = tape.constant(nn::Shape{T * B, 3, S, S}, batch.images);
+  // Referenced, not copied: the batch outlives the update (see observe's contract in world_model.h).
+  const Var images = tape.external(nn::Shape{T * B, 3, S, S}, batch.images);
   const Var actions = tape.constant(nn::Shape{T, B, A}, batch.actions);
   const Var rewards = tape.constant(nn::Shape{T * B, 1}, batch.rewards);
   const Var embeddings = nn::reshape((*encoder_)(images), nn::Shape{T, B, config_.embedding_size});

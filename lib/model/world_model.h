@@ -64,7 +64,8 @@ class WorldModel : public nn::Module {
  public:
   WorldModel(const WorldModelConfig& config, Rng& init);
 
-  // Filter the batch through the RSSM and build the loss (§2).
+  // Filter the batch through the RSSM and build the loss (§2). The tape refers to batch.images without
+  // copying them: keep the batch alive and unchanged until the tape is cleared.
   ObserveResult observe(nn::Tape& tape, const SequenceBatch& batch, Rng& rng) const;
 
   nn::Var reward_x(nn::Var x_features) const;  // [N, xf] -> [N, 1]

@@ -77,6 +77,14 @@ Var Tape::constant(const Shape& shape, std::span<const float> values) {
   return v;
 }
 
+Var Tape::external(const Shape& shape, std::span<const float> values) {
+  if (static_cast<int64_t>(values.size()) != shape.numel())
+    fail(DN_EINVAL, "external of shape " + shape.str() + " given " + std::to_string(values.size()) + " values");
+  // No backward and never live: nothing writes through the pointer (node values are mutable only for
+  // parameters and op outputs).
+  return push(shape, nullptr, {}, const_cast<float*>(values.data()));
+}
+
 Var Tape::constant(const Tensor& t) { return constant(t.shape(), t.span()); }
 
 Var Tape::full(const Shape& shape, float value) {

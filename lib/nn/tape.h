@@ -83,6 +83,10 @@ class Tape {
 
   Var constant(const Tensor& t);
   Var constant(const Shape& shape, std::span<const float> values);
+  // A constant that refers to the caller's values instead of copying them (a batch of frames: 123 MB at
+  // the paper's 50 x 50). They must stay alive and unchanged while the tape uses the node (until clear()
+  // or the next backward() that no longer reaches it); the tape never writes them.
+  Var external(const Shape& shape, std::span<const float> values);
   Var full(const Shape& shape, float value);
   Var param(Parameter& p);
   // Same values, no gradient path (stop-gradient).

@@ -111,3 +111,20 @@ TEST_CASE("release_grads recycles intermediate gradient buffers and gives identi
   CHECK(kept != nullptr);
   CHECK(released == nullptr);
 }
+
+TEST_CASE("external constants refer to the caller's values, are never written, and carry gradients past them") {
+  std::vector<float> target{1.0f, -2.0f, 0.5f};
+  const std::vector<float> copy = target;
+  Parameter a{"a", Tensor(Shape{3}, {0.0f, 1.0f, 2.0f}), Tensor(Shape{3})};
+  Tape t;
+  const Var e = t.external(Shape{3}, target);
+  CHECK(e.data() == target.data());  // no copy
+  const Var l = squared_distance(t.param(a), e);  // sum (a - target)^2
+  CHECK(l.item() == doctest::Approx(1.0 + 9.0 + 2.25));
+  t.backward(l);
+  CHECK(a.grad[0] == doctest::Approx(-2.0));  // 2 (a - target)
+  CHECK(a.grad[1] == doctest::Approx(6.0));
+  CHECK(a.grad[2] == doctest::Approx(3.0));
+  CHECK(target == copy);
+  CHECK_THROWS_AS(t.external(Shape{4}, target), dn::Error);  // the size must match the shape
+}
