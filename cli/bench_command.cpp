@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -186,14 +187,41 @@ struct TorchRef {
                      "beside bin/; --torch-ref DIR or DENOISE_TORCH_REF point elsewhere)");
     return path;
   }
-  // Environment prefix: OpenBLAS first on the library path, thread counts for OpenMP and OpenBLAS.
-  std::string env(int threads) const {
-    std::string e = "OMP_NUM_THREADS=" + std::to_string(threads) + " OPENBLAS_NUM_THREADS=" + std::to_string(threads);
-    if (access(blas_dir.c_str(), R_OK) == 0) e += " LD_LIBRARY_PATH=" + shell_quote(blas_dir);
-    return e + " ";
+  std::string openmp_blas_dir = "/usr/lib/x86_64-linux-gnu/openblas-openmp";
+
+  // The thread setups the reference is timed under; a measurement keeps the fastest (the yardstick is
+  // PyTorch at its best on these threads). On one thread, OpenBLAS on one thread. On more, Debian's
+  // pthread OpenBLAS with as many threads as torch's OpenMP pool oversubscribes the cores (measured on 2
+  // threads: the quick policy update 713 ms against 158 ms on one thread), so: BLAS single-threaded inside
+  // torch's pool, and, where libopenblas0-openmp is installed, the OpenMP OpenBLAS that shares the pool.
+  std::vector<std::string> envs(int threads) const {
+    const std::string omp = "OMP_NUM_THREADS=" + std::to_string(threads);
+    auto with = [](const std::string& dir, const std::string& e) {
+      return access(dir.c_str(), R_OK) == 0 ? e + " LD_LIBRARY_PATH=" + shell_quote(dir) + " " : e + " ";
+    };
+    std::vector<std::string> out{with(blas_dir, omp + " OPENBLAS_NUM_THREADS=1")};
+    if (threads > 1 && access(openmp_blas_dir.c_str(), R_OK) == 0)
+      out.push_back(with(openmp_blas_dir, omp + " OPENBLAS_NUM_THREADS=" + std::to_string(threads)));
+    return out;
   }
+  std::string command(const std::string& env, const char* script_name, const std::string& args) const {
+    return env + shell_quote(python) + " " + shell_quote(script(script_name)) + " " + args + " 2>&1";
+  }
+  // Runs the script under every setup and returns the output whose time (ms_of) is the smallest.
+  std::string fastest(int threads, const char* script_name, const std::string& args,
+                      const std::function<double(const std::string&)>& ms_of) const {
+    std::string best;
+    double best_ms = 0;
+    for (const std::string& env : envs(threads)) {
+      std::string out = run_command(command(env, script_name, args));
+      const double ms = ms_of(out);
+      if (best.empty() || ms < best_ms) best = std::move(out), best_ms = ms;
+    }
+    return best;
+  }
+  // A single run in the first setup (the correctness check, on one thread).
   std::string command(int threads, const char* script_name, const std::string& args) const {
-    return env(threads) + shell_quote(python) + " " + shell_quote(script(script_name)) + " " + args + " 2>&1";
+    return command(envs(threads).front(), script_name, args);
   }
 };
 
@@ -368,26 +396,25 @@ void run_nn_bench(const NnBenchOptions& o) {
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        const std::string out = run_command(o.torch.command(
-            c.threads, "encdec_torch.py",
-            "encdec " + std::to_string(c.frames) + " " + std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
-        torch = json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms");
+        const auto ms = [](const std::string& out) { return json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms"); };
+        torch = ms(o.torch.fastest(c.threads, "encdec_torch.py",
+                                   "encdec " + std::to_string(c.frames) + " " + std::to_string(c.threads) + " " +
+                                       std::to_string(torch_repeats), ms));
       } else if (c.name == "gru_mlp_fwd_bwd") {
         const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_GRU_MLP, {}).at(0).row;
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        const std::string out = run_command(
-            o.torch.command(c.threads, "gru_mlp.py", std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
-        torch = json_number(last_line_with(out, "\"ms\"", "gru_mlp.py"), "ms");
+        const auto ms = [](const std::string& out) { return json_number(last_line_with(out, "\"ms\"", "gru_mlp.py"), "ms"); };
+        torch = ms(o.torch.fastest(c.threads, "gru_mlp.py", std::to_string(c.threads) + " " + std::to_string(torch_repeats), ms));
       } else {
         const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_MATMUL, {}).at(0).row;
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        const std::string out = run_command(
-            o.torch.command(c.threads, "encdec_torch.py", "matmul " + std::to_string(c.threads) + " " + std::to_string(torch_repeats)));
-        torch = json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms");
+        const auto ms = [](const std::string& out) { return json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms"); };
+        torch = ms(o.torch.fastest(c.threads, "encdec_torch.py",
+                                   "matmul " + std::to_string(c.threads) + " " + std::to_string(torch_repeats), ms));
       }
       c.ours.push_back(ours);
       c.torch.push_back(torch);
@@ -588,10 +615,14 @@ void run_train_bench(const TrainBenchOptions& o) {
       const std::string case_path = cases.path + "/case-" + std::to_string(c.batch) + "x" + std::to_string(c.chunk) + ".safetensors";
       if (access(case_path.c_str(), R_OK) != 0) write_case(o, c.threads, c.batch, c.chunk, case_path);
       const std::string mode = c.name == "model_update" ? "model" : "policy";
-      const std::string out = run_command(o.torch.command(
+      const auto ms = [](const std::string& out) {
+        return 1000.0 * json_number(last_line_with(out, "RESULT ", "denoise_torch.py"), "median_s");
+      };
+      const std::string out = o.torch.fastest(
           c.threads, "denoise_torch.py",
           "time " + shell_quote(case_path) + " --mode " + mode + " --threads " + std::to_string(c.threads) +
-              " --repeats " + std::to_string(o.torch.repeats > 0 ? o.torch.repeats : o.repeats)));
+              " --repeats " + std::to_string(o.torch.repeats > 0 ? o.torch.repeats : o.repeats),
+          ms);
       const std::string line = last_line_with(out, "RESULT ", "denoise_torch.py");
       c.torch.push_back(1000.0 * json_number(line, "median_s"));
       c.torch_rss.push_back(json_number(line, "peak_rss_mib"));
