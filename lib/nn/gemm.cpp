@@ -122,8 +122,6 @@ bool gemm_supports_bf16() {
 #endif
 }
 
-const char* precision_name(Precision p) { return p == Precision::bf16 ? "bf16" : "fp32"; }
-
 Precision parse_precision(const char* name) {
   const std::string s = name ? name : "";
   if (s == "fp32") return Precision::fp32;

@@ -24,8 +24,7 @@ enum class Precision { fp32, bf16 };
 Precision gemm_precision();
 // True when this build and CPU can run bf16 products (oneDNN was found and runs bf16 here: AVX-512).
 bool gemm_supports_bf16();
-// "fp32" or "bf16" (the config's spelling); parse_precision fails with DN_EINVAL on any other name.
-const char* precision_name(Precision p);
+// "fp32" or "bf16" (the config's spelling); fails with DN_EINVAL on any other name.
 Precision parse_precision(const char* name);
 
 // Sets the calling thread's gemm precision for its scope and restores the previous one after. bf16 where
