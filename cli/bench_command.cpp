@@ -368,6 +368,11 @@ uint32_t nn_row_bits(const std::vector<std::string>& names) {
   return bits;
 }
 
+// The "ms" member of the last JSON line of a bench/nn reference script's output.
+std::function<double(const std::string&)> json_ms(const char* script) {
+  return [script](const std::string& out) { return json_number(last_line_with(out, "\"ms\"", script), "ms"); };
+}
+
 void run_nn_bench(const NnBenchOptions& o) {
   const uint32_t bits = nn_row_bits(o.rows);
   if (!o.torch.enabled) {
@@ -396,7 +401,7 @@ void run_nn_bench(const NnBenchOptions& o) {
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        const auto ms = [](const std::string& out) { return json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms"); };
+        const auto ms = json_ms("encdec_torch.py");
         torch = ms(o.torch.fastest(c.threads, "encdec_torch.py",
                                    "encdec " + std::to_string(c.frames) + " " + std::to_string(c.threads) + " " +
                                        std::to_string(torch_repeats), ms));
@@ -405,14 +410,14 @@ void run_nn_bench(const NnBenchOptions& o) {
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        const auto ms = [](const std::string& out) { return json_number(last_line_with(out, "\"ms\"", "gru_mlp.py"), "ms"); };
+        const auto ms = json_ms("gru_mlp.py");
         torch = ms(o.torch.fastest(c.threads, "gru_mlp.py", std::to_string(c.threads) + " " + std::to_string(torch_repeats), ms));
       } else {
         const dn_bench_row row = run_ours_nn(c.threads, o.repeats, DN_BENCH_NN_MATMUL, {}).at(0).row;
         ours = row.ms;
         c.flops = row.flops;
         c.peak_fractions.push_back(row.peak_fraction);
-        const auto ms = [](const std::string& out) { return json_number(last_line_with(out, "\"ms\"", "encdec_torch.py"), "ms"); };
+        const auto ms = json_ms("encdec_torch.py");
         torch = ms(o.torch.fastest(c.threads, "encdec_torch.py",
                                    "matmul " + std::to_string(c.threads) + " " + std::to_string(torch_repeats), ms));
       }
@@ -624,7 +629,7 @@ void run_train_bench(const TrainBenchOptions& o) {
               " --repeats " + std::to_string(o.torch.repeats > 0 ? o.torch.repeats : o.repeats),
           ms);
       const std::string line = last_line_with(out, "RESULT ", "denoise_torch.py");
-      c.torch.push_back(1000.0 * json_number(line, "median_s"));
+      c.torch.push_back(ms(out));
       c.torch_rss.push_back(json_number(line, "peak_rss_mib"));
       c.ratios.push_back(c.ours.back() / c.torch.back());
       if (!o.json)

@@ -75,13 +75,8 @@ void unary_backward(Tape& t, int32_t id) {
   const float* g = n.grad;
   const float a = n.floats[0], b = n.floats[1];
   const int64_t count = n.shape.numel();
-  if (fresh) {
 #pragma omp parallel for schedule(static) if (count >= kParallelGrain)
-    for (int64_t i = 0; i < count; ++i) gx[i] = g[i] * F::d(x[i], y[i], a, b);
-    return;
-  }
-#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
-  for (int64_t i = 0; i < count; ++i) gx[i] += g[i] * F::d(x[i], y[i], a, b);
+  for (int64_t i = 0; i < count; ++i) gx[i] = (fresh ? 0.0f : gx[i]) + g[i] * F::d(x[i], y[i], a, b);
 }
 
 template <class F>
