@@ -3,7 +3,7 @@
 # the new one, so machine load hits both alike; prints each round and the median of the per-round ratios.
 #
 #   bench/train/ab_update.sh OLD_DENOISE NEW_DENOISE ROUNDS [bench train options, e.g. --rows model_update]
-#   env: NEW_OPTIONS: more options for the new side only, e.g. NEW_OPTIONS="--set nn.precision=bf16" with the
+#   env: NEW_OPTIONS: more options for the new side only, e.g. NEW_OPTIONS="--set model.cnn_norm=channel" with the
 #        same binary twice compares two settings of one build.
 set -eu
 [ $# -ge 3 ] || { echo "usage: $0 OLD_DENOISE NEW_DENOISE ROUNDS [bench train options]" >&2; exit 2; }

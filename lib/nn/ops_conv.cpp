@@ -172,10 +172,8 @@ Geometry conv_geometry(const Shape& x, const Shape& w, int64_t stride) {
 void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
                     float* y) {
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
-  const Precision precision = gemm_precision();  // OpenMP workers run gemm in the caller's precision
 #pragma omp parallel for schedule(static)
   for (int64_t c = 0; c < chunks; ++c) {
-    const PrecisionScope precision_scope(precision);
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* cols = thread_scratch(0, K * ld);
     float* res = thread_scratch(1, out_ch * ld);
@@ -200,10 +198,8 @@ void conv2d_backward(Tape& t, int32_t id) {
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * O * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(threads * O) : nullptr;
-  const Precision precision = gemm_precision();  // OpenMP workers run gemm in the caller's precision
 #pragma omp parallel for schedule(static)
   for (int64_t ci = 0; ci < chunks; ++ci) {
-    const PrecisionScope precision_scope(precision);
     const int tid = thread_id();
     const int64_t f0 = ci * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* gres = thread_scratch(1, O * ld);
@@ -250,10 +246,8 @@ void deconv_forward(const Geometry& g, int64_t cin, const float* x, const float*
                     float* y) {
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
   const int64_t plane = g.ih * g.iw;
-  const Precision precision = gemm_precision();  // OpenMP workers run gemm in the caller's precision
 #pragma omp parallel for schedule(static)
   for (int64_t c = 0; c < chunks; ++c) {
-    const PrecisionScope precision_scope(precision);
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* xin = thread_scratch(1, cin * ld);
     float* cols = thread_scratch(0, K * ld);
@@ -282,10 +276,8 @@ void deconv_backward(Tape& t, int32_t id) {
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * cin * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(threads * g.channels) : nullptr;
-  const Precision precision = gemm_precision();  // OpenMP workers run gemm in the caller's precision
 #pragma omp parallel for schedule(static)
   for (int64_t ci = 0; ci < chunks; ++ci) {
-    const PrecisionScope precision_scope(precision);
     const int tid = thread_id();
     const int64_t f0 = ci * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* gcols = thread_scratch(0, K * ld);

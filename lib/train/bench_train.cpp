@@ -96,7 +96,6 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
   const double peak = nn::measure_gemm_peak_gflops(o.threads);
   reset_peak_rss();  // the peak's matrices are not the rows' memory
   nn::set_num_threads(o.threads);
-  const nn::PrecisionScope precision(c.nets->precision);
   nn::Tape tape;
   tape.set_release_grads(o.release_grads);
   auto emit = [&](const char* name, const nn::Timing& t) {

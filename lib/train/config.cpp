@@ -100,10 +100,6 @@ const std::vector<KeySpec>& schema() {
       {"env.id", std::string("reacher_easy"), "environment id"},
       {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env)", 1,
        1000},
-      {"nn.precision", std::string("fp32"),
-       "precision of the matrix products in updates and test episodes: fp32, or bf16 (bfloat16 inputs, fp32 "
-       "accumulation; needs a build with oneDNN; fastest on CPUs with avx512_bf16). Weights, optimiser and all "
-       "other math stay fp32", -kInf, kInf, {"fp32", "bf16"}},
       {"model.kind", std::string("denoised"), "denoised (x and y latents) or dreamer (one latent)", -kInf, kInf,
        {"denoised", "dreamer"}},
   };
@@ -118,6 +114,26 @@ const KeySpec& spec_of(const std::string& key) {
   for (const auto& s : schema())
     if (std::string(s.key).rfind(prefix, 0) == 0) near += (near.empty() ? "" : ", ") + std::string(s.key);
   fail(DN_EINVAL, "unknown config key '" + key + "'" + (near.empty() ? "" : "; keys in that section: " + near));
+}
+
+// Keys older runs wrote in their config.toml and that are gone: their value that is today's behaviour is
+// skipped (so those runs still resume and evaluate); any other value is refused with the reason.
+bool skip_retired_key(const std::string& key, const std::string& value, const std::string& where) {
+  struct Retired {
+    const char* key;
+    const char* today;
+    const char* why;
+  };
+  static const Retired retired[] = {
+      {"nn.precision", "fp32", "bf16 products were removed: measured 1.33x faster on the paper updates, below the "
+                               "1.5x that would justify them (README, Performance); every product is fp32"},
+  };
+  for (const auto& r : retired)
+    if (key == r.key) {
+      if (value == r.today) return true;
+      fail(DN_EINVAL, "config key '" + key + "' = '" + value + "' (" + where + ") is no longer supported: " + r.why);
+    }
+  return false;
 }
 
 std::string type_name(const ConfigValue& v) {
@@ -339,6 +355,7 @@ void Config::merge_toml(const std::string& text, const std::string& source_name)
   flatten(table, "", entries);
   for (const auto& [key, node] : entries) {
     const std::string where = source_name + ", key " + key;
+    if (skip_retired_key(key, node->value<std::string>().value_or(""), where)) continue;
     if (auto i = node->value<int64_t>(); i && node->is_integer())
       assign(key, *i, where);
     else if (auto d = node->value<double>(); d && node->is_floating_point())

@@ -86,10 +86,7 @@ Networks::Networks(const Config& c, int64_t action_dim, int image_size)
     : init_rng_(derive_seed(static_cast<uint64_t>(c.get_int("train.seed")), static_cast<uint64_t>(RunStream::ModelInit))),
       model(model_config(c, action_dim, image_size), init_rng_),
       policy(model, policy_config(c), init_rng_),
-      model_optimizer(model.parameters(), nn::AdamOptions{.lr = c.get_float("model.lr"), .eps = c.get_float("model.adam_eps")}),
-      precision(nn::parse_precision(c.get_string("nn.precision").c_str())) {
-  const nn::PrecisionScope check(precision);  // fails here, not mid-run, where bf16 is unavailable
-}
+      model_optimizer(model.parameters(), nn::AdamOptions{.lr = c.get_float("model.lr"), .eps = c.get_float("model.adam_eps")}) {}
 
 model::ObserveResult Networks::model_step(nn::Tape& tape, const model::SequenceBatch& batch, Rng& rng, double grad_clip) {
   tape.clear();
@@ -256,7 +253,6 @@ void Trainer::train_round(Metrics& metrics) {
 EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode,
                              const std::function<void(int, const uint8_t*)>& on_frame) {
   if (episodes < 1) fail(DN_EINVAL, "evaluate: episodes must be >= 1");
-  const nn::PrecisionScope precision(nets_->precision);
   EvalResult result;
   nn::Tape tape;
   Rng policy_rng(derive_seed(seed, static_cast<uint64_t>(RunStream::Eval)));
@@ -355,7 +351,6 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
   const int64_t checkpoint_interval = config_.get_int("checkpoint.interval");
   const int chunk = static_cast<int>(config_.get_int("train.chunk_length"));
   const auto start = std::chrono::steady_clock::now();
-  const nn::PrecisionScope precision(nets_->precision);
   time_ = {};
   bool stopping = false;
   while (env_steps_ < total_env_steps || env_->episode_running()) {

@@ -54,9 +54,6 @@ class Networks {
   model::WorldModel model;
   agent::DynamicsBackprop policy;
   nn::Adam model_optimizer;
-  // nn.precision: what the updates, acting and test episodes of a Trainer multiply in (an nn::PrecisionScope
-  // in Trainer::run, Trainer::evaluate and bench train). Checked at construction: bf16 needs oneDNN.
-  nn::Precision precision;
 
   // Named tensors for checkpoints: parameters under "model.", "actor.", "value."; optimiser moments
   // under "model_opt.", "actor_opt.", "value_opt." (steps in the metadata).

@@ -284,51 +284,6 @@ TEST_CASE("gemm: every transpose case with alpha, beta and row strides matches a
     }
 }
 
-TEST_CASE("bf16: rounding to nearest even, and gemm in bf16 matches the triple loop of the rounded inputs") {
-  CHECK(to_bf16(1.0f) == 0x3f80);
-  CHECK(from_bf16(to_bf16(1.0f)) == 1.0f);
-  CHECK(to_bf16(from_bf16(0x3f80) + 0x1p-8f) == 0x3f80);    // exactly halfway (ulp 2^-7), even stays
-  CHECK(to_bf16(from_bf16(0x3f81) + 0x1p-8f) == 0x3f82);    // halfway from odd rounds up to even
-  CHECK(to_bf16(from_bf16(0x3f80) + 0x1.2p-8f) == 0x3f81);  // above halfway rounds up
-  CHECK(std::isnan(from_bf16(to_bf16(std::numeric_limits<float>::quiet_NaN()))));
-  CHECK(to_bf16(-std::numeric_limits<float>::infinity()) == 0xff80);
-  CHECK(parse_precision("bf16") == Precision::bf16);
-  CHECK_THROWS_WITH(parse_precision("fp16"), doctest::Contains("fp32 or bf16"));
-  if (!gemm_supports_bf16()) {
-    CHECK_THROWS_WITH(PrecisionScope(Precision::bf16), doctest::Contains("nn.precision=fp32"));
-    return;
-  }
-  const int64_t m = 6, n = 9, k = 37, pad = 3;
-  for (const bool ta : {false, true})
-    for (const bool tb : {false, true}) {
-      const int64_t lda = (ta ? m : k) + pad, ldb = (tb ? k : n) + pad;  // strided inputs
-      std::vector<float> a((ta ? k : m) * lda), b((tb ? n : k) * ldb), c(m * n, 1.0f), c32(m * n, 1.0f);
-      for (size_t i = 0; i < a.size(); ++i) a[i] = std::sin(0.37f * static_cast<float>(i)) * 1.3f;
-      for (size_t i = 0; i < b.size(); ++i) b[i] = std::cos(0.21f * static_cast<float>(i)) - 0.2f;
-      {
-        const PrecisionScope bf16(Precision::bf16);
-        CHECK(gemm_precision() == Precision::bf16);
-        gemm(ta, tb, m, n, k, 2.0f, a.data(), lda, b.data(), ldb, 0.5f, c.data(), n);
-      }
-      CHECK(gemm_precision() == Precision::fp32);  // restored after the scope
-      gemm(ta, tb, m, n, k, 2.0f, a.data(), lda, b.data(), ldb, 0.5f, c32.data(), n);
-      INFO("transposes " << ta << tb);
-      double max_diff_fp32 = 0;
-      for (int64_t i = 0; i < m; ++i)
-        for (int64_t j = 0; j < n; ++j) {
-          double s = 0;  // the exact product of the bf16-rounded inputs
-          for (int64_t p = 0; p < k; ++p) {
-            const float av = ta ? a[p * lda + i] : a[i * lda + p], bv = tb ? b[j * ldb + p] : b[p * ldb + j];
-            s += double(from_bf16(to_bf16(av))) * from_bf16(to_bf16(bv));
-          }
-          CHECK(c[i * n + j] == doctest::Approx(2.0 * s + 0.5).epsilon(1e-5));
-          max_diff_fp32 = std::max(max_diff_fp32, std::abs(double(c[i * n + j]) - c32[i * n + j]));
-        }
-      CHECK(max_diff_fp32 > 0);     // it did round: bf16 is not fp32
-      CHECK(max_diff_fp32 < 0.5);   // ... by about 2^-8 of each term
-    }
-}
-
 TEST_CASE("fresh gradient buffers: a value consumed by several ops gets the sum of their gradients") {
   // Tape::grad_of(id, &fresh) lets the first op to reach a gradient write it instead of zeroing and adding;
   // here every intermediate feeds several ops, so both the written and the added paths are checked.

@@ -181,6 +181,12 @@ TEST_CASE("config: TOML files merge with nested tables or dotted keys; errors na
   CHECK(status_of([&] { c.merge_toml("train.batch_size = = 3\n", "e.toml"); }) == DN_EFORMAT);
   CHECK(message_of([&] { c.merge_toml("train.batch_size = = 3\n", "e.toml"); }).find("e.toml:1") != std::string::npos);
   CHECK(status_of([&] { c.merge_toml_file("/nonexistent/config.toml"); }) == DN_ENOTFOUND);
+  // A retired key: older runs' fp32 still loads; bf16 is refused with the reason.
+  const Config before = c;
+  c.merge_toml("[nn]\nprecision = \"fp32\"\n", "old_run.toml");
+  CHECK(c.to_toml() == before.to_toml());
+  CHECK(message_of([&] { c.merge_toml("nn.precision = \"bf16\"\n", "f.toml"); }).find("no longer supported") !=
+        std::string::npos);
 }
 
 TEST_CASE("config: to_toml round-trips exactly, and differences name the keys") {
