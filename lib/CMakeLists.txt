@@ -10,6 +10,7 @@ add_subdirectory(nn)
 add_library(dn_model STATIC
   model/rssm.cpp model/conv_nets.cpp model/world_model.cpp
   agent/actor_critic.cpp agent/acting.cpp)
+target_sources(dn_model PRIVATE agent/sac.cpp)
 target_link_libraries(dn_model PUBLIC dn_nn)
 
 # lib/train: configuration, replay, the trainer loop, checkpoints and loaded agents.

@@ -1,0 +1,1 @@
+dn_add_test(agent_test SOURCES sac_test.cpp LIBS dn_model)
