@@ -48,7 +48,9 @@ struct SacConfig {
 
   // true: the official Denoised MDP code's quirk, the target's entropy term is log pi(a~ | s') of the
   // CURRENT-state sample a~ under the next-state distribution; false: textbook log pi(a' | s') of the
-  // a' sampled at s'. Either way the target's Q values are taken at a'.
+  // a' sampled at s'. Either way the target's Q values are taken at a'. All log-probs here are taken at
+  // the pre-tanh sample u; the official code recovers u as atanh(clamp(tanh u, +-0.99999997)), which
+  // differs only where float tanh saturates (|u| > about 8.7, not rare at init_std 5).
   bool official_target_logprob = true;
   // true: 0.5 * MSE per Q net (the official latent SAC); false: the sum of the MSEs (pytorch_sac).
   bool q_loss_half = true;
