@@ -43,15 +43,16 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
     require(out, "out");
     check_struct_size(out->struct_size, sizeof(dn_agent_info), "dn_agent_info");
     const auto& i = agent->impl->env_info;
-    const auto& s = agent->impl->nets->model.config().sizes;
+    const auto& groups = agent->impl->nets->model->feature_groups();
+    auto group_size = [&](size_t g) { return static_cast<int32_t>(g < groups.size() ? groups[g].size : 0); };
     *out = dn_agent_info{sizeof(dn_agent_info),
                          i.action_dim,
                          i.obs_height,
                          i.obs_width,
                          i.obs_channels,
-                         static_cast<int32_t>(s.x_feature()),
-                         static_cast<int32_t>(s.y_feature()),
-                         static_cast<int32_t>(s.z_feature()),
+                         group_size(0),
+                         group_size(1),
+                         group_size(2),
                          agent->impl->env_steps,
                          dn::agent::test_action_mode(agent->impl->config.get_string("test.policy")) ==
                                  dn::agent::ActionMode::Mean
@@ -73,7 +74,7 @@ DN_API dn_status dn_agent_state_create(const dn_agent* agent, uint64_t seed, dn_
     auto s = std::make_unique<dn_agent_state>();
     s->agent = agent;
     s->rng.reseed(seed);
-    s->acting.reset(agent->impl->nets->model.config().sizes, agent->impl->env_info.action_dim);
+    s->acting.reset(*agent->impl->nets->model);
     *out = s.release();
   });
 }
@@ -85,7 +86,7 @@ DN_API void dn_agent_state_destroy(dn_agent_state* state) {
 DN_API dn_status dn_agent_state_reset(dn_agent_state* state) {
   return guard(__func__, [&] {
     require(state, "state");
-    state->acting.reset(state->agent->impl->nets->model.config().sizes, state->agent->impl->env_info.action_dim);
+    state->acting.reset(*state->agent->impl->nets->model);
   });
 }
 
@@ -112,7 +113,7 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
       case DN_ACT_MEAN: m = dn::agent::ActionMode::Mean; break;
       default: dn::fail(DN_EINVAL, "unknown act mode " + std::to_string(mode));
     }
-    dn::agent::act(a.nets->model, a.nets->policy.actor(), state->acting, obs, m,
+    dn::agent::act(*a.nets->model, *a.nets->policy, state->acting, obs, m,
                    a.config.get_float("train.exploration_noise"), state->tape, state->rng, action);
   });
 }
@@ -121,7 +122,8 @@ DN_API dn_status dn_agent_state_features(const dn_agent_state* state, int32_t pa
   return guard(__func__, [&] {
     require(state, "state");
     if (part < DN_LATENT_X || part > DN_LATENT_Z) dn::fail(DN_EINVAL, "unknown latent part " + std::to_string(part));
-    const std::vector<float> f = dn::agent::state_features(state->acting, "xyz"[part]);
+    const std::vector<float> f =
+        dn::agent::state_features(*state->agent->impl->nets->model, state->acting, static_cast<size_t>(part));
     if (f.empty()) return;
     require(out, "out");
     if (n < f.size()) dn::fail(DN_EBUFSIZE, "features need " + std::to_string(f.size()) + " floats");

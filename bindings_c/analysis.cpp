@@ -38,22 +38,27 @@ DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* 
     }
     if (steps == 0) dn::fail(DN_EINVAL, "steps is 0");
     const auto& a = *agent->impl;
-    const auto& s = a.nets->model.config().sizes;
+    const auto& model = *a.nets->model;
     const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
     const size_t A = static_cast<size_t>(a.env_info.action_dim);
     check_buffer(obs_size, steps * frame, "obs (bytes)");
     if (action_count != steps * A)
       dn::fail(DN_EINVAL, "action_count is " + std::to_string(action_count) + ", steps * action_dim is " +
                               std::to_string(steps * A));
-    const size_t xd = s.x_feature(), yd = s.has_y() ? s.y_feature() : 0, zd = s.has_z() ? s.z_feature() : 0;
-    check_buffer(x_n, steps * xd, "x (floats)");
-    if (y) check_buffer(y_n, steps * yd, "y (floats)");
-    if (z) check_buffer(z_n, steps * zd, "z (floats)");
-    const dn::analysis::Encoding e = dn::analysis::encode_sequence(a.nets->model, obs, actions, static_cast<int64_t>(steps),
-                                                                   p.seed, p.posterior_mean != 0);
-    std::copy(e.x.begin(), e.x.end(), x);
-    if (y) std::copy(e.y.begin(), e.y.end(), y);
-    if (z) std::copy(e.z.begin(), e.z.end(), z);
+    // Parts x, y, z are the family's feature groups 0, 1, 2 (group 0 the signal).
+    const auto& groups = model.feature_groups();
+    auto part_size = [&](size_t g) { return g < groups.size() ? static_cast<size_t>(groups[g].size) : size_t{0}; };
+    check_buffer(x_n, steps * part_size(0), "x (floats)");
+    if (y) check_buffer(y_n, steps * part_size(1), "y (floats)");
+    if (z) check_buffer(z_n, steps * part_size(2), "z (floats)");
+    const dn::analysis::Encoding e =
+        dn::analysis::encode_sequence(model, obs, actions, static_cast<int64_t>(steps), p.seed, p.posterior_mean != 0);
+    float* outs[3] = {x, y, z};
+    for (size_t g = 0; g < 3; ++g)
+      if (outs[g] && part_size(g) > 0) {
+        const std::vector<float> f = e.group(g);
+        std::copy(f.begin(), f.end(), outs[g]);
+      }
   });
 }
 
@@ -65,20 +70,29 @@ DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x
     require(images, "images");
     if (count == 0) dn::fail(DN_EINVAL, "count is 0");
     const auto& a = *agent->impl;
-    const auto& s = a.nets->model.config().sizes;
+    const auto& model = *a.nets->model;
     const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
-    check_buffer(x_n, count * s.x_feature(), "x (floats)");
-    if (s.has_y()) {
-      require(y, "y (the agent has a y part)");
-      check_buffer(y_n, count * s.y_feature(), "y (floats)");
+    const auto& groups = model.feature_groups();
+    const float* parts[3] = {x, y, z};
+    const size_t part_n[3] = {x_n, y_n, z_n};
+    const char* names[3] = {"x", "y", "z"};
+    const size_t F = static_cast<size_t>(model.feature_size());
+    for (size_t g = 0; g < 3 && g < groups.size(); ++g) {
+      const size_t n = static_cast<size_t>(groups[g].size);
+      require(parts[g], (std::string(names[g]) + " (the agent has a " + names[g] + " part)").c_str());
+      check_buffer(part_n[g], count * n, (std::string(names[g]) + " (floats)").c_str());
     }
-    if (s.has_z()) {
-      require(z, "z (the agent has a z part)");
-      check_buffer(z_n, count * s.z_feature(), "z (floats)");
-    }
+    if (groups.size() > 3) dn::fail(DN_EINTERNAL, "the agent's model has more feature groups than x, y, z");
     check_buffer(images_size, count * frame, "images (bytes)");
-    dn::analysis::decode_features(a.nets->model, x, s.has_y() ? y : nullptr, s.has_z() ? z : nullptr,
-                                  static_cast<int64_t>(count), images);
+    // Rows of all groups side by side, as the family decodes them.
+    std::vector<float> rows(count * F);
+    size_t offset = 0;
+    for (size_t g = 0; g < groups.size(); ++g) {
+      const size_t n = static_cast<size_t>(groups[g].size);
+      for (size_t r = 0; r < count; ++r) std::copy_n(parts[g] + r * n, n, rows.begin() + r * F + offset);
+      offset += n;
+    }
+    dn::analysis::decode_features(model, rows.data(), static_cast<int64_t>(count), images);
   });
 }
 

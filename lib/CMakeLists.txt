@@ -8,8 +8,8 @@ add_subdirectory(nn)
 
 # lib/model and lib/agent: the Denoised MDP / Dreamer world model and the policy learner on lib/nn.
 add_library(dn_model STATIC
-  model/rssm.cpp model/conv_nets.cpp model/world_model.cpp
-  agent/actor_critic.cpp agent/acting.cpp)
+  model/rssm.cpp model/conv_nets.cpp model/world_model.cpp model/family.cpp model/rssm_family.cpp
+  agent/actor_critic.cpp agent/acting.cpp agent/policy_learner.cpp)
 target_sources(dn_model PRIVATE agent/sac.cpp)
 target_link_libraries(dn_model PUBLIC dn_nn)
 
@@ -17,7 +17,7 @@ target_link_libraries(dn_model PUBLIC dn_nn)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 find_package(nlohmann_json 3 REQUIRED)
 add_library(dn_train STATIC
-  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/loaded_agent.cpp train/bench_train.cpp train/region_eval.cpp)
+  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/networks.cpp train/loaded_agent.cpp train/bench_train.cpp train/region_eval.cpp)
 target_include_directories(dn_train PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dn_train PUBLIC dn_core dn_model dn_envs PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
 

@@ -426,7 +426,9 @@ class Learner:
         self.value_opt = torch.optim.Adam(self.value.parameters(), lr=c['policy.value_lr'], eps=eps)
 
     def named_parameters(self):
-        for prefix, m in (('model.', self.model), ('actor.', self.actor), ('value.', self.value)):
+        # denoise's checkpoint names (train/networks.h): by component, family and learner.
+        for prefix, m in (('model.rssm.', self.model), ('policy.backprop.actor.', self.actor),
+                          ('policy.backprop.value.', self.value)):
             for name, p in m.named_parameters():
                 yield prefix + name, p
 

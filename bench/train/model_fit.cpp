@@ -33,6 +33,7 @@
 #include "core/error.h"
 #include "envs/registry.h"
 #include "model/conv_nets.h"
+#include "model/rssm_family.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
 #include "nn/modules.h"
@@ -141,6 +142,8 @@ int run(const Options& o) {
   test_split.buffer.restore(std::move(te));
 
   train::Networks nets(config, info.action_dim, info.obs_height);
+  // This diagnosis reads the rssm network's posteriors and x prior directly.
+  const model::WorldModel& network = dynamic_cast<const model::RssmFamily&>(*nets.model).network();
   if (!o.init.empty()) {
     const std::string dir = train::resolve_checkpoint(o.init);
     train::read_checkpoint_weights(dir, nets);
@@ -160,7 +163,7 @@ int run(const Options& o) {
                 on_clean ? " (scored on the noiseless twins)" : "");
   auto print_region = [&]() {
     if (!region) return;
-    const analysis::RegionErrors e = train::region_errors(nets.model, region_set, region_seed, on_clean);
+    const analysis::RegionErrors e = train::region_errors(*nets.model, region_set, region_seed, on_clean);
     std::printf("  | region mse fg %.5f bg %.5f", e.foreground, e.background);
     if (e.signal_foreground) std::printf(" signal fg %.5f noise bg %.5f", *e.signal_foreground, *e.noise_background);
   };
@@ -186,7 +189,7 @@ int run(const Options& o) {
     if (o.dump.empty() || !region) return;
     const uint8_t* observed = (on_clean ? region_set.clean : region_set.frames).data();
     const analysis::SequenceDecodes d =
-        analysis::decode_sequence(nets.model, observed, region_set.actions.data(), region_set.steps, region_seed);
+        analysis::decode_sequence(*nets.model, observed, region_set.actions.data(), region_set.steps, region_seed);
     const std::vector<uint8_t> blank(region_set.frames.size(), 0);  // Dreamer: no signal or noise panel
     write_panels(update, {on_clean ? &region_set.clean : &region_set.frames, &d.full, d.signal.empty() ? &blank : &d.signal,
                           d.noise.empty() ? &blank : &d.noise});
@@ -200,7 +203,7 @@ int run(const Options& o) {
     if (!region) throw std::runtime_error("--autoencoder reports region errors only: RUN needs a video-background env");
     // decoder(encoder(o)) with the config's conv nets, the pixel loss of the world model (summed squared
     // error / 2 per frame), its Adam and clip: what the conv nets learn with no RSSM, sampling or KL.
-    const model::WorldModelConfig mc = train::Networks::model_config(config, info.action_dim, info.obs_height);
+    const model::WorldModelConfig mc = train::family_config(config, info.action_dim, info.obs_height).network;
     Rng init(config.get_int("train.seed"));
     const model::Encoder encoder(mc.image_size, mc.cnn_depth, mc.embedding_size, init, mc.conv_style);
     const model::Decoder decoder(mc.image_size, mc.embedding_size, mc.decoder_hidden, mc.cnn_depth, init, 3, mc.conv_style);
@@ -252,7 +255,7 @@ int run(const Options& o) {
       buffer.sample(o.batch, o.chunk, eval_rng, rb);
       train::to_model_batch(rb, S, batch);
       tape.clear();
-      use(nets.model.observe(tape, batch, noise_rng));
+      use(network.observe(tape, batch, noise_rng));
     }
   };
   // (reward MSE of r_x + r_y, of r_x alone): the policy is trained on r_x only.
@@ -283,9 +286,9 @@ int run(const Options& o) {
         const int t = kWarmup + j;
         if (j > 0) {
           const float* a = batch.actions.data() + static_cast<size_t>(t) * B * A;  // a_{t-1}
-          nets.model.transition().imagine_step(h, s, tape.constant(nn::Shape{B, A}, std::vector<float>(a, a + B * A)), noise_rng);
+          network.transition().imagine_step(h, s, tape.constant(nn::Shape{B, A}, std::vector<float>(a, a + B * A)), noise_rng);
         }
-        const nn::Var predicted = nets.model.reward_x(nn::concat({h, s}, 1));
+        const nn::Var predicted = network.reward_x(nn::concat({h, s}, 1));
         for (int b = 0; b < B; ++b) {
           const double e = predicted.data()[b] - batch.rewards[static_cast<size_t>(t) * B + b];
           sq[static_cast<size_t>(j)] += e * e / (eval_batches * B);
@@ -320,8 +323,13 @@ int run(const Options& o) {
     train_split.buffer.sample(o.batch, o.chunk, replay_rng, rb);
     train::random_shift_chunks(rb, info.obs_height, info.obs_width, info.obs_channels, augment_shift, replay_rng);
     train::to_model_batch(rb, S, batch);
-    const model::ObserveResult r = nets.model_step(tape, batch, noise_rng, config.get_float("model.grad_clip"));
-    reward_mse_sum += r.terms.reward_mse, obs_sum += r.terms.obs_mse, klx_sum += r.terms.kl_x, kly_sum += r.terms.kl_y;
+    const model::ModelStep r = nets.model->step(tape, batch, noise_rng, true);
+    auto term = [&](const char* name) {
+      for (const auto& [n, v] : r.terms)
+        if (n == name) return v;
+      throw std::runtime_error(std::string("no term ") + name);
+    };
+    reward_mse_sum += term("mse/reward"), obs_sum += term("mse/obs"), klx_sum += term("loss/kl_x"), kly_sum += term("loss/kl_y");
     norm_sum += r.grad_norm;
     ++window;
     if (u % o.eval_every == 0 || u == o.updates) {

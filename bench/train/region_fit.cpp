@@ -32,6 +32,7 @@
 
 #include "analysis/region_error.h"
 #include "core/rng.h"
+#include "model/rssm_family.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
 #include "nn/modules.h"
@@ -408,14 +409,16 @@ int main(int argc, char** argv) {
   if (decoder_from_state || encoder_probe)
     return train_half(c, lr, updates, eval_every, train, test, init, batches, decoder_from_state, c.conv_style);
   if (autoencoder) return train_autoencoder(c, lr, updates, eval_every, train, test, init, batches, mask_decoder, c.conv_style, bottleneck, expand_width);
-  model::WorldModel m(c, init);
+  // The rssm family for the analyses' decodes; its network trained here with an Adam of this lr.
+  const model::RssmFamily family(model::FamilyConfig{.kind = "denoised", .network = c}, init);
+  const model::WorldModel& m = family.network();
   nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = lr, .eps = 1e-7});
   nn::Tape tape;
   // The foreground error on the first two training episodes: fitting them without generalising, or not at all.
   auto training_fg = [&]() {
     double fg = 0;
     for (size_t i = 0; i < 2; ++i)
-      fg += analysis::region_errors(m, train[i].frames.data(), train[i].mask.data(), train[i].actions.data(), kSteps, 1).foreground / 2;
+      fg += analysis::region_errors(family, train[i].frames.data(), train[i].mask.data(), train[i].actions.data(), kSteps, 1).foreground / 2;
     return fg;
   };
   // Held-out foreground and background error, and the foreground error of the backdrop alone: what a
@@ -423,7 +426,7 @@ int main(int argc, char** argv) {
   auto scores = [&]() {
     double fg = 0, bg = 0, backdrop_fg = 0;
     for (const Episode& e : test) {
-      const analysis::RegionErrors r = analysis::region_errors(m, e.frames.data(), e.mask.data(), e.actions.data(), kSteps, 1);
+      const analysis::RegionErrors r = analysis::region_errors(family, e.frames.data(), e.mask.data(), e.actions.data(), kSteps, 1);
       fg += r.foreground / test.size(), bg += r.background / test.size();
       double sq = 0;
       int64_t n = 0;

@@ -1,12 +1,14 @@
-// Acting in an environment with a trained model: filter each observation into the posterior latent
-// state (one sampled step, as the reference agent does), then draw an action from the actor on x.
+// Acting in an environment with a trained model: the world-model family filters each observation into
+// its posterior features (one sampled step, as the reference agent does), then the policy learner's
+// actor draws an action from the signal part.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
-#include "agent/actor_critic.h"
-#include "model/world_model.h"
+#include "agent/policy_learner.h"
+#include "model/family.h"
 
 namespace dn::agent {
 
@@ -20,19 +22,26 @@ enum class ActionMode {
 // The mode that config key test.policy names: "sample_mode" -> Mode, "mean" -> Mean.
 ActionMode test_action_mode(const std::string& test_policy);
 
-// Per-episode acting state: the last posterior (values) and the last action. Cheap; one per env/thread.
+// Per-episode acting state: the family's filter state, the last action and the last features. One per
+// env/thread; reset at every episode start.
 struct ActingState {
-  std::vector<float> hx, sx, hy, sy, hz, sz;
-  std::vector<float> action;  // a_{t-1}; zero at an episode start
-  void reset(const model::LatentSizes& sizes, int64_t action_dim);
+  std::unique_ptr<model::FilterState> filter;
+  std::vector<float> action;    // a_{t-1}; zero at an episode start
+  std::vector<float> features;  // all feature groups of the last posterior (zero before the first step)
+  void reset(const model::WorldModelFamily& model);
 };
 
-// Feed observation o_t (uint8 HWC) and write a_t. The model and actor are only read, so several threads
-// may act with the same networks, each with its own ActingState, tape and rng.
-void act(const model::WorldModel& model, const Actor& actor, ActingState& state, const uint8_t* frame, ActionMode mode,
-         double exploration_noise, nn::Tape& tape, Rng& rng, float* action);
+// Feed observation o_t (uint8 HWC) and write a_t. The model and learner are only read, so several
+// threads may act with the same networks, each with its own ActingState, tape and rng.
+void act(const model::WorldModelFamily& model, const PolicyLearner& policy, ActingState& state, const uint8_t* frame,
+         ActionMode mode, double exploration_noise, nn::Tape& tape, Rng& rng, float* action);
 
-// The posterior features of the state (x: [h^x, s^x], y, z), for probes and embedders.
-std::vector<float> state_features(const ActingState& state, char part);
+// The action of `mode` from the actor's pre-tanh Gaussian (one row of A values each).
+void choose_action(const float* mean, const float* std, int64_t action_dim, ActionMode mode, double exploration_noise,
+                   Rng& rng, float* action);
+
+// The features of group `group` (model.feature_groups() order) of the last posterior (zero before the
+// first step); empty when the family has no such group.
+std::vector<float> state_features(const model::WorldModelFamily& model, const ActingState& state, size_t group);
 
 }  // namespace dn::agent

@@ -74,23 +74,19 @@ Var lambda_returns(Var rewards, Var values, double discount, double lambda) {
   return nn::stack(returns, 0);
 }
 
-DynamicsBackprop::DynamicsBackprop(const model::WorldModel& world_model, const PolicyConfig& c, Rng& init)
+DynamicsBackprop::DynamicsBackprop(const model::WorldModelFamily& world_model, const PolicyConfig& c, Rng& init)
     : world_model_(world_model), config_(c) {
-  const int64_t xf = world_model.config().sizes.x_feature();
-  actor_ = std::make_unique<Actor>(xf, world_model.config().action_dim, c, init);
+  const int64_t xf = world_model.signal_size();
+  actor_ = std::make_unique<Actor>(xf, world_model.action_dim(), c, init);
   value_ = std::make_unique<nn::MLP>(xf, repeat(c.hidden, c.value_layers), 1, init);
   actor_opt_ = std::make_unique<nn::Adam>(actor_->parameters(), nn::AdamOptions{.lr = c.actor_lr, .eps = c.adam_eps});
   value_opt_ = std::make_unique<nn::Adam>(value_->parameters(), nn::AdamOptions{.lr = c.value_lr, .eps = c.adam_eps});
 }
 
-PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& start_features, int64_t count, Rng& rng) {
-  const auto& sizes = world_model_.config().sizes;
-  const int64_t H = config_.horizon;
+PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const float* start_features, int64_t count, Rng& rng) {
+  const int64_t H = config_.horizon, F = world_model_.signal_size();
   tape.clear();
-  const Var start = tape.constant(nn::Shape{count, sizes.x_feature()}, start_features);
-  const int64_t parts[2] = {sizes.x_belief, sizes.x_state};
-  auto hs = nn::split(start, 1, parts);
-  Var h = hs[0], s = hs[1];
+  Var signal = tape.constant(nn::Shape{count, F}, std::vector<float>(start_features, start_features + count * F));
 
   PolicyTerms terms;
   Var returns, weights, features;
@@ -104,7 +100,7 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
     const bool entropy_bonus = config_.actor_entropy > 0;
     double std_sum = 0, abs_sum = 0;
     for (int64_t k = 0; k < H; ++k) {
-      const model::Gaussian d = actor_->distribution(tape.detach(nn::concat({h, s}, 1)));  // the input is stop-gradient
+      const model::Gaussian d = actor_->distribution(tape.detach(signal));  // the input is stop-gradient
       const Var u = nn::normal_rsample(d.mean, d.std, rng);
       const Var action = nn::tanh(u);
       // The action that leads to s_{k+1} is weighted with R_k (k < H - 1), as DreamerV2 aligns them.
@@ -113,11 +109,11 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
         std_sum += d.std.data()[i];
         abs_sum += std::fabs(action.data()[i]);
       }
-      world_model_.transition().imagine_step(h, s, action, rng);
-      imagined.push_back(nn::concat({h, s}, 1));
+      signal = world_model_.imagine_step(signal, action, rng);
+      imagined.push_back(signal);
     }
     features = nn::concat(imagined, 0);  // [H * N, xf], time-major
-    const Var rewards = nn::reshape(world_model_.reward_x(features), nn::Shape{H, count});
+    const Var rewards = nn::reshape(world_model_.reward(features), nn::Shape{H, count});
     const Var values = nn::reshape((*value_)(features), nn::Shape{H, count});
     returns = lambda_returns(rewards, values, config_.discount, config_.lambda);  // [H-1, N]
     std::vector<float> w(static_cast<size_t>(H - 1));
@@ -155,6 +151,16 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const std::vector<float>& s
   value_opt_->step();
   terms.value_loss = value_loss.item();
   return terms;
+}
+
+model::Metrics DynamicsBackprop::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) {
+  const PolicyTerms t = update(tape, batch.signal, batch.time * batch.batch, rng);
+  model::Metrics m{{"policy/actor_loss", t.actor_loss},        {"policy/value_loss", t.value_loss},
+                   {"policy/imagined_reward", t.imagined_reward}, {"policy/imagined_value", t.imagined_value},
+                   {"policy/actor_std", t.actor_std},          {"policy/action_abs", t.action_abs},
+                   {"grad_norm/actor", t.actor_grad_norm},     {"grad_norm/value", t.value_grad_norm}};
+  if (config_.actor_entropy > 0) m.push_back({"policy/entropy", t.entropy});
+  return m;
 }
 
 }  // namespace dn::agent

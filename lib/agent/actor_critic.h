@@ -7,14 +7,19 @@
 #include <memory>
 #include <vector>
 
+#include <string>
+
+#include "agent/policy_learner.h"
 #include "core/rng.h"
-#include "model/world_model.h"
+#include "model/family.h"
 #include "nn/adam.h"
 #include "nn/modules.h"
 
 namespace dn::agent {
 
+// The policy section of the config (policy.*): the learner's kind and each learner's settings.
 struct PolicyConfig {
+  std::string kind = "backprop";  // backprop | sac
   int64_t horizon = 15;
   double discount = 0.99, lambda = 0.95;
   double actor_lr = 8e-5, value_lr = 8e-5, grad_clip = 100.0, adam_eps = 1e-7;
@@ -61,12 +66,25 @@ struct PolicyTerms {
   }
 };
 
-class DynamicsBackprop {
+// policy.kind = backprop.
+class DynamicsBackprop final : public PolicyLearner {
  public:
-  DynamicsBackprop(const model::WorldModel& world_model, const PolicyConfig& config, Rng& init);
+  DynamicsBackprop(const model::WorldModelFamily& world_model, const PolicyConfig& config, Rng& init);
 
-  // One actor and value update from start states [N, x_feature] (detached posterior x features).
-  PolicyTerms update(nn::Tape& tape, const std::vector<float>& start_features, int64_t count, Rng& rng);
+  // One actor and value update from start states [N, signal] (detached posterior signal features).
+  PolicyTerms update(nn::Tape& tape, const float* start_features, int64_t count, Rng& rng);
+
+  // PolicyLearner: every posterior state of the batch starts an imagined rollout.
+  const char* kind() const override { return "backprop"; }
+  int64_t action_dim() const override { return actor_->action_dim(); }
+  model::Metrics update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) override;
+  model::Gaussian action_distribution(nn::Var signal) const override { return actor_->distribution(signal); }
+  std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const override {
+    return {{"actor", actor_->parameters()}, {"value", value_->parameters()}};
+  }
+  std::vector<std::pair<std::string, nn::Adam*>> optimizers() override {
+    return {{"actor_adam", actor_opt_.get()}, {"value_adam", value_opt_.get()}};
+  }
 
   const Actor& actor() const { return *actor_; }
   const nn::MLP& value_net() const { return *value_; }
@@ -77,7 +95,7 @@ class DynamicsBackprop {
   const PolicyConfig& config() const { return config_; }
 
  private:
-  const model::WorldModel& world_model_;
+  const model::WorldModelFamily& world_model_;
   PolicyConfig config_;
   std::unique_ptr<Actor> actor_;
   std::unique_ptr<nn::MLP> value_;

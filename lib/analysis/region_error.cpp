@@ -10,17 +10,6 @@
 
 namespace dn::analysis {
 
-namespace {
-
-// The features of step 0 repeated `steps` times (the constant part of a signal or noise decode).
-std::vector<float> repeat_first(const std::vector<float>& features, int64_t dim, int64_t steps) {
-  std::vector<float> out(static_cast<size_t>(dim * steps));
-  for (int64_t t = 0; t < steps; ++t) std::copy_n(features.begin(), dim, out.begin() + t * dim);
-  return out;
-}
-
-}  // namespace
-
 std::vector<uint8_t> foreground_mask(const uint8_t* frames, const uint8_t* clean, int64_t pixels) {
   std::vector<uint8_t> mask(static_cast<size_t>(pixels));
   for (int64_t p = 0; p < pixels; ++p) {
@@ -30,23 +19,22 @@ std::vector<uint8_t> foreground_mask(const uint8_t* frames, const uint8_t* clean
   return mask;
 }
 
-SequenceDecodes decode_sequence(const model::WorldModel& model, const uint8_t* frames, const float* actions,
+SequenceDecodes decode_sequence(const model::WorldModelFamily& model, const uint8_t* frames, const float* actions,
                                 int64_t steps, uint64_t seed) {
-  const int64_t S = model.config().image_size;
+  const int64_t S = model.image_size();
   const Encoding e = encode_sequence(model, frames, actions, steps, seed, /*posterior_mean=*/false);
-  const float* y = e.y.empty() ? nullptr : e.y.data();
-  const float* z = e.z.empty() ? nullptr : e.z.data();
   SequenceDecodes d;
   d.full.resize(static_cast<size_t>(steps * S * S * 3));
-  decode_features(model, e.x.data(), y, z, steps, d.full.data());
-  if (y || z) {
+  decode_features(model, e.features.data(), steps, d.full.data());
+  if (e.groups.size() > 1) {
+    // Signal decode: the noise groups held at step 0; noise decode: the signal held at step 0.
+    std::vector<bool> signal_only(e.groups.size(), false), noise_only(e.groups.size(), true);
+    signal_only[0] = true;
+    noise_only[0] = false;
     d.signal.resize(d.full.size());
     d.noise.resize(d.full.size());
-    const std::vector<float> y0 = y ? repeat_first(e.y, e.y_dim, steps) : std::vector<float>{};
-    const std::vector<float> z0 = z ? repeat_first(e.z, e.z_dim, steps) : std::vector<float>{};
-    decode_features(model, e.x.data(), y ? y0.data() : nullptr, z ? z0.data() : nullptr, steps, d.signal.data());
-    const std::vector<float> x0 = repeat_first(e.x, e.x_dim, steps);
-    decode_features(model, x0.data(), y, z, steps, d.noise.data());
+    decode_features(model, hold_groups_at_first_step(e, signal_only).data(), steps, d.signal.data());
+    decode_features(model, hold_groups_at_first_step(e, noise_only).data(), steps, d.noise.data());
   }
   return d;
 }
@@ -66,9 +54,9 @@ std::pair<double, double> region_mse(const uint8_t* images, const uint8_t* frame
   return {sum[0] / (3.0 * static_cast<double>(fg)), sum[1] / (3.0 * static_cast<double>(pixels - fg))};
 }
 
-RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
+RegionErrors region_errors(const model::WorldModelFamily& model, const uint8_t* frames, const uint8_t* foreground,
                            const float* actions, int64_t steps, uint64_t seed) {
-  const int64_t S = model.config().image_size, pixels = steps * S * S;
+  const int64_t S = model.image_size(), pixels = steps * S * S;
   const SequenceDecodes decodes = decode_sequence(model, frames, actions, steps, seed);
   RegionErrors r;
   std::tie(r.foreground, r.background) = region_mse(decodes.full.data(), frames, foreground, pixels);

@@ -10,25 +10,26 @@
 #include <utility>
 #include <vector>
 
-#include "model/world_model.h"
+#include "model/family.h"
 
 namespace dn::analysis {
 
 struct RegionErrors {
   // Mean squared error per channel element, on the model's [-0.5, 0.5] scale (as train/mse/obs).
   double foreground = 0, background = 0;
-  // Only for models with y or z (nullopt for Dreamer).
+  // Only for families with noise groups (nullopt for Dreamer).
   std::optional<double> signal_foreground, noise_background;
   double foreground_fraction = 0;  // of all pixels
 };
 
 // The decodes of a filtered sequence (uint8 HWC, as decode_features writes them): the reconstruction
-// Dec(x_t, y_t, z_t), and for a model with y or z the signal Dec(x_t, y_0, z_0) and the noise
-// Dec(x_0, y_t, z_t) (empty otherwise), with the posterior of encode_sequence(..., seed, false).
+// Dec(x_t, y_t, z_t), and for a family with noise groups the signal decode Dec(x_t, y_0, z_0) (noise
+// held at step 0) and the noise decode Dec(x_0, y_t, z_t) (empty otherwise), with the posterior of
+// encode_sequence(..., seed, false); x is the signal group, y and z the others.
 struct SequenceDecodes {
   std::vector<uint8_t> full, signal, noise;
 };
-SequenceDecodes decode_sequence(const model::WorldModel& model, const uint8_t* frames, const float* actions,
+SequenceDecodes decode_sequence(const model::WorldModelFamily& model, const uint8_t* frames, const float* actions,
                                 int64_t steps, uint64_t seed);
 
 // 1 where an observation pixel equals its noiseless twin `clean` (all three channels): the distractors
@@ -43,7 +44,7 @@ std::pair<double, double> region_mse(const uint8_t* images, const uint8_t* frame
 // decode_sequence of `steps` frames (actions [steps, A] with row t = a_{t-1}), each pixel scored against
 // the frame by the region `foreground` (one byte per pixel, as foreground_mask) gives it. Throws DN_EINVAL if no pixel is
 // foreground or none background.
-RegionErrors region_errors(const model::WorldModel& model, const uint8_t* frames, const uint8_t* foreground,
+RegionErrors region_errors(const model::WorldModelFamily& model, const uint8_t* frames, const uint8_t* foreground,
                            const float* actions, int64_t steps, uint64_t seed);
 
 }  // namespace dn::analysis

@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/rng.h"
 #include "envs/registry.h"
+#include "model/family.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
 #include "nn/threads.h"
@@ -106,7 +107,7 @@ RegressionNet::RegressionNet(int image_size, int64_t cnn_depth, int64_t embeddin
 }
 
 void copy_encoder_weights(const train::LoadedAgent& agent, RegressionNet& net) {
-  const std::vector<nn::Parameter*> from = agent.nets->model.encoder().parameters();
+  const std::vector<nn::Parameter*> from = agent.nets->model->encoder().parameters();
   const std::vector<nn::Parameter*> to = net.encoder().parameters();
   if (from.size() != to.size())
     fail(DN_EINVAL, "regress: the run's encoder has " + std::to_string(from.size()) + " tensors, the regression encoder " +
@@ -167,7 +168,7 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
     d.env_seeds.push_back(env_seed);
     const auto policy = static_cast<RegressPolicy>(e % policies);
     Rng rng(derive_seed(action_root, static_cast<uint64_t>(e)));
-    if (policy == RegressPolicy::Agent) acting.reset(agent->nets->model.config().sizes, info.action_dim);
+    if (policy == RegressPolicy::Agent) acting.reset(*agent->nets->model);
     const size_t frame_bytes = env->observation_size();
     std::vector<uint8_t> obs(frame_bytes);
     const auto keep = [&] {
@@ -191,7 +192,7 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
           previous = action;
           break;
         case RegressPolicy::Agent:
-          dn::agent::act(agent->nets->model, agent->nets->policy.actor(), acting, obs.data(), dn::agent::ActionMode::Explore,
+          dn::agent::act(*agent->nets->model, *agent->nets->policy, acting, obs.data(), dn::agent::ActionMode::Explore,
                      agent->config.get_float("train.exploration_noise"), tape, rng, action.data());
           break;
       }
@@ -243,7 +244,8 @@ std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& o, cons
                                                    int image_size) {
   Architecture arch;
   if (agent) {
-    const auto& c = agent->nets->model.config();
+    const model::WorldModelConfig c =
+        train::family_config(agent->config, agent->env_info.action_dim, agent->env_info.obs_height).network;
     arch = {c.image_size, c.cnn_depth, c.embedding_size};
     if (c.image_size != image_size)
       fail(DN_EINVAL, "regress: " + o.env_id + " gives " + std::to_string(image_size) + "x" +

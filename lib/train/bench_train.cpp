@@ -9,6 +9,7 @@
 #include "nn/bench.h"
 #include "nn/safetensors.h"
 #include "nn/threads.h"
+#include "train/networks.h"
 #include "train/trainer.h"
 
 namespace dn::train {
@@ -45,9 +46,8 @@ struct BenchCase {
   std::unique_ptr<Networks> nets;
   std::vector<uint8_t> frames;  // [L, B, S, S, 3] uint8, time-major as ReplayBuffer::sample gives them
   model::SequenceBatch batch;
-  std::vector<float> start_features;  // [L * B, x_feature]: the policy's start states
+  std::vector<float> start_features;  // [L * B, signal]: the policy's start states
   Rng noise_rng;
-  double clip = 0;
 
   explicit BenchCase(const TrainBenchOptions& o) {
     if (o.threads < 1 || o.repeats < 1 || o.action_dim < 1)
@@ -62,7 +62,6 @@ struct BenchCase {
     B = config.get_int("train.batch_size");
     L = config.get_int("train.chunk_length");
     nets = std::make_unique<Networks>(config, o.action_dim, S);
-    clip = config.get_float("model.grad_clip");
     Rng data_rng(derive_seed(o.seed, 101));
     noise_rng.reseed(derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise)));
     // Actions [L, B, A] in [-1, 1], rewards [L, B] in [0, 1]; frames converted inside each timed model
@@ -77,16 +76,15 @@ struct BenchCase {
     for (auto& a : batch.actions) a = static_cast<float>(data_rng.uniform(-1.0, 1.0));
     for (auto& r : batch.rewards) r = static_cast<float>(data_rng.uniform());
   }
-  void copy_start_features(const model::ObserveResult& r) {
-    posterior_x_features(r, nets->model.config().sizes, B, start_features);
-  }
-  model::ObserveResult model_update(nn::Tape& tape) {
+  model::ModelStep model_update(nn::Tape& tape) {
     model::frames_to_model_input(frames.data(), L * B, S, batch.images.data());
-    model::ObserveResult r = nets->model_step(tape, batch, noise_rng, clip);
-    copy_start_features(r);
+    model::ModelStep r = nets->model->step(tape, batch, noise_rng, true);
+    start_features = r.signal;
     return r;
   }
-  agent::PolicyTerms policy_update(nn::Tape& tape) { return nets->policy.update(tape, start_features, L * B, noise_rng); }
+  model::Metrics policy_update(nn::Tape& tape) {
+    return nets->policy->update(tape, agent::PolicyBatch{L, B, start_features.data(), batch.actions.data()}, noise_rng);
+  }
 };
 
 }  // namespace
@@ -109,7 +107,7 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
     model::frames_to_model_input(c.frames.data(), c.L * c.B, BenchCase::S, c.batch.images.data());
     {
       nn::Tape forward_tape;
-      c.copy_start_features(c.nets->model.observe(forward_tape, c.batch, c.noise_rng));
+      c.start_features = c.nets->model->step(forward_tape, c.batch, c.noise_rng, false).signal;
     }
     reset_peak_rss();
   }
@@ -126,9 +124,14 @@ void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
   const uint64_t noise_seed = derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise));
   nn::Tape tape;
   tape.set_release_grads(o.release_grads);
-  const model::ObserveResult r = c.model_update(tape);
-  const nn::Tensor start(nn::Shape{c.L * c.B, c.nets->model.config().sizes.x_feature()}, c.start_features);
-  const agent::PolicyTerms p = c.policy_update(tape);
+  const model::ModelStep r = c.model_update(tape);
+  const nn::Tensor start(nn::Shape{c.L * c.B, c.nets->model->signal_size()}, c.start_features);
+  const model::Metrics p = c.policy_update(tape);
+  auto term = [](const model::Metrics& m, const std::string& name) {
+    for (const auto& [n, v] : m)
+      if (n == name) return v;
+    return 0.0;  // a term this family or learner does not have
+  };
 
   const int64_t A = o.action_dim, S = BenchCase::S;
   const nn::Tensor images(nn::Shape{c.L * c.B, 3, S, S}, c.batch.images), actions(nn::Shape{c.L, c.B, A}, c.batch.actions),
@@ -146,19 +149,19 @@ void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
                     {"action_dim", std::to_string(A)},
                     {"image_size", std::to_string(S)},
                     {"noise_seed", std::to_string(noise_seed)},
-                    {"model.total", number(r.terms.total)},
-                    {"model.obs_nll", number(r.terms.obs_nll)},
-                    {"model.reward_nll", number(r.terms.reward_nll)},
-                    {"model.kl_x", number(r.terms.kl_x)},
-                    {"model.kl_y", number(r.terms.kl_y)},
-                    {"model.kl_z", number(r.terms.kl_z)},
+                    {"model.total", number(term(r.terms, "loss/total"))},
+                    {"model.obs_nll", number(term(r.terms, "loss/obs"))},
+                    {"model.reward_nll", number(term(r.terms, "loss/reward"))},
+                    {"model.kl_x", number(term(r.terms, "loss/kl_x"))},
+                    {"model.kl_y", number(term(r.terms, "loss/kl_y"))},
+                    {"model.kl_z", number(term(r.terms, "loss/kl_z"))},
                     {"model.grad_norm", number(r.grad_norm)},
-                    {"policy.actor_loss", number(p.actor_loss)},
-                    {"policy.value_loss", number(p.value_loss)},
-                    {"policy.actor_grad_norm", number(p.actor_grad_norm)},
-                    {"policy.value_grad_norm", number(p.value_grad_norm)},
-                    {"policy.imagined_reward", number(p.imagined_reward)},
-                    {"policy.entropy", number(p.entropy)}};
+                    {"policy.actor_loss", number(term(p, "policy/actor_loss"))},
+                    {"policy.value_loss", number(term(p, "policy/value_loss"))},
+                    {"policy.actor_grad_norm", number(term(p, "grad_norm/actor"))},
+                    {"policy.value_grad_norm", number(term(p, "grad_norm/value"))},
+                    {"policy.imagined_reward", number(term(p, "policy/imagined_reward"))},
+                    {"policy.entropy", number(term(p, "policy/entropy"))}};
   nn::save_safetensors(path, tensors, meta);
 }
 

@@ -15,7 +15,7 @@
 
 #include "core/error.h"
 #include "nn/safetensors.h"
-#include "train/trainer.h"
+#include "train/networks.h"
 
 namespace dn::train {
 namespace fs = std::filesystem;
@@ -128,9 +128,9 @@ void write_checkpoint(const std::string& run_dir, const Networks& nets, const Co
   fs::create_directories(tmp, ec);
   if (ec) fail(DN_EIO, "cannot create " + tmp.string() + ": " + ec.message());
 
-  nn::save_safetensors((tmp / "model.safetensors").string(), nets.parameter_tensors(), {{"format", "denoise-model-1"}});
+  nn::save_safetensors((tmp / "model.safetensors").string(), nets.parameter_tensors(), {{"format", Networks::kModelFormat}});
   nn::TensorRefs moments;
-  nn::Metadata opt_meta{{"format", "denoise-optim-1"}};
+  nn::Metadata opt_meta{{"format", Networks::kOptimFormat}};
   nets.export_optimizers(moments, opt_meta);
   nn::save_safetensors((tmp / "optim.safetensors").string(), moments, opt_meta);
   json state = {{"format", "denoise-state-1"},

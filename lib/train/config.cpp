@@ -7,7 +7,9 @@
 #include <sstream>
 #include <toml++/toml.h>
 
+#include "agent/actor_critic.h"
 #include "core/error.h"
+#include "model/family.h"
 
 namespace dn::train {
 namespace {
@@ -64,6 +66,8 @@ const std::vector<KeySpec>& schema() {
       {"model.grad_clip", 100.0, "global L2 norm clip of the world-model gradients", 0.0, kInf},
       {"model.adam_eps", 1e-7, "Adam epsilon (all optimisers)", 0.0, 1.0},
       // Policy learning by backpropagation through the x dynamics (§4a).
+      {"policy.kind", std::string("backprop"),
+       "the policy learner: backprop (through the learned dynamics, the paper's default)", -kInf, kInf, {"backprop"}},
       {"policy.horizon", int64_t{15}, "imagination horizon", 2, 1000},
       {"policy.discount", 0.99, "discount gamma", 0.0, 1.0},
       {"policy.lambda", 0.95, "lambda of the lambda-return", 0.0, 1.0},
@@ -506,6 +510,54 @@ std::vector<std::vector<std::string>> config_reference() {
   std::vector<std::vector<std::string>> rows;
   for (const auto& s : schema()) rows.push_back({s.key, type_name(s.paper), format(s.paper), s.doc});
   return rows;
+}
+
+model::FamilyConfig family_config(const Config& c, int64_t action_dim, int image_size) {
+  c.require_resolved();
+  model::FamilyConfig f;
+  f.kind = c.get_string("model.kind");
+  f.lr = c.get_float("model.lr");
+  f.adam_eps = c.get_float("model.adam_eps");
+  f.grad_clip = c.get_float("model.grad_clip");
+  model::WorldModelConfig& m = f.network;
+  m.sizes = {c.get_int("model.x.belief_size"), c.get_int("model.x.state_size"), c.get_int("model.y.belief_size"),
+             c.get_int("model.y.state_size"),  c.get_int("model.z.belief_size"), c.get_int("model.z.state_size"),
+             c.get_bool("model.z.prior_uses_y")};
+  m.action_dim = action_dim;
+  m.image_size = image_size;
+  m.embedding_size = c.get_int("model.embedding_size");
+  m.cnn_depth = c.get_int("model.cnn_depth");
+  m.decoder_hidden = c.get_int("model.decoder_hidden");
+  m.reward_hidden = c.get_int("model.reward_hidden");
+  m.reward_scale = static_cast<float>(c.get_float("model.reward_scale"));
+  m.min_std = static_cast<float>(c.get_float("model.min_std"));
+  m.kl = {c.get_float("model.kl.alpha"),       c.get_float("model.kl.beta_x"),      c.get_float("model.kl.beta_y"),
+          c.get_float("model.kl.beta_z"),      c.get_float("model.kl.free_nats_x"), c.get_float("model.kl.free_nats_y"),
+          c.get_float("model.kl.free_nats_z"), c.get_float("model.kl.beta_free_nats_x")};
+  m.kl.balance = c.get_float("model.kl.balance");
+  m.conv_style.activation = c.get_string("model.cnn_activation") == "elu" ? model::ConvActivation::elu : model::ConvActivation::relu;
+  m.conv_style.channel_norm = c.get_string("model.cnn_norm") == "channel";
+  return f;
+}
+
+agent::PolicyConfig policy_config(const Config& c) {
+  agent::PolicyConfig p;
+  p.kind = c.get_string("policy.kind");
+  p.horizon = c.get_int("policy.horizon");
+  p.discount = c.get_float("policy.discount");
+  p.lambda = c.get_float("policy.lambda");
+  p.actor_lr = c.get_float("policy.actor_lr");
+  p.value_lr = c.get_float("policy.value_lr");
+  p.grad_clip = c.get_float("policy.grad_clip");
+  p.adam_eps = c.get_float("model.adam_eps");
+  p.hidden = c.get_int("policy.hidden");
+  p.actor_layers = c.get_int("policy.actor_layers");
+  p.value_layers = c.get_int("policy.value_layers");
+  p.mean_scale = c.get_float("policy.mean_scale");
+  p.actor_entropy = c.get_float("policy.actor_entropy");
+  p.init_std = c.get_float("policy.init_std");
+  p.min_std = c.get_float("policy.min_std");
+  return p;
 }
 
 }  // namespace dn::train

@@ -9,6 +9,13 @@
 #include <variant>
 #include <vector>
 
+namespace dn::model {
+struct FamilyConfig;
+}
+namespace dn::agent {
+struct PolicyConfig;
+}
+
 namespace dn::train {
 
 using ConfigValue = std::variant<int64_t, double, bool, std::string>;
@@ -57,6 +64,12 @@ class Config {
   void assign(const std::string& key, const ConfigValue& value, const std::string& source);
   std::map<std::string, ConfigValue> values_;
 };
+
+// The typed settings of each component, built from a resolved config (the only readers of the model.*
+// and policy.* keys): the world-model family for an env's action size and image size, and the policy
+// learner. Throw DN_EINVAL when a per-env value is unresolved.
+model::FamilyConfig family_config(const Config& config, int64_t action_dim, int image_size);
+agent::PolicyConfig policy_config(const Config& config);
 
 // The documentation of every key (key, type, paper default, meaning), for `denoise train --help-config`.
 std::vector<std::vector<std::string>> config_reference();

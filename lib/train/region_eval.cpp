@@ -43,7 +43,7 @@ RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps)
   return set;
 }
 
-analysis::RegionErrors region_errors(const model::WorldModel& model, const RegionSet& set, uint64_t seed, bool on_clean) {
+analysis::RegionErrors region_errors(const model::WorldModelFamily& model, const RegionSet& set, uint64_t seed, bool on_clean) {
   return analysis::region_errors(model, (on_clean ? set.clean : set.frames).data(), set.foreground.data(),
                                  set.actions.data(), set.steps, seed);
 }

@@ -32,7 +32,7 @@ RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps)
 
 // The errors on the set's frames; with `on_clean`, on its noiseless twins (the same regions): how a
 // model trained on the noiseless env sees the same agent, the control for a video-background model.
-analysis::RegionErrors region_errors(const model::WorldModel& model, const RegionSet& set, uint64_t seed,
+analysis::RegionErrors region_errors(const model::WorldModelFamily& model, const RegionSet& set, uint64_t seed,
                                      bool on_clean = false);
 
 }  // namespace dn::train

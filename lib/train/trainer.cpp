@@ -23,91 +23,7 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
-// Tensors of a module's parameters under "prefix.name".
-void add_named(nn::TensorRefs& out, const std::string& prefix, const std::vector<nn::Parameter*>& params) {
-  for (const nn::Parameter* p : params) out.emplace_back(prefix + p->name, &p->value);
-}
-
-// The part of a checkpoint under `prefix.`, with the prefix removed.
-nn::SafetensorsContent under(const nn::SafetensorsContent& content, const std::string& prefix) {
-  nn::SafetensorsContent sub;
-  for (const auto& [name, t] : content.tensors)
-    if (name.rfind(prefix, 0) == 0) sub.tensors.emplace(name.substr(prefix.size()), t);
-  for (const auto& [key, value] : content.metadata)
-    if (key.rfind(prefix, 0) == 0) sub.metadata.emplace(key.substr(prefix.size()), value);
-  return sub;
-}
-
 }  // namespace
-
-model::WorldModelConfig Networks::model_config(const Config& c, int64_t action_dim, int image_size) {
-  c.require_resolved();
-  model::WorldModelConfig m;
-  m.sizes = {c.get_int("model.x.belief_size"), c.get_int("model.x.state_size"), c.get_int("model.y.belief_size"),
-             c.get_int("model.y.state_size"),  c.get_int("model.z.belief_size"), c.get_int("model.z.state_size"),
-             c.get_bool("model.z.prior_uses_y")};
-  m.action_dim = action_dim;
-  m.image_size = image_size;
-  m.embedding_size = c.get_int("model.embedding_size");
-  m.cnn_depth = c.get_int("model.cnn_depth");
-  m.decoder_hidden = c.get_int("model.decoder_hidden");
-  m.reward_hidden = c.get_int("model.reward_hidden");
-  m.reward_scale = static_cast<float>(c.get_float("model.reward_scale"));
-  m.min_std = static_cast<float>(c.get_float("model.min_std"));
-  m.kl = {c.get_float("model.kl.alpha"),       c.get_float("model.kl.beta_x"),      c.get_float("model.kl.beta_y"),
-          c.get_float("model.kl.beta_z"),      c.get_float("model.kl.free_nats_x"), c.get_float("model.kl.free_nats_y"),
-          c.get_float("model.kl.free_nats_z"), c.get_float("model.kl.beta_free_nats_x")};
-  m.kl.balance = c.get_float("model.kl.balance");
-  m.conv_style.activation = c.get_string("model.cnn_activation") == "elu" ? model::ConvActivation::elu : model::ConvActivation::relu;
-  m.conv_style.channel_norm = c.get_string("model.cnn_norm") == "channel";
-  return m;
-}
-
-agent::PolicyConfig Networks::policy_config(const Config& c) {
-  agent::PolicyConfig p;
-  p.horizon = c.get_int("policy.horizon");
-  p.discount = c.get_float("policy.discount");
-  p.lambda = c.get_float("policy.lambda");
-  p.actor_lr = c.get_float("policy.actor_lr");
-  p.value_lr = c.get_float("policy.value_lr");
-  p.grad_clip = c.get_float("policy.grad_clip");
-  p.adam_eps = c.get_float("model.adam_eps");
-  p.hidden = c.get_int("policy.hidden");
-  p.actor_layers = c.get_int("policy.actor_layers");
-  p.value_layers = c.get_int("policy.value_layers");
-  p.mean_scale = c.get_float("policy.mean_scale");
-  p.actor_entropy = c.get_float("policy.actor_entropy");
-  p.init_std = c.get_float("policy.init_std");
-  p.min_std = c.get_float("policy.min_std");
-  return p;
-}
-
-Networks::Networks(const Config& c, int64_t action_dim, int image_size)
-    : init_rng_(derive_seed(static_cast<uint64_t>(c.get_int("train.seed")), static_cast<uint64_t>(RunStream::ModelInit))),
-      model(model_config(c, action_dim, image_size), init_rng_),
-      policy(model, policy_config(c), init_rng_),
-      model_optimizer(model.parameters(), nn::AdamOptions{.lr = c.get_float("model.lr"), .eps = c.get_float("model.adam_eps")}) {}
-
-model::ObserveResult Networks::model_step(nn::Tape& tape, const model::SequenceBatch& batch, Rng& rng, double grad_clip) {
-  tape.clear();
-  model_optimizer.zero_grad();
-  model::ObserveResult r = model.observe(tape, batch, rng);
-  tape.backward(r.loss);
-  r.grad_norm = nn::clip_grad_norm(model.parameters(), grad_clip);
-  model_optimizer.step();
-  return r;
-}
-
-void posterior_x_features(const model::ObserveResult& r, const model::LatentSizes& sizes, int64_t batch,
-                          std::vector<float>& out) {
-  out.resize(r.posteriors.size() * static_cast<size_t>(batch * sizes.x_feature()));
-  float* dst = out.data();
-  for (const auto& post : r.posteriors)
-    for (int64_t b = 0; b < batch; ++b) {
-      dst = std::copy_n(post.hx.data() + b * sizes.x_belief, sizes.x_belief, dst);
-      dst = std::copy_n(post.sx.data() + b * sizes.x_state, sizes.x_state, dst);
-    }
-}
 
 void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBatch& out) {
   const int64_t frames = static_cast<int64_t>(replay.chunk) * replay.batch;
@@ -117,38 +33,6 @@ void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBa
   model::frames_to_model_input(replay.frames.data(), frames, image_size, out.images.data());
   out.actions = replay.actions;
   out.rewards = replay.rewards;
-}
-
-nn::TensorRefs Networks::parameter_tensors() const {
-  nn::TensorRefs refs;
-  add_named(refs, "model.", model.parameters());
-  add_named(refs, "actor.", policy.actor().parameters());
-  add_named(refs, "value.", policy.value_net().parameters());
-  return refs;
-}
-
-void Networks::load_parameters(const nn::SafetensorsContent& content) {
-  // Check everything first (nn::load_parameters checks one group), then copy.
-  const auto m = under(content, "model."), a = under(content, "actor."), v = under(content, "value.");
-  const size_t expected = model.parameters().size() + policy.actor().parameters().size() + policy.value_net().parameters().size();
-  if (m.tensors.size() + a.tensors.size() + v.tensors.size() != content.tensors.size() || content.tensors.size() != expected)
-    fail(DN_EFORMAT, "checkpoint holds " + std::to_string(content.tensors.size()) + " tensors, the networks have " +
-                         std::to_string(expected) + " parameters");
-  nn::load_parameters(m, model.parameters());
-  nn::load_parameters(a, policy.actor().parameters());
-  nn::load_parameters(v, policy.value_net().parameters());
-}
-
-void Networks::export_optimizers(nn::TensorRefs& tensors, nn::Metadata& metadata) const {
-  model_optimizer.export_state("model_opt.", tensors, metadata);
-  policy.actor_optimizer().export_state("actor_opt.", tensors, metadata);
-  policy.value_optimizer().export_state("value_opt.", tensors, metadata);
-}
-
-void Networks::import_optimizers(const nn::SafetensorsContent& content) {
-  model_optimizer.import_state("model_opt.", content.tensors, content.metadata);
-  policy.actor_optimizer().import_state("actor_opt.", content.tensors, content.metadata);
-  policy.value_optimizer().import_state("value_opt.", content.tensors, content.metadata);
 }
 
 Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
@@ -172,7 +56,7 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
   explore_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::Exploration)));
   noise_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::TrainNoise)));
   obs_.resize(env_->observation_size());
-  acting_.reset(nets_->model.config().sizes, info_.action_dim);
+  acting_.reset(*nets_->model);
 
   if (!run_dir_.empty()) {
     std::error_code ec;
@@ -191,18 +75,25 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
 
 Trainer::~Trainer() = default;
 
+namespace {
+// Sums of named metrics over a round's updates (every update reports the same names in the same order).
+void accumulate(Metrics& sum, const model::Metrics& add) {
+  if (sum.empty()) {
+    sum = add;
+    return;
+  }
+  for (size_t i = 0; i < add.size(); ++i) sum[i].second += add[i].second;
+}
+}  // namespace
+
 void Trainer::train_round(Metrics& metrics) {
   const auto start = std::chrono::steady_clock::now();
   const int64_t iterations = config_.get_int("train.iterations");
   const int B = static_cast<int>(config_.get_int("train.batch_size"));
   const int L = static_cast<int>(config_.get_int("train.chunk_length"));
-  const auto& sizes = nets_->model.config().sizes;
-  const double clip = config_.get_float("model.grad_clip");
   const int augment_shift = static_cast<int>(config_.get_int("model.augment_shift"));
-  model::LossTerms sum{};
-  agent::PolicyTerms policy_sum{};
+  Metrics model_sum, policy_sum;
   double model_grad_norm_sum = 0;
-  std::vector<float> start_features;
   for (int64_t it = 0; it < iterations; ++it) {
     auto t = std::chrono::steady_clock::now();
     replay_.sample(B, L, replay_rng_, replay_batch_);
@@ -212,42 +103,26 @@ void Trainer::train_round(Metrics& metrics) {
 
     // World-model step (its optimiser steps before the policy's, as the reference code does).
     t = std::chrono::steady_clock::now();
-    model::ObserveResult r = nets_->model_step(tape_, batch_, noise_rng_, clip);
+    const model::ModelStep r = nets_->model->step(tape_, batch_, noise_rng_, true);
     time_.model_update += seconds_since(t);
 
-    // Policy step from every posterior x state, detached (values copied before the tape is reused).
-    posterior_x_features(r, sizes, B, start_features);
+    // Policy step from the batch's posterior signal features (detached copies: the tape is reused).
     t = std::chrono::steady_clock::now();
-    const agent::PolicyTerms p = nets_->policy.update(tape_, start_features, static_cast<int64_t>(L) * B, noise_rng_);
+    const agent::PolicyBatch policy_batch{L, B, r.signal.data(), batch_.actions.data()};
+    const model::Metrics p = nets_->policy->update(tape_, policy_batch, noise_rng_);
     time_.policy_update += seconds_since(t);
     ++updates_;
     model_grad_norm_sum += r.grad_norm;
-    sum += r.terms;
-    policy_sum += p;
+    accumulate(model_sum, r.terms);
+    accumulate(policy_sum, p);
   }
   const double seconds = seconds_since(start);
   const double n = static_cast<double>(iterations);
-  metrics.insert(metrics.end(), {{"train/loss/total", sum.total / n},
-                                 {"train/loss/obs", sum.obs_nll / n},
-                                 {"train/loss/reward", sum.reward_nll / n},
-                                 {"train/loss/kl_x", sum.kl_x / n},
-                                 {"train/loss/kl_y", sum.kl_y / n},
-                                 {"train/loss/kl_z", sum.kl_z / n},
-                                 {"train/mse/obs", sum.obs_mse / n},
-                                 {"train/mse/reward", sum.reward_mse / n},
-                                 {"train/mse/reward_x", sum.reward_x_mse / n},
-                                 {"train/policy/actor_loss", policy_sum.actor_loss / n},
-                                 {"train/policy/value_loss", policy_sum.value_loss / n},
-                                 {"train/policy/imagined_reward", policy_sum.imagined_reward / n},
-                                 {"train/policy/imagined_value", policy_sum.imagined_value / n},
-                                 {"train/policy/actor_std", policy_sum.actor_std / n},
-                                 {"train/policy/action_abs", policy_sum.action_abs / n},
-                                 {"train/grad_norm/model", model_grad_norm_sum / n},
-                                 {"train/grad_norm/actor", policy_sum.actor_grad_norm / n},
-                                 {"train/grad_norm/value", policy_sum.value_grad_norm / n},
+  for (const auto& [name, v] : model_sum) metrics.push_back({"train/" + name, v / n});
+  for (const auto& [name, v] : policy_sum) metrics.push_back({"train/" + name, v / n});
+  metrics.insert(metrics.end(), {{"train/grad_norm/model", model_grad_norm_sum / n},
                                  {"train/updates", static_cast<double>(updates_)},
                                  {"train/updates_per_s", n / seconds}});
-  if (config_.get_float("policy.actor_entropy") > 0) metrics.push_back({"train/policy/entropy", policy_sum.entropy / n});
 }
 
 EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode,
@@ -262,13 +137,13 @@ EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode
     auto env = make_run_env(config_, derive_seed(seed, static_cast<uint64_t>(e)));
     std::vector<uint8_t> obs(env->observation_size());
     agent::ActingState state;
-    state.reset(nets_->model.config().sizes, info_.action_dim);
+    state.reset(*nets_->model);
     env->reset(obs.data(), obs.size());
     if (on_frame) on_frame(e, obs.data());
     double total = 0;
     envs::StepOutcome out;
     do {
-      agent::act(nets_->model, nets_->policy.actor(), state, obs.data(), mode, 0.0, tape, policy_rng, action.data());
+      agent::act(*nets_->model, *nets_->policy, state, obs.data(), mode, 0.0, tape, policy_rng, action.data());
       out = env->step(action.data(), action.size(), obs.data(), obs.size());
       total += out.reward;
       if (on_frame) on_frame(e, obs.data());
@@ -301,7 +176,7 @@ void Trainer::test_round(Metrics& metrics) {
     // reconstruct the agent, and does x hold it (the signal decode)?
     const uint64_t seed = region_eval_seed(config_);
     if (!region_set_) region_set_ = std::make_unique<RegionSet>(collect_region_set(config_, seed, std::min<int64_t>(100, info_.max_episode_steps)));
-    const analysis::RegionErrors e = region_errors(nets_->model, *region_set_, seed);
+    const analysis::RegionErrors e = region_errors(*nets_->model, *region_set_, seed);
     metrics.insert(metrics.end(), {{"eval/region_mse/foreground", e.foreground}, {"eval/region_mse/background", e.background}});
     if (e.signal_foreground) metrics.push_back({"eval/region_mse/signal_foreground", *e.signal_foreground});
     if (e.noise_background) metrics.push_back({"eval/region_mse/noise_background", *e.noise_background});
@@ -316,7 +191,7 @@ void Trainer::agent_step() {
   if (env_steps_ < config_.get_int("train.prefill_steps")) {
     for (auto& a : action) a = static_cast<float>(explore_rng_.uniform(-1, 1));
   } else {
-    agent::act(nets_->model, nets_->policy.actor(), acting_, obs_.data(), agent::ActionMode::Explore,
+    agent::act(*nets_->model, *nets_->policy, acting_, obs_.data(), agent::ActionMode::Explore,
                config_.get_float("train.exploration_noise"), tape_, explore_rng_, action.data());
   }
   const auto acted = std::chrono::steady_clock::now();
@@ -365,7 +240,7 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
       if (env_steps_ >= total_env_steps) break;
       env_->reset(obs_.data(), obs_.size());
       replay_.begin_episode(obs_.data());
-      acting_.reset(nets_->model.config().sizes, info_.action_dim);
+      acting_.reset(*nets_->model);
       episode_return_ = 0;
     }
     Metrics metrics;

@@ -13,13 +13,11 @@
 #include <vector>
 
 #include "agent/acting.h"
-#include "agent/actor_critic.h"
 #include "envs/environment.h"
-#include "model/world_model.h"
-#include "nn/gemm.h"
-#include "nn/safetensors.h"
+#include "model/family.h"
 #include "train/checkpoint.h"
 #include "train/config.h"
+#include "train/networks.h"
 #include "train/replay.h"
 
 namespace dn::train {
@@ -40,35 +38,6 @@ struct EvalResult {
 // A sampled replay batch as world-model input (uint8 HWC frames to float CHW in [-0.5, 0.5]).
 void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBatch& out);
 
-// The posterior x features [h^x, s^x] of every (t, b) of an observed batch, time-major [T * B, x_feature],
-// copied off the tape (detached): the policy's start states. `out` is resized.
-void posterior_x_features(const model::ObserveResult& r, const model::LatentSizes& sizes, int64_t batch,
-                          std::vector<float>& out);
-
-// Networks and their optimisers, built from a config: what a checkpoint stores and an agent loads.
-class Networks {
-  Rng init_rng_;  // first: the networks below draw their initial weights from it
-
- public:
-  Networks(const Config& config, int64_t action_dim, int image_size);
-  model::WorldModel model;
-  agent::DynamicsBackprop policy;
-  nn::Adam model_optimizer;
-
-  // Named tensors for checkpoints: parameters under "model.", "actor.", "value."; optimiser moments
-  // under "model_opt.", "actor_opt.", "value_opt." (steps in the metadata).
-  nn::TensorRefs parameter_tensors() const;
-  void load_parameters(const nn::SafetensorsContent& content);
-  void export_optimizers(nn::TensorRefs& tensors, nn::Metadata& metadata) const;
-  void import_optimizers(const nn::SafetensorsContent& content);
-
-  // One world-model gradient step on `batch` (the tape is cleared first); the result keeps the posteriors.
-  model::ObserveResult model_step(nn::Tape& tape, const model::SequenceBatch& batch, Rng& rng, double grad_clip);
-
-  static model::WorldModelConfig model_config(const Config& c, int64_t action_dim, int image_size);
-  static agent::PolicyConfig policy_config(const Config& c);
-};
-
 struct RegionSet;
 
 // Where the wall time of one Trainer::run call went, in seconds. At the end of every run call the trainer
@@ -78,7 +47,7 @@ struct TimeSplit {
   double act = 0;            // choosing training actions (encoder + filter + actor)
   double replay = 0;         // storing steps and episodes, sampling and converting batches
   double model_update = 0;   // world-model forward, backward and Adam
-  double policy_update = 0;  // imagination, actor and value updates
+  double policy_update = 0;  // the policy learner's updates
   double test = 0;           // test episodes, region errors and the run's plot
   double checkpoint = 0;     // writing checkpoints
 };

@@ -6,6 +6,7 @@
 
 #include "analysis/region_error.h"
 #include "core/rng.h"
+#include "model/rssm_family.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
 #include "nn/modules.h"
@@ -28,7 +29,7 @@ model::WorldModelConfig tiny_config(bool with_y) {
 
 // A decoder whose output is the constant `rgb` (in [-0.5, 0.5]) at every pixel: the last transposed
 // conv's weights zeroed, its bias set.
-void make_decoder_constant(model::WorldModel& m, const float rgb[3]) {
+void make_decoder_constant(const model::WorldModelFamily& m, const float rgb[3]) {
   for (nn::Parameter* p : m.parameters()) {
     if (p->name == "decoder.deconv3.weight") p->value.fill(0.0f);
     if (p->name == "decoder.deconv3.bias")
@@ -48,7 +49,7 @@ TEST_CASE("region errors: a constant decoder's error by region, computed by hand
   for (bool with_y : {false, true}) {
     CAPTURE(with_y);
     Rng init(3);
-    model::WorldModel m(tiny_config(with_y), init);
+    const model::RssmFamily m(model::FamilyConfig{.kind = with_y ? "denoised" : "dreamer", .network = tiny_config(with_y)}, init);
     const float out[3] = {0.1f, -0.2f, 0.3f};  // decoded pixel (153.0, 76.5, 204.0) / 255 before rounding
     make_decoder_constant(m, out);
     const int64_t steps = 3, S = 64, P = S * S;
@@ -156,8 +157,7 @@ TEST_CASE("a debug-sized world model learns the agent in front of a moving video
     }
   model::WorldModelConfig c = tiny_config(true);
   c.kl.beta_y = 0.25;
-  model::WorldModel m(c, init);
-  nn::Adam opt(m.parameters(), nn::AdamOptions{.lr = 6e-4, .eps = 1e-7});
+  model::RssmFamily m(model::FamilyConfig{.kind = "denoised", .network = c, .lr = 6e-4, .adam_eps = 1e-7, .grad_clip = 100.0}, init);
   nn::Tape tape;
   auto errors = [&]() {
     analysis::RegionErrors mean;
@@ -169,13 +169,7 @@ TEST_CASE("a debug-sized world model learns the agent in front of a moving video
   };
   const double backdrop = (episodes[0].backdrop_foreground + episodes[1].backdrop_foreground) / 2;
   auto train = [&](int updates) {
-    for (int u = 0; u < updates; ++u) {
-      tape.clear();
-      opt.zero_grad();
-      tape.backward(m.observe(tape, batch, noise).loss);
-      nn::clip_grad_norm(m.parameters(), 100.0);
-      opt.step();
-    }
+    for (int u = 0; u < updates; ++u) m.step(tape, batch, noise, true);
     return errors();
   };
   // Measured (seeds as above): at 200 updates the wave is learned and drawn over the squares (foreground

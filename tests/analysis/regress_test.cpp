@@ -140,14 +140,14 @@ TEST_CASE("regress: fine-tuning starts from the run's encoder weights; scratch d
   const auto tuned = make_regression_net(o, agent.get(), 64);
   o.scratch = true;
   const auto scratch = make_regression_net(o, agent.get(), 64);
-  CHECK(scratch->encoder().parameter_count() == agent->nets->model.encoder().parameter_count());
+  CHECK(scratch->encoder().parameter_count() == agent->nets->model->encoder().parameter_count());
 
   const LabelledFrames d = collect_labelled_frames("reacher_easy", 8, 0, 2, 5, 1, 1, nullptr);
   std::vector<float> images(static_cast<size_t>(8 * 3 * 64 * 64));
   dn::model::frames_to_model_input(d.frames.data(), 8, 64, images.data());
   dn::nn::Tape tape;
   const dn::nn::Shape shape{8, 3, 64, 64};
-  const dn::nn::Var reference = agent->nets->model.encoder()(tape.constant(shape, images));
+  const dn::nn::Var reference = agent->nets->model->encoder()(tape.constant(shape, images));
   const dn::nn::Var ours = tuned->features(tape.constant(shape, images));
   const dn::nn::Var random = scratch->features(tape.constant(shape, images));
   REQUIRE(ours.numel() == reference.numel());

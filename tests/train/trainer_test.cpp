@@ -294,9 +294,10 @@ TEST_CASE("policy: lambda-returns match a hand computation") {
 TEST_CASE("policy: actor and value have the paper's sizes (algorithm.md §1.10)") {
   Config c = Config::preset("paper");
   dn::train::Networks nets(c, 6, 64);
+  const auto& backprop = dynamic_cast<const dn::agent::DynamicsBackprop&>(*nets.policy);
   int64_t actor = 0, value = 0;
-  for (auto* p : nets.policy.actor().parameters()) actor += p->value.numel();
-  for (auto* p : nets.policy.value_net().parameters()) value += p->value.numel();
+  for (auto* p : backprop.actor().parameters()) actor += p->value.numel();
+  for (auto* p : backprop.value_net().parameters()) value += p->value.numel();
   CHECK(actor == 542412);  // 140 -> 4 x 400 ELU -> 2 x 6
   CHECK(value == 377601);  // 140 -> 3 x 400 ELU -> 1
 }
@@ -304,23 +305,22 @@ TEST_CASE("policy: actor and value have the paper's sizes (algorithm.md §1.10)"
 TEST_CASE("policy: test action modes: mean is tanh of the actor's mean, sample_mode picks the most likely sample") {
   Config c = Config::preset("debug");
   dn::train::Networks nets(c, 2, 64);
-  const auto& sizes = nets.model.config().sizes;
   std::vector<uint8_t> frame(64 * 64 * 3);
   for (size_t i = 0; i < frame.size(); ++i) frame[i] = static_cast<uint8_t>(i * 37 % 251);
   auto act = [&](dn::agent::ActionMode mode, uint64_t seed, std::vector<float>& features) {
     dn::agent::ActingState s;
-    s.reset(sizes, 2);
+    s.reset(*nets.model);
     dn::nn::Tape tape;
     dn::Rng rng(seed);
     std::vector<float> a(2);
-    dn::agent::act(nets.model, nets.policy.actor(), s, frame.data(), mode, 0.0, tape, rng, a.data());
-    features = dn::agent::state_features(s, 'x');
+    dn::agent::act(*nets.model, *nets.policy, s, frame.data(), mode, 0.0, tape, rng, a.data());
+    features = dn::agent::state_features(*nets.model, s, 0);
     return a;
   };
   std::vector<float> fx;
   const std::vector<float> mean_action = act(dn::agent::ActionMode::Mean, 5, fx);
   dn::nn::Tape tape;
-  const auto d = nets.policy.actor().distribution(tape.constant(dn::nn::Shape{1, static_cast<int64_t>(fx.size())}, fx));
+  const auto d = nets.policy->action_distribution(tape.constant(dn::nn::Shape{1, static_cast<int64_t>(fx.size())}, fx));
   for (int i = 0; i < 2; ++i) CHECK(mean_action[i] == doctest::Approx(std::tanh(d.mean.data()[i])).epsilon(1e-6));
   // The best of 100 samples by tanh-Normal log-prob: with the initial std of 5 the density piles up
   // at the bounds, so this "mode" saturates while the mean action stays inside (why quick uses mean).
@@ -343,13 +343,14 @@ TEST_CASE("policy: the entropy bonus pulls a saturated actor off the tanh bounds
     c.set("policy.actor_entropy", std::to_string(eta));
     c.set("policy.actor_lr", "0.001");
     dn::train::Networks nets(c, 2, 64);
-    const int64_t n = 32, xf = nets.model.config().sizes.x_feature();
+    const int64_t n = 32, xf = nets.model->signal_size();
     std::vector<float> starts(static_cast<size_t>(n * xf));
     dn::Rng data(3);
     for (float& v : starts) v = static_cast<float>(data.uniform(-1, 1));
     dn::nn::Tape tape;
     dn::Rng rng(4);
-    for (int i = 0; i < 60; ++i) log.push_back(nets.policy.update(tape, starts, n, rng));
+    auto& backprop = dynamic_cast<dn::agent::DynamicsBackprop&>(*nets.policy);
+    for (int i = 0; i < 60; ++i) log.push_back(backprop.update(tape, starts.data(), n, rng));
   };
   std::vector<dn::agent::PolicyTerms> with, without;
   run(1.0, with);

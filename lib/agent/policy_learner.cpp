@@ -1,0 +1,21 @@
+#include "agent/policy_learner.h"
+
+#include "agent/actor_critic.h"
+#include "core/error.h"
+
+namespace dn::agent {
+
+std::vector<std::pair<std::string, const nn::Adam*>> PolicyLearner::optimizers() const {
+  std::vector<std::pair<std::string, const nn::Adam*>> out;
+  for (const auto& [name, adam] : const_cast<PolicyLearner*>(this)->optimizers()) out.emplace_back(name, adam);
+  return out;
+}
+
+// The one factory of policy learners: a new learner is a new entry here.
+std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily& family,
+                                                   Rng& init) {
+  if (config.kind == "backprop") return std::make_unique<DynamicsBackprop>(family, config, init);
+  fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop)");
+}
+
+}  // namespace dn::agent

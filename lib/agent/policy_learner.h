@@ -1,0 +1,51 @@
+// The policy-learner interface (architecture.md, "Learner components"): a learner trains a tanh-Normal
+// actor on a world-model family's signal features and acts from them. Learners: backprop (dynamics
+// backpropagation, agent/actor_critic.h) and sac (latent SAC, agent/latent_sac.h). A new learner is new
+// files here and one entry in make_policy_learner (agent/policy_learner.cpp).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/rng.h"
+#include "model/family.h"
+#include "nn/adam.h"
+
+namespace dn::agent {
+
+// The posterior of one trained batch, as the world-model step left it.
+struct PolicyBatch {
+  int64_t time = 0, batch = 0;
+  const float* signal = nullptr;   // [T * B, signal size], time-major, detached
+  const float* actions = nullptr;  // [T, B, A], row t = a_{t-1} (the batch's actions)
+};
+
+class PolicyLearner {
+ public:
+  virtual ~PolicyLearner() = default;
+
+  virtual const char* kind() const = 0;  // the config's policy.kind
+  virtual int64_t action_dim() const = 0;
+  // One update from a trained batch's posterior; named metrics ("policy/actor_loss", "grad_norm/actor",
+  // ...; the trainer logs them under train/ averaged over a round). The tape is cleared first.
+  virtual model::Metrics update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) = 0;
+  // The actor's pre-tanh Gaussian at signal features [N, signal size] (actions are tanh of its samples).
+  // Only reads the learner: threads may call it concurrently with their own tapes.
+  virtual model::Gaussian action_distribution(nn::Var signal) const = 0;
+
+  // Checkpoints: parameters in named groups ("actor", "value", ...) and optimisers by name.
+  virtual std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const = 0;
+  virtual std::vector<std::pair<std::string, nn::Adam*>> optimizers() = 0;
+  std::vector<std::pair<std::string, const nn::Adam*>> optimizers() const;
+};
+
+struct PolicyConfig;
+
+// The learner that config.kind names ("backprop", "sac") on `family`'s signal. Throws DN_EINVAL otherwise.
+std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily& family,
+                                                   Rng& init);
+
+}  // namespace dn::agent

@@ -1,0 +1,95 @@
+// The world-model family interface (architecture.md, "Learner components"): what the trainer, the
+// policy learners, acting agents and the analyses may ask of a world model, whatever latents it has.
+// A family declares its latent features as named groups; group 0 is the signal, the part a policy sees
+// (Denoised MDP's x, Dreamer's only latent); the other groups are the noise parts a family separates
+// out (Denoised MDP's y and z). Nothing outside lib/model knows more of a family than this header.
+// Families: rssm (model.kind denoised and dreamer, model/rssm_family.h). New families are new files here
+// and one entry in make_world_model.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/rng.h"
+#include "model/world_model.h"
+#include "nn/adam.h"
+#include "nn/modules.h"
+
+namespace dn::model {
+
+using Metrics = std::vector<std::pair<std::string, double>>;
+
+struct FeatureGroup {
+  std::string name;  // "x", "y", "z" for the rssm family; what analyses and reports print
+  int64_t size = 0;
+};
+
+// A family's per-episode filter state (the last posterior), opaque outside the family.
+class FilterState {
+ public:
+  virtual ~FilterState() = default;
+};
+
+// What one step on a training batch gives: named terms for the logs, and the posterior signal features
+// of every (t, b), detached and time-major [T * B, signal size]: the policy learners' input.
+struct ModelStep {
+  Metrics terms;  // "loss/total", "loss/obs", "mse/reward_x", ... (the trainer logs them under train/)
+  std::vector<float> signal;
+  double grad_norm = 0;  // global L2 norm of the gradients before clipping (0 without an update)
+};
+
+class WorldModelFamily {
+ public:
+  virtual ~WorldModelFamily() = default;
+
+  virtual const char* family() const = 0;  // "rssm": names the family's tensors in checkpoints
+  virtual const char* kind() const = 0;    // the config's model.kind
+  virtual const std::vector<FeatureGroup>& feature_groups() const = 0;
+  int64_t signal_size() const { return feature_groups().front().size; }
+  int64_t feature_size() const;  // all groups
+  virtual int image_size() const = 0;
+  virtual int64_t action_dim() const = 0;
+
+  // Filter the batch through the model and build its loss; with `update`, one gradient step of its
+  // optimisers (clipped at grad_clip). The tape is cleared first and refers to batch.images: keep the batch
+  // alive and unchanged until the tape is cleared.
+  virtual ModelStep step(nn::Tape& tape, const SequenceBatch& batch, Rng& rng, bool update) = 0;
+
+  // Imagination in the signal latent, for learners that backpropagate through the dynamics: one
+  // reparameterised prior step [N, signal] x [N, A] -> [N, signal], the signal's reward head [N, 1],
+  // and the parameters of both (frozen by the learner while its actor learns through them).
+  virtual nn::Var imagine_step(nn::Var signal, nn::Var action, Rng& rng) const = 0;
+  virtual nn::Var reward(nn::Var signal) const = 0;
+  virtual std::vector<nn::Parameter*> imagination_parameters() const = 0;
+
+  // Filtering as an acting agent does: from the state of an episode start, feed `steps` frames (uint8
+  // HWC of image_size()) with the actions that led to them ([steps, A], row t = a_{t-1}; zero at the
+  // episode start) and write each step's features [steps, feature_size()], all groups in order: the
+  // posterior samples, or the posterior means with posterior_mean (the recurrence always continues from
+  // the samples). Only reads the model: threads may filter concurrently, each with its own state and tape.
+  virtual std::unique_ptr<FilterState> start_episode() const = 0;
+  virtual void filter(FilterState& state, const uint8_t* frames, const float* actions, int64_t steps,
+                      bool posterior_mean, nn::Tape& tape, Rng& rng, float* features) const = 0;
+  // Decoded observations of feature rows [count, feature_size()], uint8 HWC (the decoder's mean).
+  virtual void decode(const float* features, int64_t count, uint8_t* images) const = 0;
+  // The pixel encoder (the regression experiment fits heads on it).
+  virtual const Encoder& encoder() const = 0;
+
+  // Checkpoints: every parameter (names unique within the family) and the optimisers by name.
+  virtual std::vector<nn::Parameter*> parameters() const = 0;
+  virtual std::vector<std::pair<std::string, nn::Adam*>> optimizers() = 0;
+  std::vector<std::pair<std::string, const nn::Adam*>> optimizers() const;
+};
+
+// The family that config.kind names ("denoised", "dreamer": the rssm family). Throws DN_EINVAL otherwise.
+struct FamilyConfig {
+  std::string kind = "denoised";
+  WorldModelConfig network;
+  double lr = 6e-4, adam_eps = 1e-7, grad_clip = 100.0;
+};
+std::unique_ptr<WorldModelFamily> make_world_model(const FamilyConfig& config, Rng& init);
+
+}  // namespace dn::model

@@ -1,0 +1,37 @@
+// The learning components of a run, made from its config by the two factories (model/family.h,
+// agent/policy_learner.h): what the trainer trains, a checkpoint stores and an agent loads. Code here
+// and above sees the components only through their interfaces.
+#pragma once
+
+#include <memory>
+
+#include "agent/policy_learner.h"
+#include "model/family.h"
+#include "nn/safetensors.h"
+#include "train/config.h"
+
+namespace dn::train {
+
+class Networks {
+  Rng init_rng_;  // first: the components below draw their initial weights from it
+
+ public:
+  Networks(const Config& config, int64_t action_dim, int image_size);
+  std::unique_ptr<model::WorldModelFamily> model;
+  std::unique_ptr<agent::PolicyLearner> policy;
+
+  // Named tensors for checkpoints, by component: "model.<family>.<parameter>" and
+  // "policy.<learner>.<group>.<parameter>"; optimiser moments under "model.<family>.<optimiser>." and
+  // "policy.<learner>.<optimiser>." (their steps in the metadata). Checkpoints of the first format
+  // ("model.", "actor.", "value." and "model_opt.", ...) still load.
+  nn::TensorRefs parameter_tensors() const;
+  void load_parameters(const nn::SafetensorsContent& content);
+  void export_optimizers(nn::TensorRefs& tensors, nn::Metadata& metadata) const;
+  void import_optimizers(const nn::SafetensorsContent& content);
+
+  // The formats parameter_tensors and export_optimizers write (the "format" metadata of each file).
+  static constexpr const char* kModelFormat = "denoise-model-2";
+  static constexpr const char* kOptimFormat = "denoise-optim-2";
+};
+
+}  // namespace dn::train
