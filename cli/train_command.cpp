@@ -25,6 +25,7 @@ void request_stop(int) { stop_requested.store(true); }
 struct TrainOptions {
   std::string env_id;
   std::string model;
+  std::string learner;
   std::string preset = "quick";
   std::string config_file;
   std::vector<std::string> settings;
@@ -115,6 +116,8 @@ void seed_from_metrics_file(const std::string& run_dir, Progress& p) {
 
 void run_train(const TrainOptions& o) {
   std::vector<const char*> settings;
+  const std::string learner = "policy.kind=" + o.learner;
+  if (!o.learner.empty()) settings.push_back(learner.c_str());  // first: a --set may still override it
   for (const auto& s : o.settings) settings.push_back(s.c_str());
   dn_trainer_params params;
   dn_trainer_params_init(&params);
@@ -163,6 +166,10 @@ void add_train_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("train", "Train a Denoised MDP (or Dreamer) agent online; re-running resumes");
   cmd->add_option("--env", o->env_id, "Environment id (default: the config's env.id, reacher_easy)");
   cmd->add_option("--model", o->model, "denoised or dreamer")->check(CLI::IsMember({"denoised", "dreamer"}));
+  cmd->add_option("--learner", o->learner,
+                  "Policy learner: backprop (through the learned dynamics, the default) or sac (soft actor-critic on "
+                  "the posterior signal features); sets policy.kind")
+      ->check(CLI::IsMember({"backprop", "sac"}));
   cmd->add_option("--preset", o->preset, "paper, quick or debug")->capture_default_str();
   cmd->add_option("--config", o->config_file, "TOML file of config keys")->check(CLI::ExistingFile);
   cmd->add_option("--set", o->settings, "key=value, repeatable (e.g. --set model.kl.beta_y=0.125)");

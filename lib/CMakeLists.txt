@@ -9,8 +9,7 @@ add_subdirectory(nn)
 # lib/model and lib/agent: the Denoised MDP / Dreamer world model and the policy learner on lib/nn.
 add_library(dn_model STATIC
   model/rssm.cpp model/conv_nets.cpp model/world_model.cpp model/family.cpp model/rssm_family.cpp
-  agent/actor_critic.cpp agent/acting.cpp agent/policy_learner.cpp)
-target_sources(dn_model PRIVATE agent/sac.cpp)
+  agent/actor_critic.cpp agent/acting.cpp agent/policy_learner.cpp agent/sac.cpp agent/latent_sac.cpp)
 target_link_libraries(dn_model PUBLIC dn_nn)
 
 # lib/train: configuration, replay, the trainer loop, checkpoints and loaded agents.

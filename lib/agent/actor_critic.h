@@ -10,6 +10,7 @@
 #include <string>
 
 #include "agent/policy_learner.h"
+#include "agent/sac.h"
 #include "core/rng.h"
 #include "model/family.h"
 #include "nn/adam.h"
@@ -30,6 +31,8 @@ struct PolicyConfig {
   // the reparameterised sample. At the tanh bounds the return's gradient vanishes (1 - a^2 -> 0) while
   // this one does not, so it keeps a saturated actor able to move.
   double actor_entropy = 0.0;
+  // policy.kind = sac: latent SAC's settings (the actor's sizes and std above are shared with it).
+  SacConfig sac;
 };
 
 // The actor's tanh-Normal: a = tanh(u), u ~ N(mean, std) with mean = s tanh(m / s) and

@@ -1,6 +1,7 @@
 #include "agent/policy_learner.h"
 
 #include "agent/actor_critic.h"
+#include "agent/latent_sac.h"
 #include "core/error.h"
 
 namespace dn::agent {
@@ -15,7 +16,8 @@ std::vector<std::pair<std::string, const nn::Adam*>> PolicyLearner::optimizers()
 std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily& family,
                                                    Rng& init) {
   if (config.kind == "backprop") return std::make_unique<DynamicsBackprop>(family, config, init);
-  fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop)");
+  if (config.kind == "sac") return std::make_unique<LatentSac>(family, config.sac, init);
+  fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop, sac)");
 }
 
 }  // namespace dn::agent

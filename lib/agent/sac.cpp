@@ -142,9 +142,13 @@ Sac::Sac(int64_t feature_size, int64_t action_dim, const SacConfig& c, Rng& init
   log_alpha_->grad = nn::Tensor(nn::Shape{});
 
   actor_opt_ = std::make_unique<nn::Adam>(actor_->parameters(), nn::AdamOptions{.lr = c.actor_lr, .eps = c.adam_eps});
-  std::vector<nn::Parameter*> q_params = q1_->parameters();
-  for (nn::Parameter* p : q2_->parameters()) q_params.push_back(p);
-  q_opt_ = std::make_unique<nn::Adam>(q_params, nn::AdamOptions{.lr = c.q_lr, .eps = c.adam_eps});
+  q_params_ = q1_->parameters();
+  for (nn::Parameter* p : q2_->parameters()) q_params_.push_back(p);
+  // One Adam per Q net (the nets' parameter names coincide, and a checkpoint names moments by them);
+  // the reference's one Adam over both is the same update, as Adam acts on each element alone and the
+  // clipping below takes the norm over both nets.
+  q1_opt_ = std::make_unique<nn::Adam>(q1_->parameters(), nn::AdamOptions{.lr = c.q_lr, .eps = c.adam_eps});
+  q2_opt_ = std::make_unique<nn::Adam>(q2_->parameters(), nn::AdamOptions{.lr = c.q_lr, .eps = c.adam_eps});
   alpha_opt_ = std::make_unique<nn::Adam>(std::vector<nn::Parameter*>{log_alpha_.get()},
                                           nn::AdamOptions{.lr = c.alpha_lr, .eps = c.adam_eps});
 }
@@ -160,7 +164,7 @@ std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> Sac::parameter_
 }
 
 std::vector<std::pair<std::string, nn::Adam*>> Sac::optimizers() {
-  return {{"actor_opt", actor_opt_.get()}, {"q_opt", q_opt_.get()}, {"alpha_opt", alpha_opt_.get()}};
+  return {{"actor_opt", actor_opt_.get()}, {"q1_opt", q1_opt_.get()}, {"q2_opt", q2_opt_.get()}, {"alpha_opt", alpha_opt_.get()}};
 }
 
 Var Sac::q_value(const nn::MLP& q, Var obs, Var action) const {
@@ -225,10 +229,12 @@ SacTerms Sac::update(nn::Tape& tape, const Transitions& batch, Rng& rng) {
     const Var mse1 = nn::mean(nn::square(q1 - target)), mse2 = nn::mean(nn::square(q2 - target));
     const Var q_loss = c.q_loss_half ? mse1 * 0.5f + mse2 * 0.5f : mse1 + mse2;
     terms.q_mean = 0.5 * (mean_of(q1) + mean_of(q2));
-    q_opt_->zero_grad();
+    q1_opt_->zero_grad();
+    q2_opt_->zero_grad();
     tape.backward(q_loss);
-    terms.q_grad_norm = clip_or_measure(q_opt_->parameters(), c.q_grad_clip);
-    q_opt_->step();
+    terms.q_grad_norm = clip_or_measure(q_params_, c.q_grad_clip);
+    q1_opt_->step();
+    q2_opt_->step();
     terms.q_loss = q_loss.item();
   }
 
@@ -236,7 +242,7 @@ SacTerms Sac::update(nn::Tape& tape, const Transitions& batch, Rng& rng) {
     // 4. Actor step through the updated Q nets (their leaves read the parameters' storage, now stepped);
     // frozen, so the gradient passes through them into a~ only.
     {
-      nn::FreezeGuard freeze(q_opt_->parameters());
+      nn::FreezeGuard freeze(q_params_);
       const Var q_pi = minimum(q_value(*q1_, obs, a_pi), q_value(*q2_, obs, a_pi));
       const Var actor_loss = nn::mean(log_pi * alpha - q_pi);
       actor_opt_->zero_grad();

@@ -140,12 +140,13 @@ class Sac {
   // writer names tensors "<prefix>.<group>.<parameter name>", e.g. policy.sac.q1.0.weight and
   // policy.sac.log_alpha.value. Loading writes into the same Parameters.
   std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const;
-  // "actor_opt", "q_opt" (both Q nets), "alpha_opt": for Adam::export_state / import_state.
+  // "actor_opt", "q1_opt", "q2_opt", "alpha_opt": for Adam::export_state / import_state.
   std::vector<std::pair<std::string, nn::Adam*>> optimizers();
 
   // Updates done; drives the intervals. Not stored in any tensor: a checkpoint saves it as metadata
   // and restores it with set_steps (the Adams keep their own step counts in their exported state).
   int64_t steps() const { return steps_; }
+  const nn::Adam& q_optimizer() const { return *q1_opt_; }  // steps once per update
   void set_steps(int64_t steps) { steps_ = steps; }
 
   double alpha() const;             // exp(log alpha) now
@@ -164,7 +165,8 @@ class Sac {
   std::unique_ptr<SacPolicyHead> actor_;
   std::unique_ptr<nn::MLP> q1_, q2_, q1_target_, q2_target_;
   std::unique_ptr<nn::Parameter> log_alpha_;
-  std::unique_ptr<nn::Adam> actor_opt_, q_opt_, alpha_opt_;
+  std::unique_ptr<nn::Adam> actor_opt_, q1_opt_, q2_opt_, alpha_opt_;
+  std::vector<nn::Parameter*> q_params_;  // of both Q nets
   int64_t steps_ = 0;
 };
 

@@ -155,6 +155,9 @@ void write_checkpoint(const std::string& run_dir, const Networks& nets, const Co
 Config read_checkpoint_config(const std::string& dir) {
   Config c = Config::preset("paper");
   c.merge_toml_file((fs::path(dir) / "config.toml").string());
+  // Keys added after the run was made are absent from its file; their per-env defaults resolve as the
+  // run's own did (the file's keys are resolved already).
+  c.resolve_env_defaults();
   return c;
 }
 

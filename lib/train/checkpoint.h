@@ -49,7 +49,8 @@ void write_file_atomic(const std::string& path, const std::string& content);
 // names a missing directory.
 std::string latest_checkpoint(const std::string& run_dir);
 void write_checkpoint(const std::string& run_dir, const Networks& nets, const Config& config, const CheckpointState& state);
-// The config a checkpoint was made with (its config.toml merged over the paper preset).
+// The config a checkpoint was made with (its config.toml merged over the paper preset, per-env values
+// of keys newer than the run resolved).
 Config read_checkpoint_config(const std::string& checkpoint_dir);
 // Load weights and optimiser states into nets (after checking every tensor), and return the state.
 CheckpointState read_checkpoint(const std::string& checkpoint_dir, Networks& nets);

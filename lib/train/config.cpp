@@ -67,7 +67,19 @@ const std::vector<KeySpec>& schema() {
       {"model.adam_eps", 1e-7, "Adam epsilon (all optimisers)", 0.0, 1.0},
       // Policy learning by backpropagation through the x dynamics (§4a).
       {"policy.kind", std::string("backprop"),
-       "the policy learner: backprop (through the learned dynamics, the paper's default)", -kInf, kInf, {"backprop"}},
+       "the policy learner: backprop (through the learned dynamics, the paper's default) or sac (soft "
+       "actor-critic on the posterior signal features, the paper's second learner)", -kInf, kInf, {"backprop", "sac"}},
+      {"policy.sac.lr", -1.0, "latent SAC: Adam learning rate of actor, Q nets and temperature (-1: the paper's for "
+       "the env: 1e-4 on walker, else 3e-4)", -1.0, 1.0},
+      {"policy.sac.grad_clip", -1.0, "latent SAC: global L2 norm clip of each of its three optimisers' gradients, 0 "
+       "none (-1: the paper's for the env: 100 on walker, else none)", -1.0, kInf},
+      {"policy.sac.q_hidden", int64_t{400}, "latent SAC: hidden width of each Q net", 1, 65536},
+      {"policy.sac.q_layers", int64_t{3}, "latent SAC: hidden layers of each Q net (ELU)", 1, 64},
+      {"policy.sac.tau", 0.005, "latent SAC: Polyak rate of the target Q nets (every update)", 0.0, 1.0},
+      {"policy.sac.init_alpha", 1.0, "latent SAC: initial temperature (log alpha 0)", 1e-12, kInf},
+      {"policy.sac.official_target_logprob", true,
+       "latent SAC: the official code's target entropy term, log pi(a~ | s') of the current state's sample "
+       "under the next state's policy; false: the textbook log pi(a' | s')"},
       {"policy.horizon", int64_t{15}, "imagination horizon", 2, 1000},
       {"policy.discount", 0.99, "discount gamma", 0.0, 1.0},
       {"policy.lambda", 0.95, "lambda of the lambda-return", 0.0, 1.0},
@@ -233,6 +245,7 @@ Config Config::preset(const std::string& name) {
     c.values_["model.decoder_hidden"] = int64_t{256};
     c.values_["model.reward_hidden"] = int64_t{200};
     c.values_["policy.hidden"] = int64_t{100};
+    c.values_["policy.sac.q_hidden"] = int64_t{100};
     c.values_["policy.actor_entropy"] = 0.01;
     c.values_["train.batch_size"] = int64_t{16};
     c.values_["train.chunk_length"] = int64_t{32};
@@ -264,6 +277,7 @@ Config Config::preset(const std::string& name) {
     c.values_["model.decoder_hidden"] = int64_t{32};
     c.values_["model.reward_hidden"] = int64_t{32};
     c.values_["policy.hidden"] = int64_t{32};
+    c.values_["policy.sac.q_hidden"] = int64_t{32};
     c.values_["policy.horizon"] = int64_t{5};
     c.values_["train.batch_size"] = int64_t{4};
     c.values_["train.chunk_length"] = int64_t{8};
@@ -399,28 +413,33 @@ const std::string& Config::get_string(const std::string& key) const {
 
 namespace {
 
-// The paper's beta for policy learning by backpropagation through the dynamics (Table 11), and alpha
-// (§B: 1 for DMC, 2 for RoboDesk, which has about twice the pixels). -1 when the env is not in the table.
+// The paper's beta (its Table 11 for policy learning by backpropagation through the dynamics, the
+// "dmc-beta" table for latent SAC, baselines.md §1.3), and alpha (§B: 1 for DMC, 2 for RoboDesk, which
+// has about twice the pixels). -1 when the env is not in the table.
 struct PaperKl {
   double alpha = -1, beta = -1;
 };
 
-PaperKl paper_kl(const std::string& env_id) {
+PaperKl paper_kl(const std::string& env_id, bool sac) {
   struct Row {
     const char* task;
     double noiseless, video, noisy_sensor, camera_jitter;
   };
-  static const Row rows[] = {{"cheetah_run", 1, 0.125, 0.25, 0.25},
-                             {"walker_walk", 1, 0.25, 0.25, 0.5},
-                             {"reacher_easy", 1, 0.25, 0.25, 0.25}};
-  for (const Row& r : rows) {
+  static const Row backprop_rows[] = {{"cheetah_run", 1, 0.125, 0.25, 0.25},
+                                      {"walker_walk", 1, 0.25, 0.25, 0.5},
+                                      {"reacher_easy", 1, 0.25, 0.25, 0.25}};
+  static const Row sac_rows[] = {{"cheetah_run", 1, 0.125, 0.125, 0.25},
+                                 {"walker_walk", 1, 0.25, 0.125, 0.5},
+                                 {"reacher_easy", 1, 0.125, 0.25, 0.25}};
+  for (const Row& r : sac ? sac_rows : backprop_rows) {
     const std::string task = r.task;
     if (env_id == task || env_id == task + "_noiseless") return {1, r.noiseless};
     if (env_id == task + "_video_background") return {1, r.video};
     if (env_id == task + "_video_background_noisy_sensor") return {1, r.noisy_sensor};
     if (env_id == task + "_video_background_camera_jitter") return {1, r.camera_jitter};
   }
-  // RoboDesk: alpha 2 and beta 0.125 (§B); without its distractors, beta 1 as on every noiseless env.
+  // RoboDesk (the paper ran it with backprop only): alpha 2 and beta 0.125 (§B); without its
+  // distractors, beta 1 as on every noiseless env.
   if (env_id == "desk_tv_green_hue_noisy") return {2, 0.125};
   if (env_id == "desk_tv_green_hue_noiseless") return {2, 1};
   return {};
@@ -430,7 +449,7 @@ PaperKl paper_kl(const std::string& env_id) {
 
 void Config::resolve_env_defaults() {
   const std::string& env = get_string("env.id");
-  const PaperKl kl = paper_kl(env);
+  const PaperKl kl = paper_kl(env, get_string("policy.kind") == "sac");
   auto resolve = [&](const char* key, double value) {
     if (get_float(key) != -1.0) return;
     if (value < 0)
@@ -441,6 +460,11 @@ void Config::resolve_env_defaults() {
   resolve("model.kl.alpha", kl.alpha);
   resolve("model.kl.beta_y", kl.beta);
   resolve("model.kl.beta_z", kl.beta);
+  // Latent SAC on walker: lr 1e-4 and clipping at 100 ("training often collapses after obtaining good
+  // return", App. A.3); elsewhere lr 3e-4 and no clipping.
+  const bool walker = env.rfind("walker_walk", 0) == 0;
+  resolve("policy.sac.lr", walker ? 1e-4 : 3e-4);
+  resolve("policy.sac.grad_clip", walker ? 100.0 : 0.0);
   resolve_network_defaults();
 }
 
@@ -557,6 +581,22 @@ agent::PolicyConfig policy_config(const Config& c) {
   p.actor_entropy = c.get_float("policy.actor_entropy");
   p.init_std = c.get_float("policy.init_std");
   p.min_std = c.get_float("policy.min_std");
+  // Latent SAC (algorithm.md §4b, baselines.md §1): the same tanh-Normal actor, twin ELU Q nets.
+  agent::SacConfig& s = p.sac;
+  s.actor_hidden = p.hidden;
+  s.actor_layers = p.actor_layers;
+  s.mean_scale = p.mean_scale;
+  s.init_std = p.init_std;
+  s.min_std = p.min_std;
+  s.hidden = c.get_int("policy.sac.q_hidden");
+  s.q_layers = c.get_int("policy.sac.q_layers");
+  s.actor_lr = s.q_lr = s.alpha_lr = c.get_float("policy.sac.lr");
+  s.actor_grad_clip = s.q_grad_clip = s.alpha_grad_clip = c.get_float("policy.sac.grad_clip");
+  s.adam_eps = p.adam_eps;
+  s.discount = p.discount;
+  s.tau = c.get_float("policy.sac.tau");
+  s.init_alpha = c.get_float("policy.sac.init_alpha");
+  s.official_target_logprob = c.get_bool("policy.sac.official_target_logprob");
   return p;
 }
 

@@ -345,11 +345,13 @@ TEST_CASE("sac: construction, groups and optimisers") {
   CHECK(bitwise_equal(values_of(sac.q2().parameters()), values_of(sac.q2_target().parameters())));
   CHECK_FALSE(bitwise_equal(values_of(sac.q1().parameters()), values_of(sac.q2().parameters())));
   auto opts = sac.optimizers();
-  REQUIRE(opts.size() == 3);
+  REQUIRE(opts.size() == 4);
   CHECK(opts[0].first == "actor_opt");
-  CHECK(opts[1].first == "q_opt");
-  CHECK(opts[1].second->parameters().size() == 2 * groups[1].second.size());
-  CHECK(opts[2].first == "alpha_opt");
+  CHECK(opts[1].first == "q1_opt");
+  CHECK(opts[1].second->parameters() == groups[1].second);
+  CHECK(opts[2].first == "q2_opt");
+  CHECK(opts[2].second->parameters() == groups[2].second);
+  CHECK(opts[3].first == "alpha_opt");
   Rng data(2);
   nn::Tape tape;
   CHECK_THROWS(sac.update(tape, Transitions{}, data));

@@ -14,6 +14,7 @@
 
 #include "agent/actor_critic.h"
 #include "core/error.h"
+#include "nn/safetensors.h"
 #include "nn/tape.h"
 #include "train/checkpoint.h"
 #include "train/loaded_agent.h"
@@ -136,6 +137,99 @@ TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed
     fs::remove_all(whole);
     fs::remove_all(parts);
   }
+}
+
+TEST_CASE("trainer: latent SAC (policy.kind=sac) trains, names its tensors by component and resumes bit-exactly") {
+  const std::string whole = fresh_dir("sac_whole"), parts = fresh_dir("sac_parts");
+  Config config = debug_config();
+  config.set("policy.kind=sac");
+  const int64_t total = 3000;
+  {
+    Trainer t(config, whole, 1);
+    CHECK(t.run(total, {}));
+    std::map<std::string, double> m;
+    for (const auto& line : deterministic_metrics(whole))
+      if (line.find("train/policy/q_loss") != std::string::npos) m["rounds"] += 1;
+    CHECK(m["rounds"] == 4);  // every train round logged the SAC terms
+  }
+  {
+    Trainer t(config, parts, 1);
+    CHECK_FALSE(t.run(total, [](const dn::train::Metrics& m) {
+      for (const auto& [k, v] : m)
+        if (k == "env_steps") return v < 1500;
+      return true;
+    }));
+  }
+  {
+    Trainer t(config, parts, 1);
+    CHECK(t.resumed());
+    CHECK(t.run(total, {}));
+  }
+  CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
+  for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
+    INFO(f);
+    CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
+  }
+  const auto weights = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/model.safetensors").string());
+  for (const char* name : {"model.rssm.encoder.conv0.weight", "policy.sac.actor.net.0.weight", "policy.sac.q1.0.weight",
+                           "policy.sac.q2_target.0.weight", "policy.sac.log_alpha.value"}) {
+    INFO(name);
+    CHECK(weights.tensors.count(name) == 1);
+  }
+  const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
+  CHECK(moments.metadata.at("policy.sac.q1_opt.step") == std::to_string(4 * config.get_int("train.iterations")));
+  // A loaded SAC agent acts (the learner is rebuilt from the run's config).
+  const auto agent = dn::train::LoadedAgent::load(whole);
+  CHECK(std::string(agent->nets->policy->kind()) == "sac");
+  if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
+    fs::remove_all(whole);
+    fs::remove_all(parts);
+  }
+}
+
+TEST_CASE("trainer: a checkpoint of the first format (model., actor., value.) loads under today's names") {
+  const std::string run = fresh_dir("first_format");
+  const Config config = debug_config();
+  {
+    Trainer t(config, run, 1);
+    CHECK(t.run(1000, {}));
+  }
+  // Rewrite the checkpoint's files with the names and formats sessions before the learner components wrote.
+  const fs::path ckpt = fs::path(run) / "ckpt/1000";
+  auto rewrite = [&](const char* file, const char* format,
+                     const std::vector<std::pair<std::string, std::string>>& renames) {
+    const auto content = dn::nn::load_safetensors((ckpt / file).string());
+    auto rename = [&](const std::string& name) {
+      for (const auto& [from, to] : renames)
+        if (name.rfind(from, 0) == 0) return to + name.substr(from.size());
+      return name;
+    };
+    dn::nn::TensorRefs refs;
+    for (const auto& [name, t] : content.tensors) refs.emplace_back(rename(name), &t);
+    dn::nn::Metadata meta{{"format", format}};
+    for (const auto& [k, v] : content.metadata)
+      if (k != "format") meta[rename(k)] = v;
+    dn::nn::save_safetensors((ckpt / file).string(), refs, meta);
+  };
+  const auto before = dn::train::LoadedAgent::load(run);
+  rewrite("model.safetensors", "denoise-model-1",
+          {{"model.rssm.", "model."}, {"policy.backprop.actor.", "actor."}, {"policy.backprop.value.", "value."}});
+  rewrite("optim.safetensors", "denoise-optim-1",
+          {{"model.rssm.adam.", "model_opt."}, {"policy.backprop.actor_adam.", "actor_opt."},
+           {"policy.backprop.value_adam.", "value_opt."}});
+  const auto after = dn::train::LoadedAgent::load(run);
+  const auto a = before->nets->parameter_tensors(), b = after->nets->parameter_tensors();
+  REQUIRE(a.size() == b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    INFO(a[i].first);
+    CHECK(a[i].first == b[i].first);
+    CHECK(std::vector<float>(a[i].second->data(), a[i].second->data() + a[i].second->numel()) ==
+          std::vector<float>(b[i].second->data(), b[i].second->data() + b[i].second->numel()));
+  }
+  Trainer resumed(config, run, 1);  // the optimiser moments load too
+  CHECK(resumed.resumed());
+  CHECK(resumed.run(2000, {}));
+  if (!getenv("DENOISE_KEEP_TEST_RUNS")) fs::remove_all(run);
 }
 
 TEST_CASE("trainer: a checkpoint made with another config, or a corrupt one, is refused with a clear error") {
