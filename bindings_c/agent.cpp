@@ -7,7 +7,9 @@
 #include "agent/acting.h"
 #include "bindings_c/guard.h"
 #include "bindings_c/agent_handle.h"
+#include "train/episode_runner.h"
 #include "train/loaded_agent.h"
+#include "train/run_env.h"
 
 struct dn_agent_state {
   const dn_agent* agent;
@@ -16,9 +18,22 @@ struct dn_agent_state {
   dn::Rng rng;
 };
 
+using dn::capi::check_buffer;
 using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
+
+namespace {
+dn::agent::ActionMode action_mode(int32_t mode) {
+  switch (mode) {
+    case DN_ACT_MODE: return dn::agent::ActionMode::Mode;
+    case DN_ACT_SAMPLE: return dn::agent::ActionMode::Sample;
+    case DN_ACT_EXPLORE: return dn::agent::ActionMode::Explore;
+    case DN_ACT_MEAN: return dn::agent::ActionMode::Mean;
+    default: dn::fail(DN_EINVAL, "unknown act mode " + std::to_string(mode));
+  }
+}
+}  // namespace
 
 extern "C" {
 
@@ -105,14 +120,7 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
     if (action_dim != static_cast<size_t>(a.env_info.action_dim))
       dn::fail(DN_EINVAL, "action_dim is " + std::to_string(action_dim) + ", the agent acts in " +
                               std::to_string(a.env_info.action_dim) + " dimensions");
-    dn::agent::ActionMode m;
-    switch (mode) {
-      case DN_ACT_MODE: m = dn::agent::ActionMode::Mode; break;
-      case DN_ACT_SAMPLE: m = dn::agent::ActionMode::Sample; break;
-      case DN_ACT_EXPLORE: m = dn::agent::ActionMode::Explore; break;
-      case DN_ACT_MEAN: m = dn::agent::ActionMode::Mean; break;
-      default: dn::fail(DN_EINVAL, "unknown act mode " + std::to_string(mode));
-    }
+    const dn::agent::ActionMode m = action_mode(mode);
     dn::agent::act(*a.nets->model, *a.nets->policy, state->acting, obs, m,
                    a.config.get_float("train.exploration_noise"), state->tape, state->rng, action);
   });
@@ -128,6 +136,52 @@ DN_API dn_status dn_agent_state_features(const dn_agent_state* state, int32_t pa
     require(out, "out");
     if (n < f.size()) dn::fail(DN_EBUFSIZE, "features need " + std::to_string(f.size()) + " floats");
     std::memcpy(out, f.data(), f.size() * sizeof(float));
+  });
+}
+
+DN_API void dn_eval_params_init(dn_eval_params* p) {
+  if (p) *p = dn_eval_params DN_EVAL_PARAMS_INIT;
+}
+
+DN_API dn_status dn_agent_evaluate(const dn_agent* agent, const dn_eval_params* params, double* returns, size_t n,
+                                   double* random_returns, size_t random_n) {
+  return guard(__func__, [&] {
+    require(agent, "agent");
+    require(returns, "returns");
+    dn_eval_params p;
+    dn_eval_params_init(&p);
+    if (params) {
+      check_struct_size(params->struct_size, sizeof(dn_eval_params), "dn_eval_params");
+      p = *params;
+    }
+    if (p.episodes < 1) dn::fail(DN_EINVAL, "episodes must be >= 1");
+    check_buffer(n, static_cast<size_t>(p.episodes), "returns");
+    if (p.random_baseline) {
+      require(random_returns, "random_returns (random_baseline is set)");
+      check_buffer(random_n, static_cast<size_t>(p.episodes), "random_returns");
+    }
+    const auto& a = *agent->impl;
+    dn::train::Config config = a.config;
+    if (p.env_id) {
+      config.set("env.id", p.env_id);
+      const auto info = dn::train::make_run_env(config, 0)->info();
+      if (info.action_dim != a.env_info.action_dim || info.obs_height != a.env_info.obs_height ||
+          info.obs_width != a.env_info.obs_width)
+        dn::fail(DN_EINVAL, std::string("env ") + p.env_id + " does not match the agent's action or image size");
+    }
+    dn::train::EvalOptions o;
+    o.episodes = p.episodes;
+    o.seed = p.seed;
+    o.mode = p.mode < 0 ? dn::agent::test_action_mode(a.config.get_string("test.policy")) : action_mode(p.mode);
+    o.threads = p.threads;
+    o.random_baseline = p.random_baseline != 0;
+    if (p.on_frame) {
+      const size_t frame_size = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
+      o.on_frame = [&p, frame_size](int episode, const uint8_t* frame) { p.on_frame(p.user, episode, frame, frame_size); };
+    }
+    const dn::train::EvalResult r = dn::train::run_test_episodes(config, *a.nets, o);
+    std::copy(r.returns.begin(), r.returns.end(), returns);
+    if (o.random_baseline) std::copy(r.random_returns.begin(), r.random_returns.end(), random_returns);
   });
 }
 

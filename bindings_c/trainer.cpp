@@ -39,7 +39,7 @@ DN_API double dn_metrics_find(const dn_metrics* m, const char* name, double fall
 }
 
 DN_API void dn_trainer_params_init(dn_trainer_params* p) {
-  if (p) *p = dn_trainer_params{sizeof(dn_trainer_params), "paper", nullptr, nullptr, nullptr, 0, nullptr, -1, nullptr, 1};
+  if (p) *p = dn_trainer_params{sizeof(dn_trainer_params), "quick", nullptr, nullptr, nullptr, 0, nullptr, -1, nullptr, 1};
 }
 
 DN_API dn_status dn_trainer_create(dn_trainer** out, const dn_trainer_params* params) {
@@ -54,7 +54,7 @@ DN_API dn_status dn_trainer_create(dn_trainer** out, const dn_trainer_params* pa
     }
     if (p.settings_count > 0) require(p.settings, "settings");
     if (p.threads < 1) dn::fail(DN_EINVAL, "dn_trainer_params.threads must be >= 1");
-    dn::train::Config config = dn::train::Config::preset(p.preset ? p.preset : "paper");
+    dn::train::Config config = dn::train::Config::preset(p.preset ? p.preset : "quick");
     if (p.model) config.apply_model_variant(p.model);
     if (p.config_file) config.merge_toml_file(p.config_file);
     for (size_t i = 0; i < p.settings_count; ++i) {

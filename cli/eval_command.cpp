@@ -1,14 +1,11 @@
 // denoise eval: play test episodes with a trained agent (its run's test policy, or --policy) and report the returns.
-#include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <exception>
+#include <filesystem>
+#include <map>
 #include <memory>
 #include <mutex>
-#include <random>
-#include <thread>
 #include <vector>
 
 #include "cli/commands.h"
@@ -43,59 +40,50 @@ ReturnStats stats_of(const std::vector<double>& returns) {
   return s;
 }
 
-// The yardstick printed beside the agent: uniform random actions in [-1, 1] on the same env seeds. The
-// actions come from their own stream (mt19937_64 seeded with the episode seed; 53-bit uniforms, the same
-// on every standard library), so the baseline does not depend on the agent.
-double play_random_episode(const std::string& env_id, int32_t action_repeat, uint64_t seed) {
-  Env env(env_id, seed, action_repeat);
-  std::mt19937_64 rng(seed ^ 0x72616e646f6d5f61ull);  // "random_a"
-  std::vector<uint8_t> obs(env.obs_size());
-  std::vector<float> action(static_cast<size_t>(env.info().action_dim));
-  check(dn_env_reset(env.get(), obs.data(), obs.size()));
-  double total = 0;
-  dn_step_result r = DN_STEP_RESULT_INIT;
-  do {
-    for (float& a : action) a = static_cast<float>(2.0 * static_cast<double>(rng() >> 11) * 0x1.0p-53 - 1.0);
-    check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &r));
-    total += r.reward;
-  } while (!r.terminated && !r.truncated);
-  return total;
-}
-
-int32_t act_mode(const std::string& policy, int32_t run_default) {
-  if (policy.empty()) return run_default;
+int32_t act_mode(const std::string& policy) {
+  if (policy.empty()) return -1;  // the run's test mode
   if (policy == "mean") return DN_ACT_MEAN;
   if (policy == "sample") return DN_ACT_SAMPLE;
   return DN_ACT_MODE;  // "sample_mode" (CLI11 checks the choices)
 }
 
-// One test episode: a fresh env and agent state, both seeded by `seed`; the return.
-double play_episode(dn_agent* agent, const dn_agent_info& ainfo, const std::string& env_id, int32_t mode, uint64_t seed,
-                    const std::string& video_path) {
-  Env env(env_id, seed, ainfo.action_repeat);
-  if (env.info().action_dim != ainfo.action_dim || env.info().obs_height != ainfo.obs_height)
-    throw CliError("env " + env_id + " does not match the agent's action or image size");
-  dn_agent_state* state = nullptr;
-  check(dn_agent_state_create(agent, seed, &state));
-  std::unique_ptr<dn_agent_state, void (*)(dn_agent_state*)> state_owner(state, dn_agent_state_destroy);
-  std::vector<uint8_t> obs(env.obs_size());
-  std::vector<float> action(static_cast<size_t>(ainfo.action_dim));
-  std::unique_ptr<VideoFile> video;
-  if (!video_path.empty())
-    video = std::make_unique<VideoFile>(video_path, env.info().obs_width, env.info().obs_height,
-                                        1.0 / (env.info().control_timestep * env.info().action_repeat), 4);
-  check(dn_env_reset(env.get(), obs.data(), obs.size()));
-  if (video) video->write(obs.data());
-  double total = 0;
-  dn_step_result r = DN_STEP_RESULT_INIT;
-  do {
-    check(dn_agent_act(agent, state, obs.data(), obs.size(), mode, action.data(), action.size()));
-    check(dn_env_step(env.get(), action.data(), action.size(), obs.data(), obs.size(), &r));
-    total += r.reward;
-    if (video) video->write(obs.data());
-  } while (!r.terminated && !r.truncated);
-  return total;
-}
+// --video: one MP4 per episode, opened at its first frame (the callback runs on the library's workers).
+struct VideoSink {
+  std::string dir;
+  int width = 0, height = 0;
+  double fps = 0;
+  std::mutex mutex;
+  std::map<int32_t, std::unique_ptr<VideoFile>> files;
+  std::exception_ptr failure;
+
+  static void on_frame(void* user, int32_t episode, const uint8_t* frame, size_t) {
+    auto* sink = static_cast<VideoSink*>(user);
+    VideoFile* file = nullptr;
+    {
+      const std::lock_guard lock(sink->mutex);
+      if (sink->failure) return;
+      try {
+        auto& slot = sink->files[episode];
+        if (!slot) {
+          char name[64];
+          std::snprintf(name, sizeof name, "eval-%03d.mp4", episode);
+          slot = std::make_unique<VideoFile>((std::filesystem::path(sink->dir) / name).string(), sink->width, sink->height,
+                                             sink->fps, 4);
+        }
+        file = slot.get();
+      } catch (...) {
+        sink->failure = std::current_exception();  // no exception may cross the C callback
+        return;
+      }
+    }
+    try {
+      file->write(frame);  // one episode's frames come from one worker, in order
+    } catch (...) {
+      const std::lock_guard lock(sink->mutex);
+      if (!sink->failure) sink->failure = std::current_exception();
+    }
+  }
+};
 
 void run_eval(const EvalOptions& o) {
   dn_agent* agent = nullptr;
@@ -104,51 +92,37 @@ void run_eval(const EvalOptions& o) {
   dn_agent_info ainfo = DN_AGENT_INFO_INIT;
   check(dn_agent_get_info(agent, &ainfo));
   const std::string env_id = o.env_id.empty() ? dn_agent_env_id(agent) : o.env_id;
-  const int32_t mode = act_mode(o.policy, ainfo.test_mode);
+  dn_eval_params params;
+  dn_eval_params_init(&params);
+  params.episodes = o.episodes;
+  params.seed = o.seed;
+  params.mode = act_mode(o.policy);
+  params.threads = o.threads;
+  params.random_baseline = o.random_baseline ? 1 : 0;
+  params.env_id = o.env_id.empty() ? nullptr : o.env_id.c_str();
+  VideoSink video;
   if (!o.video_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(o.video_dir, ec);
     if (ec) throw CliError("cannot create " + o.video_dir + ": " + ec.message());
+    Env probe(env_id, 0, ainfo.action_repeat);
+    video.dir = o.video_dir;
+    video.width = probe.info().obs_width;
+    video.height = probe.info().obs_height;
+    video.fps = 1.0 / (probe.info().control_timestep * probe.info().action_repeat);
+    params.on_frame = VideoSink::on_frame;
+    params.user = &video;
   }
-  // Episodes are independent (own env, own agent state, own seed) and the agent is shared read-only, so
-  // they run on `threads` workers; each return lands in its episode's slot: the same output for any count.
   std::vector<double> returns(static_cast<size_t>(o.episodes)), random_returns(static_cast<size_t>(o.episodes));
-  std::atomic<int> next{0};
-  std::mutex mutex;  // guards `failure` and the progress lines
-  std::exception_ptr failure;
-  auto worker = [&] {
-    for (int e = next++; e < o.episodes; e = next++) {
-      const uint64_t seed = o.seed + static_cast<uint64_t>(e);
-      std::string video_path;
-      if (!o.video_dir.empty()) {
-        char name[64];
-        std::snprintf(name, sizeof name, "eval-%03d.mp4", e);
-        video_path = (std::filesystem::path(o.video_dir) / name).string();
-      }
-      try {
-        returns[static_cast<size_t>(e)] = play_episode(agent, ainfo, env_id, mode, seed, video_path);
-        if (o.random_baseline) random_returns[static_cast<size_t>(e)] = play_random_episode(env_id, ainfo.action_repeat, seed);
-      } catch (...) {
-        const std::lock_guard lock(mutex);
-        if (!failure) failure = std::current_exception();
-        next = o.episodes;  // the others stop after their current episode
-        return;
-      }
-      if (!o.json) {
-        const std::lock_guard lock(mutex);
-        std::fprintf(stderr, "episode %d/%d (seed %llu): return %.1f", e + 1, o.episodes,
-                     static_cast<unsigned long long>(seed), returns[static_cast<size_t>(e)]);
-        if (o.random_baseline) std::fprintf(stderr, " (random policy %.1f)", random_returns[static_cast<size_t>(e)]);
-        std::fprintf(stderr, "\n");
-      }
+  check(dn_agent_evaluate(agent, &params, returns.data(), returns.size(), random_returns.data(), random_returns.size()));
+  video.files.clear();  // closes the videos
+  if (video.failure) std::rethrow_exception(video.failure);
+  if (!o.json)
+    for (int e = 0; e < o.episodes; ++e) {
+      std::fprintf(stderr, "episode %d/%d: return %.1f", e + 1, o.episodes, returns[static_cast<size_t>(e)]);
+      if (o.random_baseline) std::fprintf(stderr, " (random policy %.1f)", random_returns[static_cast<size_t>(e)]);
+      std::fprintf(stderr, "\n");
     }
-  };
-  const int threads = std::min(o.threads, o.episodes);
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
 
   const ReturnStats agent_stats = stats_of(returns), random_stats = stats_of(random_returns);
   if (o.json) {
@@ -180,7 +154,8 @@ void add_eval_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("eval", "Evaluate a trained agent: mean and std of test returns");
   cmd->add_option("--run", o->run, "Run directory or checkpoint directory")->required();
   cmd->add_option("--episodes", o->episodes, "Test episodes")->check(CLI::Range(1, 100000))->capture_default_str();
-  cmd->add_option("--seed", o->seed, "Seed of episode 0; episode i uses seed + i")->capture_default_str();
+  cmd->add_option("--seed", o->seed, "The set of episodes: the same seed plays the same episodes as dn_trainer_evaluate and the "
+                 "training run's test rounds with that seed")->capture_default_str();
   cmd->add_option("--env", o->env_id, "Evaluate on another env id (same action and image size)");
   cmd->add_option("--policy", o->policy, "sample_mode (best of 100 samples), mean (tanh of the mean) or sample; "
                  "default: the run's test.policy")

@@ -16,7 +16,7 @@ target_link_libraries(dn_model PUBLIC dn_nn)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 find_package(nlohmann_json 3 REQUIRED)
 add_library(dn_train STATIC
-  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/networks.cpp train/loaded_agent.cpp train/bench_train.cpp train/region_eval.cpp)
+  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/networks.cpp train/episode_runner.cpp train/loaded_agent.cpp train/bench_train.cpp train/region_eval.cpp)
 target_include_directories(dn_train PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dn_train PUBLIC dn_core dn_model dn_envs PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
 

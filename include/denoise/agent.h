@@ -72,6 +72,36 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
  * representation, for probes and downstream tasks. Errors: DN_EINVAL, DN_EBUFSIZE (n too small). */
 DN_API dn_status dn_agent_state_features(const dn_agent_state* state, int32_t part, float* out, size_t n);
 
+/* Every frame of an evaluation episode (uint8 HWC, frame_size bytes, the reset frame first), from the
+ * worker thread playing it: calls for different episodes may run concurrently, those of one episode
+ * come in order. The frame is borrowed for the call. */
+typedef void (*dn_frame_callback)(void* user, int32_t episode, const uint8_t* frame, size_t frame_size);
+
+typedef struct dn_eval_params {
+  uint32_t struct_size;
+  int32_t episodes;         /* test episodes (default 10) */
+  uint64_t seed;            /* the set of episodes (default 1841) */
+  int32_t mode;             /* DN_ACT_* without exploration noise, or -1 (default): the run's test mode */
+  int32_t threads;          /* worker threads, one episode each at a time (default 1); returns do not depend on it */
+  int32_t random_baseline;  /* nonzero: also play uniform random actions on the same env seeds */
+  const char* env_id;       /* Nullable: the env to play (default: the agent's own); same action and image size */
+  dn_frame_callback on_frame; /* Nullable */
+  void* user;               /* handed to on_frame */
+} dn_eval_params;
+
+#define DN_EVAL_PARAMS_INIT {sizeof(dn_eval_params), 10, 1841, -1, 1, 0, NULL, NULL, NULL}
+DN_API void dn_eval_params_init(dn_eval_params* params);
+
+/* Added in 0.4.0. Play test episodes with the agent, the protocol every evaluation of denoise uses (dn_trainer_evaluate,
+ * the trainer's test rounds, `denoise eval`): episode e runs in a fresh env seeded from (seed, e) for the
+ * env's whole time limit, with a fresh acting state seeded from (seed, e); one seed means one set of
+ * episodes everywhere. Writes returns[0..episodes) and, with random_baseline, random_returns[0..episodes)
+ * (otherwise random_returns may be NULL). params may be NULL (the defaults). Errors: DN_EINVAL (NULL,
+ * episodes or threads < 1, unknown mode, an env that does not fit the agent), DN_EBUFSIZE, DN_ENOTFOUND
+ * (unknown env id). Thread-safe: the agent is only read. */
+DN_API dn_status dn_agent_evaluate(const dn_agent* agent, const dn_eval_params* params, double* returns, size_t n,
+                                   double* random_returns, size_t random_n);
+
 DN_END_DECL
 
 #endif /* DENOISE_AGENT_H */

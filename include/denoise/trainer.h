@@ -39,7 +39,7 @@ typedef int32_t (*dn_progress_fn)(const dn_metrics* metrics, void* user_data);
 
 typedef struct dn_trainer_params {
   uint32_t struct_size;
-  const char* preset;               /* "paper", "quick" or "debug"; NULL means "paper" */
+  const char* preset;               /* "paper", "quick" or "debug"; NULL means "quick" (as `denoise train`) */
   const char* model;                /* Nullable: "denoised" or "dreamer" (applied after the preset) */
   const char* config_file;          /* Nullable: a TOML file merged after the preset and model */
   const char* const* settings;      /* Nullable: settings_count "key=value" strings, applied last */
@@ -50,7 +50,7 @@ typedef struct dn_trainer_params {
   int32_t threads;                  /* worker threads, default 1 */
 } dn_trainer_params;
 
-/* Defaults: preset "paper", everything else NULL/0, seed -1, threads 1. */
+/* Defaults: preset "quick" (the CLI's default; "paper" before 0.3), everything else NULL/0, seed -1, threads 1. */
 DN_API void dn_trainer_params_init(dn_trainer_params* params);
 
 /* Build the configuration (preset <- model <- config_file <- settings), the env and the networks, and
@@ -66,9 +66,9 @@ DN_API void dn_trainer_destroy(dn_trainer* trainer);
 DN_API dn_status dn_trainer_run(dn_trainer* trainer, int64_t total_env_steps, dn_progress_fn progress, void* user_data);
 
 /* Play `episodes` test episodes with the run's test policy (config test.policy: DN_ACT_MODE for
- * "sample_mode", DN_ACT_MEAN for "mean"; no exploration noise), each env seeded from
- * `seed` and the episode index, and write the returns to returns[0..episodes). Errors: DN_EINVAL,
- * DN_EBUFSIZE (n < episodes). */
+ * "sample_mode", DN_ACT_MEAN for "mean"; no exploration noise) and write the returns to
+ * returns[0..episodes): the episodes of dn_agent_evaluate with the same seed (the protocol of every
+ * evaluation), on the trainer's threads. Errors: DN_EINVAL, DN_EBUFSIZE (n < episodes). */
 DN_API dn_status dn_trainer_evaluate(dn_trainer* trainer, int32_t episodes, uint64_t seed, double* returns, size_t n);
 
 /* Write a checkpoint into the run directory now (between episodes). Errors: DN_ESTATE (no run

@@ -3,7 +3,7 @@
 #include "agent/actor_critic.h"
 #include "core/error.h"
 #include "model/family.h"
-#include "train/trainer.h"
+#include "train/run_streams.h"
 
 namespace dn::train {
 

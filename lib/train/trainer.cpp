@@ -127,35 +127,13 @@ void Trainer::train_round(Metrics& metrics) {
 
 EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode,
                              const std::function<void(int, const uint8_t*)>& on_frame) {
-  if (episodes < 1) fail(DN_EINVAL, "evaluate: episodes must be >= 1");
-  EvalResult result;
-  nn::Tape tape;
-  Rng policy_rng(derive_seed(seed, static_cast<uint64_t>(RunStream::Eval)));
-  std::vector<float> action(static_cast<size_t>(info_.action_dim));
-  for (int e = 0; e < episodes; ++e) {
-    // Each test episode has its own env seed (the reference code's identical test seeds are a bug).
-    auto env = make_run_env(config_, derive_seed(seed, static_cast<uint64_t>(e)));
-    std::vector<uint8_t> obs(env->observation_size());
-    agent::ActingState state;
-    state.reset(*nets_->model);
-    env->reset(obs.data(), obs.size());
-    if (on_frame) on_frame(e, obs.data());
-    double total = 0;
-    envs::StepOutcome out;
-    do {
-      agent::act(*nets_->model, *nets_->policy, state, obs.data(), mode, 0.0, tape, policy_rng, action.data());
-      out = env->step(action.data(), action.size(), obs.data(), obs.size());
-      total += out.reward;
-      if (on_frame) on_frame(e, obs.data());
-    } while (!out.truncated && !out.terminated);
-    result.returns.push_back(total);
-  }
-  double sum = 0, sq = 0;
-  for (double r : result.returns) sum += r;
-  result.mean = sum / episodes;
-  for (double r : result.returns) sq += (r - result.mean) * (r - result.mean);
-  result.stddev = std::sqrt(sq / episodes);
-  return result;
+  EvalOptions o;
+  o.episodes = episodes;
+  o.seed = seed;
+  o.mode = mode;
+  o.threads = threads_;
+  o.on_frame = on_frame;
+  return run_test_episodes(config_, *nets_, o);
 }
 
 void Trainer::test_round(Metrics& metrics) {

@@ -17,8 +17,10 @@
 #include "model/family.h"
 #include "train/checkpoint.h"
 #include "train/config.h"
+#include "train/episode_runner.h"
 #include "train/networks.h"
 #include "train/replay.h"
+#include "train/run_streams.h"
 
 namespace dn::train {
 
@@ -27,13 +29,6 @@ using Metrics = std::vector<std::pair<std::string, double>>;
 // Return false to stop the run (it then ends at the next episode boundary with a checkpoint).
 using ProgressFn = std::function<bool(const Metrics& metrics)>;
 
-// Fixed ids of the run's random streams (architecture.md, "Randomness").
-enum class RunStream : uint64_t { ModelInit = 1, Replay = 2, Exploration = 3, TrainNoise = 4, CollectEnv = 5, Eval = 7, RegionEval = 8 };
-
-struct EvalResult {
-  std::vector<double> returns;
-  double mean = 0, stddev = 0;
-};
 
 // A sampled replay batch as world-model input (uint8 HWC frames to float CHW in [-0.5, 0.5]).
 void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBatch& out);
@@ -62,7 +57,8 @@ class Trainer {
   // Train until total_env_steps (the run's total: a larger value continues a finished run).
   // Returns false if stopped early (progress returned false, or *stop became true).
   bool run(int64_t total_env_steps, const ProgressFn& progress, const std::atomic<bool>* stop = nullptr);
-  // Test episodes with the given action mode; optionally hand every frame (uint8 HWC) to on_frame.
+  // Test episodes with the given action mode (train/episode_runner.h: the protocol of every evaluation),
+  // on the trainer's thread count; optionally hand every frame (uint8 HWC) to on_frame (from the workers).
   EvalResult evaluate(int episodes, uint64_t seed, agent::ActionMode mode,
                       const std::function<void(int episode, const uint8_t* frame)>& on_frame = {});
   // The action mode of test episodes (config key test.policy).

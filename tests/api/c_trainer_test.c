@@ -88,7 +88,7 @@ int main(void) {
   const char* bad_value[] = {"train.batch_size=-3"};
   const char* settings[] = {"test.episodes=1"};
   progress_log log = {0, 0, -1};
-  double returns[3];
+  double returns[3], trainer_returns[3];
   char small[4];
   size_t needed = 0;
   char* toml;
@@ -106,7 +106,7 @@ int main(void) {
   }
   dn_trainer_params_init(&params);
   EXPECT(params.struct_size == sizeof(params) && params.seed == -1 && params.threads == 1);
-  EXPECT(strcmp(params.preset, "paper") == 0);
+  EXPECT(strcmp(params.preset, "quick") == 0); /* the CLI's default too */
 
   /* Configuration errors name the problem and create nothing. */
   params.preset = "fast";
@@ -202,6 +202,7 @@ int main(void) {
   EXPECT(dn_trainer_run(trainer, 3000, NULL, NULL) == DN_OK);
   EXPECT(dn_trainer_env_steps(trainer) == 3000);
   EXPECT(dn_trainer_save(trainer) == DN_OK);
+  EXPECT(dn_trainer_evaluate(trainer, 3, 9, trainer_returns, 3) == DN_OK);
   dn_trainer_destroy(trainer);
 
   /* The agent: errors, info, features, and two threads acting at once give the same actions as one. */
@@ -214,6 +215,31 @@ int main(void) {
   EXPECT(ainfo.action_dim == 2 && ainfo.obs_height == 64 && ainfo.obs_channels == 3 && ainfo.env_steps == 3000);
   EXPECT(ainfo.x_feature_dim == 20 && ainfo.y_feature_dim == 20 && ainfo.z_feature_dim == 0); /* debug: 16 + 4 */
   EXPECT(ainfo.action_repeat == 2);
+  {
+    /* One seed, one set of episodes: the loaded agent's evaluation equals the trainer's, at any thread
+     * count; the random baseline plays the same envs. */
+    dn_eval_params ep = DN_EVAL_PARAMS_INIT;
+    double agent_returns[3], random_returns[3], again[3];
+    ep.episodes = 3;
+    ep.seed = 9;
+    ep.threads = 2;
+    ep.random_baseline = 1;
+    EXPECT(dn_agent_evaluate(agent, &ep, agent_returns, 3, random_returns, 3) == DN_OK);
+    for (i = 0; i < 3; ++i) EXPECT(agent_returns[i] == trainer_returns[i]);
+    ep.threads = 1;
+    ep.random_baseline = 0;
+    EXPECT(dn_agent_evaluate(agent, &ep, again, 3, NULL, 0) == DN_OK);
+    for (i = 0; i < 3; ++i) EXPECT(again[i] == agent_returns[i] && random_returns[i] >= 0 && random_returns[i] <= 500);
+    ep.random_baseline = 1;
+    EXPECT(dn_agent_evaluate(agent, &ep, again, 3, NULL, 0) == DN_EINVAL);
+    EXPECT(dn_agent_evaluate(agent, &ep, again, 2, random_returns, 3) == DN_EBUFSIZE);
+    ep.mode = 9;
+    EXPECT(dn_agent_evaluate(agent, &ep, again, 3, random_returns, 3) == DN_EINVAL);
+    ep.mode = -1;
+    ep.env_id = "cheetah_run";
+    EXPECT(dn_agent_evaluate(agent, &ep, again, 3, random_returns, 3) == DN_EINVAL); /* 6 actions, not 2 */
+    EXPECT(dn_agent_evaluate(NULL, &ep, again, 3, random_returns, 3) == DN_EINVAL);
+  }
   {
     dn_agent_state* st = NULL;
     uint8_t obs[64 * 64 * 3];

@@ -8,15 +8,15 @@ three=$("$denoise" eval --run "$run" --episodes 5 --seed 3 --json --threads 3)
 echo "threads 1: $one"
 echo "threads 3: $three"
 [ "$one" = "$three" ] || { echo "the returns differ with the thread count"; exit 1; }
-# Five returns, in episode order; episode i is seeded 3 + i, so --seed 4 --episodes 4 is its tail.
-tail=$("$denoise" eval --run "$run" --episodes 4 --seed 4 --json --threads 2)
+# Five returns, in episode order; episode i depends on (seed, i) alone, so --episodes 4 is their head.
+head=$("$denoise" eval --run "$run" --episodes 4 --seed 3 --json --threads 2)
 returns() { sed -e 's/.*"returns": \[\([^]]*\)\].*/\1/'; }
 random_returns() { sed -e 's/.*"random_returns": \[\([^]]*\)\].*/\1/'; }
-[ "$(echo "$one" | returns | cut -d, -f2- | sed 's/^ //')" = "$(echo "$tail" | returns)" ] ||
-  { echo "episode order is not kept: $tail"; exit 1; }
+[ "$(echo "$one" | returns | cut -d, -f1-4)" = "$(echo "$head" | returns)" ] ||
+  { echo "episode order is not kept: $head"; exit 1; }
 # The random-policy baseline plays the same env seeds: episode i's random return does not depend on the others.
-[ "$(echo "$one" | random_returns | cut -d, -f2- | sed 's/^ //')" = "$(echo "$tail" | random_returns)" ] ||
-  { echo "the random baseline's episodes are not the same: $tail"; exit 1; }
+[ "$(echo "$one" | random_returns | cut -d, -f1-4)" = "$(echo "$head" | random_returns)" ] ||
+  { echo "the random baseline's episodes are not the same: $head"; exit 1; }
 if echo "$("$denoise" eval --run "$run" --episodes 1 --json --no-random)" | grep -q random; then
   echo "--no-random still ran the baseline"; exit 1
 fi

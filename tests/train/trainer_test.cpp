@@ -117,7 +117,9 @@ TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed
   }
   CHECK(read_bytes(fs::path(whole) / "ckpt/latest").rfind("3000", 0) == 0);
   CHECK(fs::exists(fs::path(whole) / "replay/episode-000002.safetensors"));
-  CHECK(read_bytes(fs::path(whole) / "config.toml") == config.to_toml());
+  Config resolved = config;  // RUN/config.toml holds the resolved config (per-env values filled in)
+  resolved.resolve_env_defaults();
+  CHECK(read_bytes(fs::path(whole) / "config.toml") == resolved.to_toml());
 
   // Re-running to the same total is a no-op that keeps the checkpoint; a larger total continues.
   {

@@ -1,0 +1,103 @@
+#include "train/episode_runner.h"
+
+#include <atomic>
+#include <cmath>
+#include <exception>
+#include <mutex>
+#include <thread>
+
+#include "core/error.h"
+#include "nn/threads.h"
+#include "train/run_env.h"
+#include "train/run_streams.h"
+
+namespace dn::train {
+
+namespace {
+
+uint64_t episode_stream(uint64_t seed, RunStream stream, int episode) {
+  return derive_seed(derive_seed(seed, static_cast<uint64_t>(stream)), static_cast<uint64_t>(episode));
+}
+
+double play_agent_episode(const Config& config, const Networks& nets, const EvalOptions& o, int e) {
+  auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
+  std::vector<uint8_t> obs(env->observation_size());
+  std::vector<float> action(static_cast<size_t>(env->info().action_dim));
+  agent::ActingState state;
+  state.reset(*nets.model);
+  Rng rng(episode_stream(o.seed, RunStream::Eval, e));
+  nn::Tape tape;
+  env->reset(obs.data(), obs.size());
+  if (o.on_frame) o.on_frame(e, obs.data());
+  double total = 0;
+  envs::StepOutcome out;
+  do {
+    agent::act(*nets.model, *nets.policy, state, obs.data(), o.mode, 0.0, tape, rng, action.data());
+    out = env->step(action.data(), action.size(), obs.data(), obs.size());
+    total += out.reward;
+    if (o.on_frame) o.on_frame(e, obs.data());
+  } while (!out.truncated && !out.terminated);
+  return total;
+}
+
+double play_random_episode(const Config& config, const EvalOptions& o, int e) {
+  auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
+  std::vector<uint8_t> obs(env->observation_size());
+  std::vector<float> action(static_cast<size_t>(env->info().action_dim));
+  Rng rng(episode_stream(o.seed, RunStream::RandomBaseline, e));
+  env->reset(obs.data(), obs.size());
+  double total = 0;
+  envs::StepOutcome out;
+  do {
+    for (float& a : action) a = static_cast<float>(rng.uniform(-1.0, 1.0));
+    out = env->step(action.data(), action.size(), obs.data(), obs.size());
+    total += out.reward;
+  } while (!out.truncated && !out.terminated);
+  return total;
+}
+
+void mean_and_stddev(const std::vector<double>& v, double& mean, double& stddev) {
+  double sum = 0, sq = 0;
+  for (double r : v) sum += r;
+  mean = sum / static_cast<double>(v.size());
+  for (double r : v) sq += (r - mean) * (r - mean);
+  stddev = std::sqrt(sq / static_cast<double>(v.size()));
+}
+
+}  // namespace
+
+EvalResult run_test_episodes(const Config& config, const Networks& nets, const EvalOptions& o) {
+  if (o.episodes < 1) fail(DN_EINVAL, "evaluate: episodes must be >= 1");
+  if (o.threads < 1) fail(DN_EINVAL, "evaluate: threads must be >= 1");
+  EvalResult r;
+  r.returns.resize(static_cast<size_t>(o.episodes));
+  if (o.random_baseline) r.random_returns.resize(static_cast<size_t>(o.episodes));
+  std::atomic<int> next{0};
+  std::mutex mutex;
+  std::exception_ptr failure;
+  auto worker = [&] {
+    const int saved = nn::num_threads();
+    nn::set_num_threads(1);  // acting is one frame at a time; results then do not depend on the worker count
+    for (int e = next++; e < o.episodes; e = next++) {
+      try {
+        r.returns[static_cast<size_t>(e)] = play_agent_episode(config, nets, o, e);
+        if (o.random_baseline) r.random_returns[static_cast<size_t>(e)] = play_random_episode(config, o, e);
+      } catch (...) {
+        const std::lock_guard lock(mutex);
+        if (!failure) failure = std::current_exception();
+        next = o.episodes;  // the others stop after their current episode
+      }
+    }
+    nn::set_num_threads(saved);
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < std::min(o.threads, o.episodes); ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+  mean_and_stddev(r.returns, r.mean, r.stddev);
+  if (o.random_baseline) mean_and_stddev(r.random_returns, r.random_mean, r.random_stddev);
+  return r;
+}
+
+}  // namespace dn::train
