@@ -1,6 +1,7 @@
 // C handles over a loaded agent and its per-episode acting states.
 #include "denoise/agent.h"
 
+#include <cstddef>
 #include <cstring>
 #include <memory>
 
@@ -33,6 +34,19 @@ dn::agent::ActionMode action_mode(int32_t mode) {
     default: dn::fail(DN_EINVAL, "unknown act mode " + std::to_string(mode));
   }
 }
+void reset_acting(const dn::train::LoadedAgent& a, dn::agent::ActingState& acting) {
+  if (a.nets->acts_on_state())
+    acting.reset(a.env_info.action_dim);
+  else
+    acting.reset(*a.nets->model);
+}
+
+void check_action(const dn::train::LoadedAgent& a, const float* action, size_t action_dim) {
+  require(action, "action");
+  if (action_dim != static_cast<size_t>(a.env_info.action_dim))
+    dn::fail(DN_EINVAL, "action_dim is " + std::to_string(action_dim) + ", the agent acts in " +
+                            std::to_string(a.env_info.action_dim) + " dimensions");
+}
 }  // namespace
 
 extern "C" {
@@ -56,11 +70,14 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
   return guard(__func__, [&] {
     require(agent, "agent");
     require(out, "out");
-    check_struct_size(out->struct_size, sizeof(dn_agent_info), "dn_agent_info");
+    const bool full =
+        dn::capi::check_struct_size_since(out->struct_size, offsetof(dn_agent_info, state_dim), sizeof(dn_agent_info), "dn_agent_info");
     const auto& i = agent->impl->env_info;
-    const auto& groups = agent->impl->nets->model->feature_groups();
+    const auto& nets = *agent->impl->nets;
+    const std::vector<dn::model::FeatureGroup> none;
+    const auto& groups = nets.model ? nets.model->feature_groups() : none;
     auto group_size = [&](size_t g) { return static_cast<int32_t>(g < groups.size() ? groups[g].size : 0); };
-    *out = dn_agent_info{sizeof(dn_agent_info),
+    const dn_agent_info info{sizeof(dn_agent_info),
                          i.action_dim,
                          i.obs_height,
                          i.obs_width,
@@ -73,7 +90,11 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
                                  dn::agent::ActionMode::Mean
                              ? DN_ACT_MEAN
                              : DN_ACT_MODE,
-                         i.action_repeat};
+                         i.action_repeat,
+                         nets.acts_on_state() ? i.state_dim : 0};
+    const uint32_t size = out->struct_size;
+    std::memcpy(out, &info, full ? sizeof info : offsetof(dn_agent_info, state_dim));
+    out->struct_size = size;
   });
 }
 
@@ -89,7 +110,7 @@ DN_API dn_status dn_agent_state_create(const dn_agent* agent, uint64_t seed, dn_
     auto s = std::make_unique<dn_agent_state>();
     s->agent = agent;
     s->rng.reseed(seed);
-    s->acting.reset(*agent->impl->nets->model);
+    reset_acting(*agent->impl, s->acting);
     *out = s.release();
   });
 }
@@ -101,7 +122,7 @@ DN_API void dn_agent_state_destroy(dn_agent_state* state) {
 DN_API dn_status dn_agent_state_reset(dn_agent_state* state) {
   return guard(__func__, [&] {
     require(state, "state");
-    state->acting.reset(*state->agent->impl->nets->model);
+    reset_acting(*state->agent->impl, state->acting);
   });
 }
 
@@ -111,18 +132,36 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
     require(agent, "agent");
     require(state, "state");
     require(obs, "obs");
-    require(action, "action");
     if (state->agent != agent) dn::fail(DN_EINVAL, "the state was created for another agent");
     const auto& a = *agent->impl;
+    if (a.nets->acts_on_state())
+      dn::fail(DN_EINVAL, "this agent acts on the env's state (model.kind = state): use dn_agent_act_state");
     const size_t needed = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
     if (obs_size < needed)
       dn::fail(DN_EBUFSIZE, "observation of " + std::to_string(obs_size) + " bytes, " + std::to_string(needed) + " needed");
-    if (action_dim != static_cast<size_t>(a.env_info.action_dim))
-      dn::fail(DN_EINVAL, "action_dim is " + std::to_string(action_dim) + ", the agent acts in " +
-                              std::to_string(a.env_info.action_dim) + " dimensions");
+    check_action(a, action, action_dim);
     const dn::agent::ActionMode m = action_mode(mode);
     dn::agent::act(*a.nets->model, *a.nets->policy, state->acting, obs, m,
                    a.config.get_float("train.exploration_noise"), state->tape, state->rng, action);
+  });
+}
+
+DN_API dn_status dn_agent_act_state(const dn_agent* agent, dn_agent_state* state, const double* env_state, size_t n,
+                                    int32_t mode, float* action, size_t action_dim) {
+  return guard(__func__, [&] {
+    require(agent, "agent");
+    require(state, "state");
+    require(env_state, "env_state");
+    if (state->agent != agent) dn::fail(DN_EINVAL, "the state was created for another agent");
+    const auto& a = *agent->impl;
+    if (!a.nets->acts_on_state())
+      dn::fail(DN_EINVAL, "this agent acts on images (model.kind = " + a.config.get_string("model.kind") + "): use dn_agent_act");
+    check_buffer(n, static_cast<size_t>(a.env_info.state_dim), "env_state");
+    check_action(a, action, action_dim);
+    const dn::agent::ActionMode m = action_mode(mode);
+    std::vector<float> s(env_state, env_state + a.env_info.state_dim);
+    dn::agent::act_on_state(*a.nets->policy, state->acting, s.data(), a.env_info.state_dim, m,
+                            a.config.get_float("train.exploration_noise"), state->tape, state->rng, action);
   });
 }
 
@@ -130,8 +169,10 @@ DN_API dn_status dn_agent_state_features(const dn_agent_state* state, int32_t pa
   return guard(__func__, [&] {
     require(state, "state");
     if (part < DN_LATENT_X || part > DN_LATENT_Z) dn::fail(DN_EINVAL, "unknown latent part " + std::to_string(part));
-    const std::vector<float> f =
-        dn::agent::state_features(*state->agent->impl->nets->model, state->acting, static_cast<size_t>(part));
+    const auto& nets = *state->agent->impl->nets;
+    // A state agent's only "features" are the state it last acted on (part x).
+    const std::vector<float> f = nets.acts_on_state() ? (part == DN_LATENT_X ? state->acting.features : std::vector<float>{})
+                                                      : dn::agent::state_features(*nets.model, state->acting, static_cast<size_t>(part));
     if (f.empty()) return;
     require(out, "out");
     if (n < f.size()) dn::fail(DN_EBUFSIZE, "features need " + std::to_string(f.size()) + " floats");

@@ -38,6 +38,7 @@ DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* 
     }
     if (steps == 0) dn::fail(DN_EINVAL, "steps is 0");
     const auto& a = *agent->impl;
+    if (!a.nets->model) dn::fail(DN_EINVAL, "this agent has no world model (model.kind = state): nothing to encode or decode");
     const auto& model = *a.nets->model;
     const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
     const size_t A = static_cast<size_t>(a.env_info.action_dim);
@@ -70,6 +71,7 @@ DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x
     require(images, "images");
     if (count == 0) dn::fail(DN_EINVAL, "count is 0");
     const auto& a = *agent->impl;
+    if (!a.nets->model) dn::fail(DN_EINVAL, "this agent has no world model (model.kind = state): nothing to encode or decode");
     const auto& model = *a.nets->model;
     const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
     const auto& groups = model.feature_groups();

@@ -55,7 +55,7 @@ DN_API dn_status dn_trainer_create(dn_trainer** out, const dn_trainer_params* pa
     if (p.settings_count > 0) require(p.settings, "settings");
     if (p.threads < 1) dn::fail(DN_EINVAL, "dn_trainer_params.threads must be >= 1");
     dn::train::Config config = dn::train::Config::preset(p.preset ? p.preset : "quick");
-    if (p.model) config.apply_model_variant(p.model);
+    if (p.model) config.apply_model_variant(p.model, p.preset ? p.preset : "quick");
     if (p.config_file) config.merge_toml_file(p.config_file);
     for (size_t i = 0; i < p.settings_count; ++i) {
       require(p.settings[i], "settings[i]");

@@ -165,7 +165,10 @@ void add_train_command(CLI::App& app) {
   auto o = std::make_shared<TrainOptions>();
   auto* cmd = app.add_subcommand("train", "Train a Denoised MDP (or Dreamer) agent online; re-running resumes");
   cmd->add_option("--env", o->env_id, "Environment id (default: the config's env.id, reacher_easy)");
-  cmd->add_option("--model", o->model, "denoised or dreamer")->check(CLI::IsMember({"denoised", "dreamer"}));
+  cmd->add_option("--model", o->model,
+                  "denoised, dreamer, or state (SAC on the env's true state: no pixels, no world model; the "
+                  "paper's upper bound)")
+      ->check(CLI::IsMember({"denoised", "dreamer", "state"}));
   cmd->add_option("--learner", o->learner,
                   "Policy learner: backprop (through the learned dynamics, the default) or sac (soft actor-critic on "
                   "the posterior signal features); sets policy.kind")

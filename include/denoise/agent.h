@@ -44,9 +44,13 @@ typedef struct dn_agent_info {
   /* Control steps per agent step the agent was trained with (config env.action_repeat): create the envs
    * it acts in with dn_env_params.action_repeat set to it. Added in 0.2.0, in what was tail padding. */
   int32_t action_repeat;
+  /* Added in 0.4.0 (a struct of 0.2's size, without it, is still accepted): the length of the env state
+   * the agent acts on, nonzero only for agents trained with model.kind = state (`denoise train --model
+   * state`), which take states through dn_agent_act_state and no images; their feature dims are 0. */
+  int32_t state_dim;
 } dn_agent_info;
 
-#define DN_AGENT_INFO_INIT {sizeof(dn_agent_info), 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}
+#define DN_AGENT_INFO_INIT {sizeof(dn_agent_info), 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}
 
 /* Load from a run directory (its latest checkpoint) or a checkpoint directory. Errors: DN_ENOTFOUND,
  * DN_EFORMAT (corrupt or mismatched files), DN_EVERSION, DN_EINVAL. */
@@ -64,9 +68,17 @@ DN_API dn_status dn_agent_state_reset(dn_agent_state* state);
 
 /* Filter observation o_t (uint8 HWC, obs_size bytes) into the state and write a_t (action_dim floats
  * in [-1, 1]). Errors: DN_EINVAL (NULL, unknown mode, action_dim mismatch), DN_EBUFSIZE (obs too
- * small). Thread-safe for different states of the same agent. */
+ * small, or an agent that acts on the env's state: dn_agent_act_state). Thread-safe for different states
+ * of the same agent. */
 DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, const uint8_t* obs, size_t obs_size,
                               int32_t mode, float* action, size_t action_dim);
+
+/* For an agent that acts on the env's true state (dn_agent_info.state_dim > 0): write a_t for state s_t,
+ * as dn_env_get_state gives it (state_dim doubles). Added in 0.4.0. Errors: DN_EINVAL (NULL, unknown
+ * mode, action_dim mismatch, an agent that acts on images), DN_EBUFSIZE (n < state_dim). Thread-safe
+ * for different states of the same agent. */
+DN_API dn_status dn_agent_act_state(const dn_agent* agent, dn_agent_state* state, const double* env_state, size_t n,
+                                    int32_t mode, float* action, size_t action_dim);
 
 /* The posterior features of the last filtered observation for part DN_LATENT_X/Y/Z: the denoised
  * representation, for probes and downstream tasks. Errors: DN_EINVAL, DN_EBUFSIZE (n too small). */

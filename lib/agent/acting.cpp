@@ -14,6 +14,12 @@ void ActingState::reset(const model::WorldModelFamily& model) {
   features.assign(static_cast<size_t>(model.feature_size()), 0.0f);
 }
 
+void ActingState::reset(int64_t action_dim) {
+  filter.reset();
+  action.assign(static_cast<size_t>(action_dim), 0.0f);
+  features.clear();
+}
+
 void choose_action(const float* mean, const float* std, int64_t A, ActionMode mode, double exploration_noise, Rng& rng,
                    float* action) {
   if (mode == ActionMode::Mean)
@@ -33,6 +39,16 @@ void act(const model::WorldModelFamily& model, const PolicyLearner& policy, Acti
   const nn::Var signal = tape.constant(nn::Shape{1, model.signal_size()},
                                        std::vector<float>(state.features.begin(), state.features.begin() + model.signal_size()));
   const model::Gaussian dist = policy.action_distribution(signal);
+  const int64_t A = policy.action_dim();
+  choose_action(dist.mean.data(), dist.std.data(), A, mode, exploration_noise, rng, action);
+  std::memcpy(state.action.data(), action, sizeof(float) * static_cast<size_t>(A));
+}
+
+void act_on_state(const PolicyLearner& policy, ActingState& state, const float* env_state, int64_t n, ActionMode mode,
+                  double exploration_noise, nn::Tape& tape, Rng& rng, float* action) {
+  state.features.assign(env_state, env_state + n);
+  tape.clear();
+  const model::Gaussian dist = policy.action_distribution(tape.constant(nn::Shape{1, n}, state.features));
   const int64_t A = policy.action_dim();
   choose_action(dist.mean.data(), dist.std.data(), A, mode, exploration_noise, rng, action);
   std::memcpy(state.action.data(), action, sizeof(float) * static_cast<size_t>(A));

@@ -29,12 +29,17 @@ struct ActingState {
   std::vector<float> action;    // a_{t-1}; zero at an episode start
   std::vector<float> features;  // all feature groups of the last posterior (zero before the first step)
   void reset(const model::WorldModelFamily& model);
+  void reset(int64_t action_dim);  // no world model: acting on the env's state
 };
 
 // Feed observation o_t (uint8 HWC) and write a_t. The model and learner are only read, so several
 // threads may act with the same networks, each with its own ActingState, tape and rng.
 void act(const model::WorldModelFamily& model, const PolicyLearner& policy, ActingState& state, const uint8_t* frame,
          ActionMode mode, double exploration_noise, nn::Tape& tape, Rng& rng, float* action);
+
+// Without a world model (model.kind = state): a_t from the env's true state s_t (state_size values).
+void act_on_state(const PolicyLearner& policy, ActingState& state, const float* env_state, int64_t state_size,
+                  ActionMode mode, double exploration_noise, nn::Tape& tape, Rng& rng, float* action);
 
 // The action of `mode` from the actor's pre-tanh Gaussian (one row of A values each).
 void choose_action(const float* mean, const float* std, int64_t action_dim, ActionMode mode, double exploration_noise,

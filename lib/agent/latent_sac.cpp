@@ -5,18 +5,26 @@
 namespace dn::agent {
 
 LatentSac::LatentSac(const model::WorldModelFamily& world_model, const SacConfig& config, Rng& init)
-    : world_model_(world_model), sac_(world_model.signal_size(), world_model.action_dim(), config, init) {}
+    : world_model_(&world_model), sac_(world_model.signal_size(), world_model.action_dim(), config, init) {}
+
+LatentSac::LatentSac(int64_t state_size, int64_t action_dim, const SacConfig& config, Rng& init)
+    : world_model_(nullptr), sac_(state_size, action_dim, config, init) {}
 
 model::Metrics LatentSac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) {
-  const int64_t T = batch.time, B = batch.batch, F = world_model_.signal_size(), A = sac_.action_dim();
+  const int64_t T = batch.time, B = batch.batch, F = sac_.feature_size(), A = sac_.action_dim();
   if (T < 2) fail(DN_EINVAL, "latent SAC needs chunks of at least 2 steps (train.chunk_length)");
   const int64_t n = (T - 1) * B;
   // Time-major rows: the states are rows 0 .. n-1, the next states rows B .. B+n-1, and row t + 1 of the
   // actions (a_t, the action between them) starts at B. The reward is r(signal_{t+1}), no gradient.
   const float* next = batch.signal + B * F;
   tape.clear();
-  const nn::Var r = world_model_.reward(tape.constant(nn::Shape{n, F}, std::vector<float>(next, next + n * F)));
-  rewards_.assign(r.data(), r.data() + n);
+  if (world_model_) {
+    const nn::Var r = world_model_->reward(tape.constant(nn::Shape{n, F}, std::vector<float>(next, next + n * F)));
+    rewards_.assign(r.data(), r.data() + n);
+  } else {
+    if (!batch.rewards) fail(DN_EINVAL, "state SAC needs the batch's env rewards");
+    rewards_.assign(batch.rewards + B, batch.rewards + B + n);  // r_{t+1}: rows 1 .. T-1
+  }
   // The phase of the update intervals: the Q optimiser steps once per update, and a checkpoint restores it.
   sac_.set_steps(sac_.q_optimizer().steps());
   const Transitions transitions{n, batch.signal, batch.actions + B * A, rewards_.data(), next, nullptr};

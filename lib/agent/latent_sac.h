@@ -1,7 +1,9 @@
-// Latent-space SAC (policy.kind = sac; algorithm.md §4b, baselines.md §1): one SAC step per world-model
-// step on the transitions of the trained batch's posterior. For t = 0..T-2 and every chunk b: state the
-// signal features at t, action a_t, reward the family's signal reward head (mean) at t + 1, next state
-// the features at t + 1, never terminal; (T - 1) x B transitions per update, no latent replay.
+// SAC on a batch of chunks (policy.kind = sac). Latent SAC (algorithm.md §4b, baselines.md §1): one SAC
+// step per world-model step on the transitions of the trained batch's posterior. For t = 0..T-2 and
+// every chunk b: state the signal features at t, action a_t, reward the family's signal reward head
+// (mean) at t + 1, next state the features at t + 1, never terminal; (T - 1) x B transitions per
+// update, no latent replay. Without a world model (state SAC, baselines.md §2) the states are the env's
+// and the reward is the env's r_{t+1}; DMC episodes end only at their time limit, which is not terminal.
 #pragma once
 
 #include "agent/policy_learner.h"
@@ -12,6 +14,7 @@ namespace dn::agent {
 class LatentSac final : public PolicyLearner {
  public:
   LatentSac(const model::WorldModelFamily& world_model, const SacConfig& config, Rng& init);
+  LatentSac(int64_t state_size, int64_t action_dim, const SacConfig& config, Rng& init);  // state SAC
 
   const char* kind() const override { return "sac"; }
   int64_t action_dim() const override { return sac_.action_dim(); }
@@ -25,7 +28,7 @@ class LatentSac final : public PolicyLearner {
   const Sac& sac() const { return sac_; }
 
  private:
-  const model::WorldModelFamily& world_model_;
+  const model::WorldModelFamily* world_model_;  // null: the env's states and rewards
   Sac sac_;
   std::vector<float> rewards_;  // of the current update's transitions
 };

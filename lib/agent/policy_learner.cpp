@@ -13,10 +13,15 @@ std::vector<std::pair<std::string, const nn::Adam*>> PolicyLearner::optimizers()
 }
 
 // The one factory of policy learners: a new learner is a new entry here.
-std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily& family,
-                                                   Rng& init) {
-  if (config.kind == "backprop") return std::make_unique<DynamicsBackprop>(family, config, init);
-  if (config.kind == "sac") return std::make_unique<LatentSac>(family, config.sac, init);
+std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily* family,
+                                                   int64_t state_size, int64_t action_dim, Rng& init) {
+  if (config.kind == "backprop") {
+    if (!family) fail(DN_EINVAL, "policy.kind=backprop learns through a world model's dynamics: model.kind=state has none");
+    return std::make_unique<DynamicsBackprop>(*family, config, init);
+  }
+  if (config.kind == "sac")
+    return family ? std::make_unique<LatentSac>(*family, config.sac, init)
+                  : std::make_unique<LatentSac>(state_size, action_dim, config.sac, init);
   fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop, sac)");
 }
 

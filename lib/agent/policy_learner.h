@@ -16,11 +16,13 @@
 
 namespace dn::agent {
 
-// The posterior of one trained batch, as the world-model step left it.
+// The posterior of one trained batch, as the world-model step left it (or, without a world model, the
+// env states of the sampled chunks).
 struct PolicyBatch {
   int64_t time = 0, batch = 0;
   const float* signal = nullptr;   // [T * B, signal size], time-major, detached
   const float* actions = nullptr;  // [T, B, A], row t = a_{t-1} (the batch's actions)
+  const float* rewards = nullptr;  // [T, B], row t = r_t, the env's reward on arriving at step t
 };
 
 class PolicyLearner {
@@ -44,8 +46,10 @@ class PolicyLearner {
 
 struct PolicyConfig;
 
-// The learner that config.kind names ("backprop", "sac") on `family`'s signal. Throws DN_EINVAL otherwise.
-std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily& family,
-                                                   Rng& init);
+// The learner that config.kind names ("backprop", "sac") on `family`'s signal; family may be null (no
+// world model: the signal is the env's state of state_size values, which only sac learns from, with the
+// env's rewards). Throws DN_EINVAL for an unknown kind or a learner that needs a world model.
+std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily* family,
+                                                   int64_t state_size, int64_t action_dim, Rng& init);
 
 }  // namespace dn::agent

@@ -107,6 +107,7 @@ RegressionNet::RegressionNet(int image_size, int64_t cnn_depth, int64_t embeddin
 }
 
 void copy_encoder_weights(const train::LoadedAgent& agent, RegressionNet& net) {
+  if (!agent.nets->model) fail(DN_EINVAL, "regress: the run has no world model (model.kind = state): no encoder to copy");
   const std::vector<nn::Parameter*> from = agent.nets->model->encoder().parameters();
   const std::vector<nn::Parameter*> to = net.encoder().parameters();
   if (from.size() != to.size())
@@ -243,6 +244,8 @@ void validate(const RegressOptions& o) {
 std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& o, const train::LoadedAgent* agent,
                                                    int image_size) {
   Architecture arch;
+  if (agent && !agent->nets->model)
+    fail(DN_EINVAL, "regress: " + o.encoder_run + " has no world model (model.kind = state): no pixel encoder to start from");
   if (agent) {
     const model::WorldModelConfig c =
         train::family_config(agent->config, agent->env_info.action_dim, agent->env_info.obs_height).network;

@@ -53,7 +53,7 @@ struct BenchCase {
     if (o.threads < 1 || o.repeats < 1 || o.action_dim < 1)
       fail(DN_EINVAL, "bench train: threads, repeats and action_dim must be >= 1");
     config = Config::preset(o.preset);
-    if (!o.model.empty()) config.apply_model_variant(o.model);
+    if (!o.model.empty()) config.apply_model_variant(o.model, o.preset);
     if (o.batch > 0) config.set("train.batch_size", std::to_string(o.batch));
     if (o.chunk > 0) config.set("train.chunk_length", std::to_string(o.chunk));
     for (const auto& s : o.settings) config.set(s);

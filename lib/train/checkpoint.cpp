@@ -215,23 +215,45 @@ std::string episode_path(const std::string& run_dir, int64_t index) {
   return (fs::path(run_dir) / "replay" / name).string();
 }
 
-void save_episode(const std::string& path, const ReplayBuffer::Episode& e, const envs::EnvInfo& info) {
+void save_episode(const std::string& path, const ReplayBuffer::Episode& e, const envs::EnvInfo& info, bool states) {
   const int64_t n = e.size();
   const nn::Tensor actions(nn::Shape{n, info.action_dim}, e.actions);
   const nn::Tensor rewards(nn::Shape{n}, e.rewards);
+  if (states) {  // the replay's records are float32 states
+    std::vector<float> values(e.frames.size() / sizeof(float));
+    std::memcpy(values.data(), e.frames.data(), values.size() * sizeof(float));
+    const nn::Tensor state_tensor(nn::Shape{n, info.state_dim}, values);
+    write_file_atomic(path, nn::encode_safetensors({{"actions", &actions}, {"rewards", &rewards}, {"states", &state_tensor}},
+                                                   {{"format", "denoise-episode-1"}}, {}));
+    return;
+  }
   const nn::ByteTensor frames{nn::Shape{n, info.obs_height, info.obs_width, info.obs_channels}, e.frames};
   const std::string bytes = nn::encode_safetensors({{"actions", &actions}, {"rewards", &rewards}},
                                                    {{"format", "denoise-episode-1"}}, {{"frames", &frames}});
   write_file_atomic(path, bytes);
 }
 
-ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo& info) {
+ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo& info, bool states) {
   const nn::SafetensorsContent c = nn::load_safetensors(path);
   auto tensor = [&](const char* name) -> const nn::Tensor& {
     const auto it = c.tensors.find(name);
     if (it == c.tensors.end()) fail(DN_EFORMAT, path + ": no tensor '" + name + "'");
     return it->second;
   };
+  if (states) {
+    const nn::Tensor& s = tensor("states");
+    const nn::Tensor& actions = tensor("actions");
+    const nn::Tensor& rewards = tensor("rewards");
+    const int64_t n = rewards.numel();
+    if (!(s.shape() == nn::Shape{n, info.state_dim}) || !(actions.shape() == nn::Shape{n, info.action_dim}))
+      fail(DN_EFORMAT, path + ": state, action and reward shapes do not match the env");
+    ReplayBuffer::Episode e;
+    e.frames.resize(static_cast<size_t>(s.numel()) * sizeof(float));
+    std::memcpy(e.frames.data(), s.data(), e.frames.size());
+    e.actions.assign(actions.data(), actions.data() + actions.numel());
+    e.rewards.assign(rewards.data(), rewards.data() + n);
+    return e;
+  }
   const auto frames = c.byte_tensors.find("frames");
   if (frames == c.byte_tensors.end()) fail(DN_EFORMAT, path + ": no tensor 'frames'");
   const nn::Tensor& actions = tensor("actions");

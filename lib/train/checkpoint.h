@@ -61,8 +61,11 @@ int64_t read_checkpoint_env_steps(const std::string& checkpoint_dir);
 std::string resolve_checkpoint(const std::string& run_or_checkpoint);
 
 std::string episode_path(const std::string& run_dir, int64_t index);
-void save_episode(const std::string& path, const ReplayBuffer::Episode& episode, const envs::EnvInfo& info);
-ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo& info);
+// An episode file: frames (U8 [n, H, W, C]), or with `states` the env's states (F32 [n, state_dim], the
+// replay's records of a model.kind = state run, float32 bytes), actions and rewards.
+void save_episode(const std::string& path, const ReplayBuffer::Episode& episode, const envs::EnvInfo& info,
+                  bool states = false);
+ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo& info, bool states = false);
 
 // {"env_steps": 1000, "train/loss/obs": ...} on one line.
 std::string metrics_to_json(const Metrics& metrics);

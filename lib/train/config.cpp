@@ -77,6 +77,18 @@ const std::vector<KeySpec>& schema() {
       {"policy.sac.q_layers", int64_t{3}, "latent SAC: hidden layers of each Q net (ELU)", 1, 64},
       {"policy.sac.tau", 0.005, "latent SAC: Polyak rate of the target Q nets (every update)", 0.0, 1.0},
       {"policy.sac.init_alpha", 1.0, "latent SAC: initial temperature (log alpha 0)", 1e-12, kInf},
+      {"policy.sac.activation", std::string("elu"), "SAC: activation of actor and Q nets (elu: latent SAC; relu: state SAC)",
+       -kInf, kInf, {"elu", "relu"}},
+      {"policy.sac.actor", std::string("scaled"),
+       "SAC: the actor's std, scaled (the world model's actor: softplus, init_std, mean_scale) or clipped_log_std "
+       "(pytorch_sac: log std in [-5, 2])", -kInf, kInf, {"scaled", "clipped_log_std"}},
+      {"policy.sac.init", std::string("torch"), "SAC: initial weights, torch (PyTorch's Linear default) or orthogonal "
+       "(zero biases, pytorch_sac)", -kInf, kInf, {"torch", "orthogonal"}},
+      {"policy.sac.target_update_interval", int64_t{1}, "SAC: updates between Polyak steps of the target Q nets", 1, 1000000},
+      {"policy.sac.q_loss", std::string("half"), "SAC: 0.5 MSE per Q net (half, the official latent SAC) or the sum of "
+       "the MSEs (sum, pytorch_sac)", -kInf, kInf, {"half", "sum"}},
+      {"policy.sac.alpha_loss", std::string("log_alpha"), "SAC: temperature loss -log_alpha (log pi + H) (log_alpha, "
+       "the official latent SAC) or alpha (-log pi - H) (alpha, pytorch_sac)", -kInf, kInf, {"log_alpha", "alpha"}},
       {"policy.sac.official_target_logprob", true,
        "latent SAC: the official code's target entropy term, log pi(a~ | s') of the current state's sample "
        "under the next state's policy; false: the textbook log pi(a' | s')"},
@@ -116,8 +128,9 @@ const std::vector<KeySpec>& schema() {
       {"env.id", std::string("reacher_easy"), "environment id"},
       {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env)", 1,
        1000},
-      {"model.kind", std::string("denoised"), "denoised (x and y latents) or dreamer (one latent)", -kInf, kInf,
-       {"denoised", "dreamer"}},
+      {"model.kind", std::string("denoised"),
+       "denoised (x and y latents), dreamer (one latent) or state (no world model: the policy learns from the "
+       "env's true state, the paper's upper bound)", -kInf, kInf, {"denoised", "dreamer", "state"}},
   };
   return keys;
 }
@@ -294,7 +307,7 @@ Config Config::preset(const std::string& name) {
   fail(DN_EINVAL, "unknown preset '" + name + "'; valid presets: " + valid);
 }
 
-void Config::apply_model_variant(const std::string& variant) {
+void Config::apply_model_variant(const std::string& variant, const std::string& preset) {
   if (variant == "denoised") {
     assign("model.kind", std::string("denoised"), "--model");
     return;
@@ -310,7 +323,46 @@ void Config::apply_model_variant(const std::string& variant) {
       assign(k, int64_t{0}, "--model");
     return;
   }
-  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer");
+  if (variant == "state") {
+    // State-space SAC, the paper's upper bound (baselines.md §2): no pixels and no world model, SAC on
+    // the env's true state with the env's reward. `paper`: pytorch_sac's column (2 x 1024 ReLU, batch
+    // 1024, lr 1e-4, initial temperature 0.1, targets every 2 updates, orthogonal init); the default
+    // (quick): Haarnoja et al.'s 2 x 256, batch 256, lr 3e-4; debug: tiny. Both: the clipped-log-std
+    // actor, action repeat 1, 5000 uniform seed steps, one update per env step (50 every 50 steps),
+    // evaluation with the mean action every 10k steps.
+    const bool paper = preset == "paper", tiny = preset == "debug";
+    const int64_t width = paper ? 1024 : tiny ? 32 : 256;
+    auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, "--model state"); };
+    set("model.kind", std::string("state"));
+    set("policy.kind", std::string("sac"));
+    set("policy.hidden", width);
+    set("policy.actor_layers", int64_t{2});
+    set("policy.sac.q_hidden", width);
+    set("policy.sac.q_layers", int64_t{2});
+    set("policy.sac.activation", std::string("relu"));
+    set("policy.sac.actor", std::string("clipped_log_std"));
+    set("policy.sac.init", std::string(paper ? "orthogonal" : "torch"));
+    set("policy.sac.lr", paper ? 1e-4 : 3e-4);
+    set("policy.sac.grad_clip", 0.0);
+    set("policy.sac.init_alpha", paper ? 0.1 : 1.0);
+    set("policy.sac.target_update_interval", int64_t{paper ? 2 : 1});
+    set("policy.sac.q_loss", std::string("sum"));
+    set("policy.sac.alpha_loss", std::string("alpha"));
+    set("policy.sac.official_target_logprob", false);
+    set("env.action_repeat", int64_t{1});
+    set("train.batch_size", int64_t{paper ? 1024 : tiny ? 32 : 256});
+    set("train.chunk_length", int64_t{2});  // one transition per sampled chunk
+    set("train.prefill_steps", int64_t{tiny ? 500 : 5000});
+    set("train.interval", int64_t{tiny ? 10 : 50});
+    set("train.iterations", int64_t{tiny ? 10 : 50});
+    set("train.exploration_noise", 0.0);  // SAC explores with its own policy samples
+    set("test.interval", int64_t{tiny ? 500 : 10000});
+    set("test.episodes", int64_t{tiny ? 1 : 10});
+    set("test.policy", std::string("mean"));
+    set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
+    return;
+  }
+  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, state");
 }
 
 void Config::assign(const std::string& key, const ConfigValue& value, const std::string& source) {
@@ -508,6 +560,10 @@ void Config::validate() const {
                         " env steps) gives training episodes shorter than 'train.chunk_length' (" +
                         std::to_string(get_int("train.chunk_length")) + " agent steps at 'env.action_repeat' " +
                         std::to_string(repeat) + "): no chunk could be sampled");
+  if (get_string("model.kind") == "state" && get_string("policy.kind") != "sac")
+    fail(DN_EINVAL, "model.kind = state has no world model to backpropagate through: it needs policy.kind = sac");
+  if (get_string("model.kind") == "state" && get_int("train.chunk_length") < 2)
+    fail(DN_EINVAL, "model.kind = state samples transitions as chunks of train.chunk_length >= 2");
   if (get_string("model.kind") == "dreamer" && (get_int("model.y.state_size") != 0 || get_int("model.z.state_size") != 0))
     fail(DN_EINVAL, "model.kind = dreamer has no y or z latent: set their sizes to 0");
 }
@@ -597,6 +653,13 @@ agent::PolicyConfig policy_config(const Config& c) {
   s.tau = c.get_float("policy.sac.tau");
   s.init_alpha = c.get_float("policy.sac.init_alpha");
   s.official_target_logprob = c.get_bool("policy.sac.official_target_logprob");
+  s.activation = c.get_string("policy.sac.activation") == "relu" ? nn::MlpActivation::relu : nn::MlpActivation::elu;
+  s.actor_kind = c.get_string("policy.sac.actor") == "clipped_log_std" ? agent::SacConfig::ActorKind::tanh_normal_clipped_log_std
+                                                                         : agent::SacConfig::ActorKind::tanh_normal_scaled;
+  s.init = c.get_string("policy.sac.init") == "orthogonal" ? agent::SacConfig::Init::orthogonal : agent::SacConfig::Init::torch_default;
+  s.target_update_interval = c.get_int("policy.sac.target_update_interval");
+  s.q_loss_half = c.get_string("policy.sac.q_loss") == "half";
+  s.alpha_loss_uses_log_alpha = c.get_string("policy.sac.alpha_loss") == "log_alpha";
   return p;
 }
 

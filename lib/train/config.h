@@ -27,8 +27,10 @@ class Config {
   static Config preset(const std::string& name);
   static std::vector<std::string> preset_names();
 
-  // Model variants: "denoised" (x, y latents), "dreamer" (one x latent of 200/30, no y or z).
-  void apply_model_variant(const std::string& variant);
+  // Model variants: "denoised" (x, y latents), "dreamer" (one x latent of 200/30, no y or z), "state"
+  // (state-space SAC; its sizes and schedule depend on the preset the config was made from: "paper",
+  // "debug", or anything else for its default).
+  void apply_model_variant(const std::string& variant, const std::string& preset = "");
   // A setting "key=value", the value parsed as the key's type. Throws DN_EINVAL naming the key.
   void set(const std::string& assignment);
   void set(const std::string& key, const std::string& value);

@@ -19,7 +19,35 @@ uint64_t episode_stream(uint64_t seed, RunStream stream, int episode) {
   return derive_seed(derive_seed(seed, static_cast<uint64_t>(stream)), static_cast<uint64_t>(episode));
 }
 
+// model.kind = state: physics-only steps, the policy acting on the env's true state.
+double play_state_episode(const Config& config, const Networks& nets, const EvalOptions& o, int e) {
+  auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
+  const envs::EnvInfo info = env->info();
+  std::vector<double> s(static_cast<size_t>(info.state_dim));
+  std::vector<float> state(s.size()), action(static_cast<size_t>(info.action_dim));
+  auto read_state = [&] {
+    env->state(s.data(), s.size());
+    for (size_t i = 0; i < s.size(); ++i) state[i] = static_cast<float>(s[i]);
+  };
+  agent::ActingState acting;
+  acting.reset(info.action_dim);
+  Rng rng(episode_stream(o.seed, RunStream::Eval, e));
+  nn::Tape tape;
+  env->reset(nullptr, 0);
+  read_state();
+  double total = 0;
+  envs::StepOutcome out;
+  do {
+    agent::act_on_state(*nets.policy, acting, state.data(), info.state_dim, o.mode, 0.0, tape, rng, action.data());
+    out = env->step(action.data(), action.size(), nullptr, 0);
+    read_state();
+    total += out.reward;
+  } while (!out.truncated && !out.terminated);
+  return total;
+}
+
 double play_agent_episode(const Config& config, const Networks& nets, const EvalOptions& o, int e) {
+  if (nets.acts_on_state()) return play_state_episode(config, nets, o, e);
   auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
   std::vector<uint8_t> obs(env->observation_size());
   std::vector<float> action(static_cast<size_t>(env->info().action_dim));
@@ -42,15 +70,15 @@ double play_agent_episode(const Config& config, const Networks& nets, const Eval
 
 double play_random_episode(const Config& config, const EvalOptions& o, int e) {
   auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
-  std::vector<uint8_t> obs(env->observation_size());
   std::vector<float> action(static_cast<size_t>(env->info().action_dim));
   Rng rng(episode_stream(o.seed, RunStream::RandomBaseline, e));
-  env->reset(obs.data(), obs.size());
+  // The random policy sees nothing: physics-only steps give the same rewards as rendered ones.
+  env->reset(nullptr, 0);
   double total = 0;
   envs::StepOutcome out;
   do {
     for (float& a : action) a = static_cast<float>(rng.uniform(-1.0, 1.0));
-    out = env->step(action.data(), action.size(), obs.data(), obs.size());
+    out = env->step(action.data(), action.size(), nullptr, 0);
     total += out.reward;
   } while (!out.truncated && !out.terminated);
   return total;

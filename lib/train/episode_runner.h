@@ -30,6 +30,7 @@ struct EvalOptions {
   bool random_baseline = false;
   // Every frame of the agent's episodes (uint8 HWC, the reset frame first), from the worker playing
   // the episode: calls for different episodes may run concurrently, those of one episode in order.
+  // Never called for an agent that acts on the env's state (its episodes render nothing).
   std::function<void(int episode, const uint8_t* frame)> on_frame;
 };
 

@@ -50,14 +50,15 @@ nn::SafetensorsContent upgrade_first_format(const nn::SafetensorsContent& conten
 
 }  // namespace
 
-Networks::Networks(const Config& c, int64_t action_dim, int image_size)
-    : init_rng_(derive_seed(static_cast<uint64_t>(c.get_int("train.seed")), static_cast<uint64_t>(RunStream::ModelInit))),
-      model(model::make_world_model(family_config(c, action_dim, image_size), init_rng_)),
-      policy(agent::make_policy_learner(policy_config(c), *model, init_rng_)) {}
+Networks::Networks(const Config& c, int64_t action_dim, int image_size, int64_t state_size)
+    : init_rng_(derive_seed(static_cast<uint64_t>(c.get_int("train.seed")), static_cast<uint64_t>(RunStream::ModelInit))) {
+  if (c.get_string("model.kind") != "state") model = model::make_world_model(family_config(c, action_dim, image_size), init_rng_);
+  policy = agent::make_policy_learner(policy_config(c), model.get(), state_size, action_dim, init_rng_);
+}
 
 nn::TensorRefs Networks::parameter_tensors() const {
   nn::TensorRefs refs;
-  add_named(refs, model_prefix(*model), model->parameters());
+  if (model) add_named(refs, model_prefix(*model), model->parameters());
   for (const auto& [group, params] : policy->parameter_groups()) add_named(refs, policy_prefix(*policy) + group + ".", params);
   return refs;
 }
@@ -66,8 +67,8 @@ void Networks::load_parameters(const nn::SafetensorsContent& file) {
   const nn::SafetensorsContent content = upgrade_first_format(file, "denoise-model-1");
   // Check everything first (nn::load_parameters checks one group), then copy.
   const auto groups = policy->parameter_groups();
-  const auto m = under(content, model_prefix(*model));
-  size_t expected = model->parameters().size(), found = m.tensors.size();
+  const auto m = model ? under(content, model_prefix(*model)) : nn::SafetensorsContent{};
+  size_t expected = model ? model->parameters().size() : 0, found = m.tensors.size();
   std::vector<nn::SafetensorsContent> parts;
   for (const auto& [group, params] : groups) {
     parts.push_back(under(content, policy_prefix(*policy) + group + "."));
@@ -75,23 +76,26 @@ void Networks::load_parameters(const nn::SafetensorsContent& file) {
     found += parts.back().tensors.size();
   }
   if (found != content.tensors.size() || content.tensors.size() != expected)
-    fail(DN_EFORMAT, "checkpoint holds " + std::to_string(content.tensors.size()) + " tensors, the " + model->kind() +
-                         " model and the " + policy->kind() + " learner have " + std::to_string(expected) + " parameters");
-  nn::load_parameters(m, model->parameters());
+    fail(DN_EFORMAT, "checkpoint holds " + std::to_string(content.tensors.size()) + " tensors, the " +
+                         (model ? model->kind() : "state") + " model and the " + policy->kind() + " learner have " +
+                         std::to_string(expected) + " parameters");
+  if (model) nn::load_parameters(m, model->parameters());
   for (size_t g = 0; g < groups.size(); ++g) nn::load_parameters(parts[g], groups[g].second);
 }
 
 void Networks::export_optimizers(nn::TensorRefs& tensors, nn::Metadata& metadata) const {
-  for (const auto& [name, adam] : std::as_const(*model).optimizers())
-    adam->export_state(model_prefix(*model) + name + ".", tensors, metadata);
+  if (model)
+    for (const auto& [name, adam] : std::as_const(*model).optimizers())
+      adam->export_state(model_prefix(*model) + name + ".", tensors, metadata);
   for (const auto& [name, adam] : std::as_const(*policy).optimizers())
     adam->export_state(policy_prefix(*policy) + name + ".", tensors, metadata);
 }
 
 void Networks::import_optimizers(const nn::SafetensorsContent& file) {
   const nn::SafetensorsContent content = upgrade_first_format(file, "denoise-optim-1");
-  for (const auto& [name, adam] : model->optimizers())
-    adam->import_state(model_prefix(*model) + name + ".", content.tensors, content.metadata);
+  if (model)
+    for (const auto& [name, adam] : model->optimizers())
+      adam->import_state(model_prefix(*model) + name + ".", content.tensors, content.metadata);
   for (const auto& [name, adam] : policy->optimizers())
     adam->import_state(policy_prefix(*policy) + name + ".", content.tensors, content.metadata);
 }

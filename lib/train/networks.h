@@ -16,9 +16,11 @@ class Networks {
   Rng init_rng_;  // first: the components below draw their initial weights from it
 
  public:
-  Networks(const Config& config, int64_t action_dim, int image_size);
-  std::unique_ptr<model::WorldModelFamily> model;
+  // image_size: of the env's observations; state_size: of its true state (what model.kind = state acts on).
+  Networks(const Config& config, int64_t action_dim, int image_size, int64_t state_size = 0);
+  std::unique_ptr<model::WorldModelFamily> model;  // null for model.kind = state: the policy sees the env's state
   std::unique_ptr<agent::PolicyLearner> policy;
+  bool acts_on_state() const { return !model; }
 
   // Named tensors for checkpoints, by component: "model.<family>.<parameter>" and
   // "policy.<learner>.<group>.<parameter>"; optimiser moments under "model.<family>.<optimiser>." and

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <cstring>
 #include <fstream>
 
 #include "analysis/plot.h"
@@ -50,13 +51,16 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
   const uint64_t root = static_cast<uint64_t>(config_.get_int("train.seed"));
   env_ = make_run_env(config_, derive_seed(root, static_cast<uint64_t>(RunStream::CollectEnv)), EpisodeUse::Train);
   info_ = env_->info();
-  nets_ = std::make_unique<Networks>(config_, info_.action_dim, info_.obs_height);
-  replay_ = ReplayBuffer(info_.obs_height, info_.obs_width, info_.obs_channels, info_.action_dim);
+  nets_ = std::make_unique<Networks>(config_, info_.action_dim, info_.obs_height, info_.state_dim);
+  on_state_ = nets_->acts_on_state();
+  // Without a world model the replay's records are the env's states (float32 bytes), not frames.
+  replay_ = on_state_ ? ReplayBuffer(1, info_.state_dim * static_cast<int>(sizeof(float)), 1, info_.action_dim)
+                      : ReplayBuffer(info_.obs_height, info_.obs_width, info_.obs_channels, info_.action_dim);
   replay_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::Replay)));
   explore_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::Exploration)));
   noise_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::TrainNoise)));
-  obs_.resize(env_->observation_size());
-  acting_.reset(*nets_->model);
+  obs_.resize(on_state_ ? static_cast<size_t>(replay_.frame_bytes()) : env_->observation_size());
+  reset_acting();
 
   if (!run_dir_.empty()) {
     std::error_code ec;
@@ -74,6 +78,38 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
 }
 
 Trainer::~Trainer() = default;
+
+void Trainer::reset_acting() {
+  if (on_state_)
+    acting_.reset(info_.action_dim);
+  else
+    acting_.reset(*nets_->model);
+}
+
+void Trainer::reset_env() {
+  if (!on_state_) {
+    env_->reset(obs_.data(), obs_.size());
+    return;
+  }
+  env_->reset(nullptr, 0);  // physics only: nothing is rendered
+  read_state();
+}
+
+envs::StepOutcome Trainer::step_env(const float* action) {
+  if (!on_state_) return env_->step(action, static_cast<size_t>(info_.action_dim), obs_.data(), obs_.size());
+  const envs::StepOutcome out = env_->step(action, static_cast<size_t>(info_.action_dim), nullptr, 0);
+  read_state();
+  return out;
+}
+
+void Trainer::read_state() {
+  std::vector<double> s(static_cast<size_t>(info_.state_dim));
+  env_->state(s.data(), s.size());
+  for (size_t i = 0; i < s.size(); ++i) {
+    const float v = static_cast<float>(s[i]);
+    std::memcpy(obs_.data() + i * sizeof(float), &v, sizeof(float));
+  }
+}
 
 namespace {
 // Sums of named metrics over a round's updates (every update reports the same names in the same order).
@@ -97,6 +133,18 @@ void Trainer::train_round(Metrics& metrics) {
   for (int64_t it = 0; it < iterations; ++it) {
     auto t = std::chrono::steady_clock::now();
     replay_.sample(B, L, replay_rng_, replay_batch_);
+    if (on_state_) {
+      // No world model: the learner trains on the sampled env states, actions and rewards.
+      states_.resize(replay_batch_.frames.size() / sizeof(float));
+      std::memcpy(states_.data(), replay_batch_.frames.data(), states_.size() * sizeof(float));
+      time_.replay += seconds_since(t);
+      t = std::chrono::steady_clock::now();
+      const agent::PolicyBatch policy_batch{L, B, states_.data(), replay_batch_.actions.data(), replay_batch_.rewards.data()};
+      accumulate(policy_sum, nets_->policy->update(tape_, policy_batch, noise_rng_));
+      time_.policy_update += seconds_since(t);
+      ++updates_;
+      continue;
+    }
     random_shift_chunks(replay_batch_, info_.obs_height, info_.obs_width, info_.obs_channels, augment_shift, replay_rng_);
     to_model_batch(replay_batch_, info_.obs_height, batch_);
     time_.replay += seconds_since(t);
@@ -108,7 +156,7 @@ void Trainer::train_round(Metrics& metrics) {
 
     // Policy step from the batch's posterior signal features (detached copies: the tape is reused).
     t = std::chrono::steady_clock::now();
-    const agent::PolicyBatch policy_batch{L, B, r.signal.data(), batch_.actions.data()};
+    const agent::PolicyBatch policy_batch{L, B, r.signal.data(), batch_.actions.data(), batch_.rewards.data()};
     const model::Metrics p = nets_->policy->update(tape_, policy_batch, noise_rng_);
     time_.policy_update += seconds_since(t);
     ++updates_;
@@ -120,8 +168,8 @@ void Trainer::train_round(Metrics& metrics) {
   const double n = static_cast<double>(iterations);
   for (const auto& [name, v] : model_sum) metrics.push_back({"train/" + name, v / n});
   for (const auto& [name, v] : policy_sum) metrics.push_back({"train/" + name, v / n});
-  metrics.insert(metrics.end(), {{"train/grad_norm/model", model_grad_norm_sum / n},
-                                 {"train/updates", static_cast<double>(updates_)},
+  if (!on_state_) metrics.push_back({"train/grad_norm/model", model_grad_norm_sum / n});
+  metrics.insert(metrics.end(), {{"train/updates", static_cast<double>(updates_)},
                                  {"train/updates_per_s", n / seconds}});
 }
 
@@ -149,7 +197,7 @@ void Trainer::test_round(Metrics& metrics) {
   }
   metrics.insert(metrics.end(), {{"eval/return_mean", r.mean}, {"eval/return_std", r.stddev}, {"eval/return_min", lo},
                                  {"eval/return_max", hi}, {"eval/episodes", static_cast<double>(r.returns.size())}});
-  if (has_region_eval(config_)) {
+  if (!on_state_ && has_region_eval(config_)) {
     // The same 100 random-action frames every round (made once from the test seed): does the model
     // reconstruct the agent, and does x hold it (the signal decode)?
     const uint64_t seed = region_eval_seed(config_);
@@ -168,13 +216,18 @@ void Trainer::agent_step() {
   std::vector<float> action(static_cast<size_t>(info_.action_dim));
   if (env_steps_ < config_.get_int("train.prefill_steps")) {
     for (auto& a : action) a = static_cast<float>(explore_rng_.uniform(-1, 1));
+  } else if (on_state_) {
+    std::vector<float> state(static_cast<size_t>(info_.state_dim));
+    std::memcpy(state.data(), obs_.data(), obs_.size());
+    agent::act_on_state(*nets_->policy, acting_, state.data(), info_.state_dim, agent::ActionMode::Explore,
+                        config_.get_float("train.exploration_noise"), tape_, explore_rng_, action.data());
   } else {
     agent::act(*nets_->model, *nets_->policy, acting_, obs_.data(), agent::ActionMode::Explore,
                config_.get_float("train.exploration_noise"), tape_, explore_rng_, action.data());
   }
   const auto acted = std::chrono::steady_clock::now();
   time_.act += std::chrono::duration<double>(acted - start).count();
-  const envs::StepOutcome out = env_->step(action.data(), action.size(), obs_.data(), obs_.size());
+  const envs::StepOutcome out = step_env(action.data());
   const auto stepped = std::chrono::steady_clock::now();
   time_.env += std::chrono::duration<double>(stepped - acted).count();
   replay_.add_step(action.data(), static_cast<float>(out.reward), obs_.data());
@@ -182,7 +235,7 @@ void Trainer::agent_step() {
   episode_return_ += out.reward;
   if (out.truncated || out.terminated) {
     replay_.end_episode();
-    if (!run_dir_.empty()) save_episode(episode_path(run_dir_, episodes_), replay_.episodes().back(), info_);
+    if (!run_dir_.empty()) save_episode(episode_path(run_dir_, episodes_), replay_.episodes().back(), info_, on_state_);
     ++episodes_;
   }
   time_.replay += seconds_since(stepped);
@@ -216,9 +269,9 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
       }
       if (!run_dir_.empty() && env_steps_ - last_checkpoint_ >= checkpoint_interval) save_checkpoint();
       if (env_steps_ >= total_env_steps) break;
-      env_->reset(obs_.data(), obs_.size());
+      reset_env();
       replay_.begin_episode(obs_.data());
-      acting_.reset(*nets_->model);
+      reset_acting();
       episode_return_ = 0;
     }
     Metrics metrics;
@@ -318,7 +371,7 @@ void Trainer::load_checkpoint(const std::string& dir) {
   noise_rng_.load(in);
   env_->load_random_state(s.env_random_state);
   std::vector<ReplayBuffer::Episode> episodes;
-  for (int64_t e = 0; e < episodes_; ++e) episodes.push_back(load_episode(episode_path(run_dir_, e), info_));
+  for (int64_t e = 0; e < episodes_; ++e) episodes.push_back(load_episode(episode_path(run_dir_, e), info_, on_state_));
   replay_.restore(std::move(episodes));
 }
 

@@ -75,6 +75,11 @@ class Trainer {
 
  private:
   void train_round(Metrics& metrics);
+  // The collection env, pixels or (model.kind = state) physics only with obs_ holding the state.
+  void reset_env();
+  envs::StepOutcome step_env(const float* action);
+  void read_state();
+  void reset_acting();
   void test_round(Metrics& metrics);
   void agent_step();
   void log(const Metrics& metrics);
@@ -93,7 +98,9 @@ class Trainer {
   Rng replay_rng_, explore_rng_, noise_rng_;
   nn::Tape tape_;
   agent::ActingState acting_;
-  std::vector<uint8_t> obs_;
+  bool on_state_ = false;     // model.kind = state: no world model, no rendering
+  std::vector<uint8_t> obs_;  // the current frame, or the current state as float32 bytes
+  std::vector<float> states_;  // a sampled batch's states (on_state_)
   model::SequenceBatch batch_;
   ReplayBatch replay_batch_;
   int64_t env_steps_ = 0, updates_ = 0, episodes_ = 0, test_rounds_ = 0;

@@ -66,7 +66,7 @@ TEST_CASE("latent SAC: transitions are (s_t, a_t, r(s_{t+1}), s_{t+1}) of the ti
   for (float& v : actions) v = static_cast<float>(data.uniform(-1, 1));
 
   Rng init_a(7), init_b(7);
-  auto learner = dn::agent::make_policy_learner(small_sac(), family, init_a);
+  auto learner = dn::agent::make_policy_learner(small_sac(), &family, F, A, init_a);
   CHECK(std::string(learner->kind()) == "sac");
   dn::agent::Sac reference(F, A, small_sac().sac, init_b);
 

@@ -23,7 +23,12 @@ static_assert(sizeof(dn_env_params) == 32);
 static_assert(offsetof(dn_agent_info, env_steps) == 32);
 static_assert(offsetof(dn_agent_info, test_mode) == 40);
 static_assert(offsetof(dn_agent_info, action_repeat) == 44);  // 0.2.0: in 0.1's tail padding
-static_assert(sizeof(dn_agent_info) == 48);
+static_assert(offsetof(dn_agent_info, state_dim) == 48);  // 0.4.0 appended it; 0.2's size was 48
+static_assert(sizeof(dn_agent_info) == 56);
+static_assert(offsetof(dn_eval_params, seed) == 8);  // 0.4.0
+static_assert(offsetof(dn_eval_params, env_id) == 32);
+static_assert(offsetof(dn_eval_params, user) == 48);
+static_assert(sizeof(dn_eval_params) == 56);
 static_assert(sizeof(dn_status) == 4);
 
 int main() {
