@@ -3,10 +3,13 @@
 // right rows of a trained batch's posterior.
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <map>
 #include <string>
 #include <vector>
 
+#include "agent/acting.h"
 #include "agent/actor_critic.h"
 #include "agent/latent_sac.h"
 #include "agent/policy_learner.h"
@@ -117,4 +120,69 @@ TEST_CASE("latent SAC: transitions are (s_t, a_t, r(s_{t+1}), s_{t+1}) of the ti
       CHECK(std::vector<float>(a.data(), a.data() + a.numel()) == std::vector<float>(b.data(), b.data() + b.numel()));
     }
   CHECK_THROWS(learner->update(tape, dn::agent::PolicyBatch{1, B, signal.data(), actions.data()}, init_a));
+}
+
+TEST_CASE("state SAC: the learner without a world model drives a 1-D point mass to the origin") {
+  // x' = clip(x + 0.2 a, -1, 1), r = -|x'|, episodes of 25 steps from x0 ~ U(-1, 1): the optimal policy
+  // pushes toward 0 at full speed, then holds. The state-SAC settings of `--model state` (clipped-log-std
+  // actor, ReLU, summed Q losses, the alpha-form temperature loss), small nets; env rewards from the batch.
+  dn::agent::PolicyConfig c = small_sac();
+  c.sac.hidden = c.sac.actor_hidden = 64;
+  c.sac.q_layers = c.sac.actor_layers = 2;
+  c.sac.activation = dn::nn::MlpActivation::relu;
+  c.sac.actor_kind = dn::agent::SacConfig::ActorKind::tanh_normal_clipped_log_std;
+  c.sac.q_loss_half = false;
+  c.sac.alpha_loss_uses_log_alpha = false;
+  c.sac.official_target_logprob = false;
+  c.sac.actor_lr = c.sac.q_lr = c.sac.alpha_lr = 1e-3;
+  c.sac.discount = 0.9;
+  c.sac.init_alpha = 0.1;
+  Rng init(5), rng(6), noise(7);
+  auto learner = dn::agent::make_policy_learner(c, nullptr, 1, 1, init);
+  CHECK_THROWS(dn::agent::make_policy_learner(dn::agent::PolicyConfig{}, nullptr, 1, 1, init));  // backprop needs a model
+  auto step = [](float x, float a) { return std::clamp(x + 0.2f * a, -1.0f, 1.0f); };
+  // Transitions as chunks of 2: state, a_0 in row 1 of the actions, r_1 in row 1 of the rewards.
+  std::vector<float> xs, as, rs;  // per transition: x, x', a, r
+  dn::nn::Tape tape;
+  dn::agent::ActingState acting;
+  constexpr int kBatch = 64;
+  std::vector<float> signal(2 * kBatch), actions(2 * kBatch), rewards(2 * kBatch);
+  for (int episode = 0; episode < 60; ++episode) {
+    float x = static_cast<float>(rng.uniform(-1, 1));
+    acting.reset(1);
+    for (int t = 0; t < 25; ++t) {
+      float a = 0;
+      if (episode < 4)
+        a = static_cast<float>(rng.uniform(-1, 1));
+      else
+        dn::agent::act_on_state(*learner, acting, &x, 1, dn::agent::ActionMode::Sample, 0.0, tape, rng, &a);
+      const float next = step(x, a);
+      xs.insert(xs.end(), {x, next});
+      as.push_back(a);
+      rs.push_back(-std::fabs(next));
+      x = next;
+    }
+    if (episode < 3) continue;
+    for (int u = 0; u < 25; ++u) {  // one update per env step
+      for (int b = 0; b < kBatch; ++b) {
+        const size_t i = static_cast<size_t>(rng.below(as.size()));
+        signal[b] = xs[2 * i], signal[kBatch + b] = xs[2 * i + 1];
+        actions[kBatch + b] = as[i];
+        rewards[kBatch + b] = rs[i];
+      }
+      learner->update(tape, dn::agent::PolicyBatch{2, kBatch, signal.data(), actions.data(), rewards.data()}, noise);
+    }
+  }
+  // The mean action from both sides: 10 steps reach the origin from +-0.9 and stay near it.
+  for (float x0 : {-0.9f, 0.9f, 0.3f}) {
+    float x = x0;
+    acting.reset(1);
+    for (int t = 0; t < 15; ++t) {
+      float a = 0;
+      dn::agent::act_on_state(*learner, acting, &x, 1, dn::agent::ActionMode::Mean, 0.0, tape, rng, &a);
+      x = step(x, a);
+    }
+    INFO("from " << x0);
+    CHECK(std::fabs(x) < 0.1f);
+  }
 }

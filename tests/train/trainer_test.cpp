@@ -141,51 +141,70 @@ TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed
   }
 }
 
-TEST_CASE("trainer: latent SAC (policy.kind=sac) trains, names its tensors by component and resumes bit-exactly") {
-  const std::string whole = fresh_dir("sac_whole"), parts = fresh_dir("sac_parts");
-  Config config = debug_config();
-  config.set("policy.kind=sac");
-  const int64_t total = 3000;
-  {
-    Trainer t(config, whole, 1);
-    CHECK(t.run(total, {}));
-    std::map<std::string, double> m;
-    for (const auto& line : deterministic_metrics(whole))
-      if (line.find("train/policy/q_loss") != std::string::npos) m["rounds"] += 1;
-    CHECK(m["rounds"] == 4);  // every train round logged the SAC terms
-  }
-  {
-    Trainer t(config, parts, 1);
-    CHECK_FALSE(t.run(total, [](const dn::train::Metrics& m) {
-      for (const auto& [k, v] : m)
-        if (k == "env_steps") return v < 1500;
-      return true;
-    }));
-  }
-  {
-    Trainer t(config, parts, 1);
-    CHECK(t.resumed());
-    CHECK(t.run(total, {}));
-  }
-  CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
-  for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
-    INFO(f);
-    CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
-  }
-  const auto weights = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/model.safetensors").string());
-  for (const char* name : {"model.rssm.encoder.conv0.weight", "policy.sac.actor.net.0.weight", "policy.sac.q1.0.weight",
-                           "policy.sac.q2_target.0.weight", "policy.sac.log_alpha.value"}) {
-    INFO(name);
-    CHECK(weights.tensors.count(name) == 1);
-  }
-  const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
-  CHECK(moments.metadata.at("policy.sac.q1_opt.step") == std::to_string(4 * config.get_int("train.iterations")));
-  // A loaded SAC agent acts (the learner is rebuilt from the run's config).
-  const auto agent = dn::train::LoadedAgent::load(whole);
-  CHECK(std::string(agent->nets->policy->kind()) == "sac");
-  if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
-    fs::remove_all(whole);
-    fs::remove_all(parts);
+TEST_CASE("trainer: latent SAC and state SAC train, name their tensors by component and resume bit-exactly") {
+  Config latent = debug_config();
+  latent.set("policy.kind=sac");
+  Config state = debug_config();
+  state.apply_model_variant("state", "debug");
+  for (const auto& [name, config] : {std::pair<std::string, Config>{"latent", latent}, {"state", state}}) {
+    CAPTURE(name);
+    const bool on_state = name == "state";
+    const std::string whole = fresh_dir("sac_whole_" + name), parts = fresh_dir("sac_parts_" + name);
+    const int64_t total = 3000;
+    {
+      Trainer t(config, whole, 1);
+      CHECK(t.run(total, {}));
+      int rounds = 0;
+      for (const auto& line : deterministic_metrics(whole)) rounds += line.find("train/policy/q_loss") != std::string::npos;
+      // Every train round logged the SAC terms: 4 rounds of the world-model schedule; state SAC trains
+      // every 10 env steps once the replay holds a complete episode (reacher's 1000 steps at repeat 1).
+      CHECK(rounds == (on_state ? 200 : 4));
+      CHECK(t.updates() == (on_state ? 2000 : 4 * config.get_int("train.iterations")));
+    }
+    {
+      Trainer t(config, parts, 1);
+      CHECK_FALSE(t.run(total, [](const dn::train::Metrics& m) {
+        for (const auto& [k, v] : m)
+          if (k == "env_steps") return v < 1500;
+        return true;
+      }));
+    }
+    {
+      Trainer t(config, parts, 1);
+      CHECK(t.resumed());
+      CHECK(t.run(total, {}));
+    }
+    CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
+    for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
+      INFO(f);
+      CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
+    }
+    const auto weights = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/model.safetensors").string());
+    CHECK(weights.tensors.count("model.rssm.encoder.conv0.weight") == (on_state ? 0 : 1));
+    for (const char* tensor : {"policy.sac.actor.net.0.weight", "policy.sac.q1.0.weight", "policy.sac.q2_target.0.weight",
+                               "policy.sac.log_alpha.value"}) {
+      INFO(tensor);
+      CHECK(weights.tensors.count(tensor) == 1);
+    }
+    const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
+    CHECK(moments.metadata.at("policy.sac.q1_opt.step") == std::to_string(on_state ? 2000 : 4 * config.get_int("train.iterations")));
+    // A loaded agent is rebuilt from the run's config and plays the trainer's episodes for a seed.
+    const auto agent = dn::train::LoadedAgent::load(whole);
+    CHECK(std::string(agent->nets->policy->kind()) == "sac");
+    CHECK(agent->nets->acts_on_state() == on_state);
+    dn::train::EvalOptions o;
+    o.episodes = 2;
+    o.seed = 5;
+    o.mode = dn::agent::ActionMode::Mean;
+    o.random_baseline = true;
+    const auto from_agent = dn::train::run_test_episodes(agent->config, *agent->nets, o);
+    Trainer t(config, whole, 2);
+    CHECK(t.evaluate(2, 5, dn::agent::ActionMode::Mean).returns == from_agent.returns);
+    for (double r : from_agent.random_returns) CHECK((r >= 0 && r <= 1000));
+    if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
+      fs::remove_all(whole);
+      fs::remove_all(parts);
+    }
   }
 }
 
