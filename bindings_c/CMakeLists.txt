@@ -3,7 +3,7 @@
 add_library(denoise SHARED status.cpp env.cpp trainer.cpp agent.cpp bench.cpp)
 target_include_directories(denoise PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(denoise PRIVATE DN_BUILDING_LIBRARY)
-target_link_libraries(denoise PUBLIC denoise_headers PRIVATE dn_envs dn_train)
+target_link_libraries(denoise PUBLIC denoise_headers PRIVATE dn_envs dn_train dn_bench)
 target_link_options(denoise PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined
                     -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/exports.map)
 set_property(TARGET denoise APPEND PROPERTY LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/exports.map)

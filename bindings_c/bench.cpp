@@ -1,11 +1,11 @@
-// C functions over the engine and training benchmarks (lib/nn/bench.h, lib/train/bench_train.h).
+// C functions over the engine and training benchmarks (lib/nn/bench.h, lib/bench/train_bench.h).
 #include "denoise/bench.h"
 
 #include <string>
 
+#include "bench/train_bench.h"
 #include "bindings_c/guard.h"
 #include "nn/bench.h"
-#include "train/bench_train.h"
 
 using dn::capi::check_struct_size;
 using dn::capi::guard;
@@ -46,7 +46,7 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
     const std::string cpu = dn::nn::cpu_model();
     const bool completed = dn::nn::run_nn_benchmarks(o, [&](const dn::nn::BenchRow& r) {
       const dn_bench_row row{sizeof(dn_bench_row), r.name.c_str(), r.frames, r.threads, 0, 0, r.repeats,
-                             r.ms, r.ms_min, r.gflops, dn::train::peak_rss_mb(), r.flops, r.peak_gflops,
+                             r.ms, r.ms_min, r.gflops, dn::bench::peak_rss_mb(), r.flops, r.peak_gflops,
                              r.peak_gflops > 0 ? r.gflops / r.peak_gflops : 0.0, cpu.c_str()};
       return on_row(&row, user_data) == 0;
     });
@@ -64,14 +64,14 @@ DN_API void dn_bench_train_params_init(dn_bench_train_params* params) {
 namespace {
 
 // The options of dn_bench_train_params, checked.
-dn::train::TrainBenchOptions train_options(const dn_bench_train_params* params) {
+dn::bench::TrainBenchOptions train_options(const dn_bench_train_params* params) {
   dn_bench_train_params p;
   dn_bench_train_params_init(&p);
   if (params) {
     check_struct_size(params->struct_size, sizeof(dn_bench_train_params), "dn_bench_train_params");
     p = *params;
   }
-  dn::train::TrainBenchOptions o;
+  dn::bench::TrainBenchOptions o;
   if (p.preset) o.preset = p.preset;
   if (p.model) o.model = p.model;
   o.batch = p.batch;
@@ -96,7 +96,7 @@ dn::train::TrainBenchOptions train_options(const dn_bench_train_params* params) 
 DN_API dn_status dn_bench_train_write_case(const dn_bench_train_params* params, const char* path) {
   return guard(__func__, [&]() -> dn_status {
     require(path, "path");
-    dn::train::write_torch_case(train_options(params), path);
+    dn::bench::write_torch_case(train_options(params), path);
     return DN_OK;
   });
 }
@@ -104,9 +104,9 @@ DN_API dn_status dn_bench_train_write_case(const dn_bench_train_params* params, 
 DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_bench_row_fn on_row, void* user_data) {
   return guard(__func__, [&]() -> dn_status {
     require(reinterpret_cast<const void*>(on_row), "on_row");
-    const dn::train::TrainBenchOptions o = train_options(params);
+    const dn::bench::TrainBenchOptions o = train_options(params);
     const std::string cpu = dn::nn::cpu_model();
-    const bool completed = dn::train::run_train_benchmarks(o, [&](const dn::train::TrainBenchRow& r) {
+    const bool completed = dn::bench::run_train_benchmarks(o, [&](const dn::bench::TrainBenchRow& r) {
       const double gflops = r.flops / r.ms * 1e-6;
       const dn_bench_row row{sizeof(dn_bench_row),
                              r.name.c_str(),

@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <string>
 
-#include "analysis/regress.h"
 #include "bindings_c/guard.h"
+#include "regress/regress.h"
 
 using dn::capi::check_buffer;
 using dn::capi::check_struct_size;

@@ -1,3 +1,10 @@
+# Dependencies between the folders of lib/ point one way (a folder includes headers only of the folders
+# to its left; envs/ sits beside lib/ and is used from train on):
+#   core <- nn <- model <- agent    <- train <- regress (the joint-position regression: runs and envs)
+#                       <- analysis <-       <- bench   (`denoise bench train`, /proc reads)
+#   analysis: encode, region_error, plot, probe (core, nn, model only); train uses plot, region_error, encode.
+# Targets: dn_core, dn_nn, dn_model (lib/model and lib/agent), dn_analysis, dn_train, dn_regress, dn_bench.
+
 # lib/core: error type and seeded RNG shared by every component (header-only).
 add_library(dn_core INTERFACE)
 target_include_directories(dn_core INTERFACE ${PROJECT_SOURCE_DIR}/lib)
@@ -16,7 +23,7 @@ target_link_libraries(dn_model PUBLIC dn_nn)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 find_package(nlohmann_json 3 REQUIRED)
 add_library(dn_train STATIC
-  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/networks.cpp train/episode_runner.cpp train/loaded_agent.cpp train/bench_train.cpp train/region_eval.cpp)
+  train/augment.cpp train/config.cpp train/replay.cpp train/trainer.cpp train/checkpoint.cpp train/networks.cpp train/episode_runner.cpp train/loaded_agent.cpp train/region_eval.cpp)
 target_include_directories(dn_train PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dn_train PUBLIC dn_core dn_model dn_envs PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
 
@@ -26,6 +33,10 @@ target_include_directories(dn_analysis PUBLIC ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(dn_analysis PUBLIC dn_core dn_model PRIVATE nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_imgcodecs)
 target_link_libraries(dn_train PRIVATE dn_analysis)
 
-# lib/analysis/regress: the joint-position regression experiment (needs runs and envs, so apart from dn_analysis).
-add_library(dn_regress STATIC analysis/regress.cpp)
+# lib/regress: the joint-position regression experiment (needs runs and envs, so above dn_train).
+add_library(dn_regress STATIC regress/regress.cpp)
 target_link_libraries(dn_regress PUBLIC dn_analysis dn_train dn_envs)
+
+# lib/bench: the training benchmarks of `denoise bench train` and the PyTorch reference's case files.
+add_library(dn_bench STATIC bench/train_bench.cpp)
+target_link_libraries(dn_bench PUBLIC dn_train dn_nn)

@@ -10,7 +10,7 @@
  *   actions; temporally correlated random actions a_t = clip(0.9 a_{t-1} + 0.3 n, -1, 1); and, when
  *   encoder_run was trained on env_id and use_agent_policy is set, the run's policy with its training
  *   exploration noise. Every frame_stride-th frame of an episode is kept. Training and test frames come
- *   from disjoint env seeds, all derived from `seed` (lib/analysis/regress.h lists the streams).
+ *   from disjoint env seeds, all derived from `seed` (lib/regress/regress.h lists the streams).
  * - Model: the world model's conv encoder, then Linear(E, hidden) ELU Linear(hidden, hidden) ELU
  *   Linear(hidden, label_dims); encoder and head are trained together.
  * - Loss: MSE on labels standardized with the training set's per-dim mean and std. Reported MSEs are in

@@ -1,4 +1,4 @@
-#include "train/bench_train.h"
+#include "bench/train_bench.h"
 
 #include <cstdio>
 #include <cstdlib>
@@ -10,9 +10,14 @@
 #include "nn/safetensors.h"
 #include "nn/threads.h"
 #include "train/networks.h"
+#include "train/run_streams.h"
 #include "train/trainer.h"
 
-namespace dn::train {
+namespace dn::bench {
+
+using train::Config;
+using train::Networks;
+using train::RunStream;
 
 double peak_rss_mb() {
   std::FILE* f = std::fopen("/proc/self/status", "r");
@@ -165,4 +170,4 @@ void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
   nn::save_safetensors(path, tensors, meta);
 }
 
-}  // namespace dn::train
+}  // namespace dn::bench

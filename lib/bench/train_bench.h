@@ -1,6 +1,7 @@
-// Benchmark of one training iteration (`denoise bench train`): a world-model update (observe, backward,
-// clip, Adam) and a policy update (imagination from every posterior x state, actor and value Adam
-// steps), exactly as Trainer::train_round runs them, on synthetic uint8 batches.
+// Benchmark of one training iteration (`denoise bench train`; library dn_bench, namespace dn::bench, on
+// top of dn_train): a world-model update (observe, backward, clip, Adam) and a policy update (imagination
+// from every posterior x state, actor and value Adam steps), exactly as Trainer::train_round runs them, on
+// synthetic uint8 batches; and this process's peak resident set (/proc/self/status).
 #pragma once
 
 #include <cstdint>
@@ -8,7 +9,7 @@
 #include <string>
 #include <vector>
 
-namespace dn::train {
+namespace dn::bench {
 
 struct TrainBenchOptions {
   std::string preset = "paper";
@@ -50,4 +51,4 @@ double peak_rss_mb();
 // Restart VmHWM at the current resident set (Linux clear_refs); false if not possible.
 bool reset_peak_rss();
 
-}  // namespace dn::train
+}  // namespace dn::bench

@@ -1,4 +1,4 @@
-#include "analysis/regress.h"
+#include "regress/regress.h"
 
 #include <algorithm>
 #include <chrono>

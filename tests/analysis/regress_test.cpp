@@ -1,4 +1,4 @@
-// The joint-position regression experiment (lib/analysis/regress.h) on tiny setups: reacher_easy frames
+// The joint-position regression experiment (lib/regress/regress.h) on tiny setups: reacher_easy frames
 // labelled with its 2 joint angles, the debug preset's small encoder, a few dozen steps.
 #include <doctest/doctest.h>
 
@@ -14,10 +14,10 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "analysis/plot.h"
-#include "analysis/regress.h"
 #include "core/error.h"
 #include "envs/registry.h"
 #include "model/world_model.h"
+#include "regress/regress.h"
 #include "train/config.h"
 #include "train/loaded_agent.h"
 #include "train/trainer.h"
