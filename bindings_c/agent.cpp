@@ -86,7 +86,7 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
                          group_size(1),
                          group_size(2),
                          agent->impl->env_steps,
-                         dn::agent::test_action_mode(agent->impl->config.get_string("test.policy")) ==
+                         dn::agent::test_action_mode(agent->impl->settings.test.policy) ==
                                  dn::agent::ActionMode::Mean
                              ? DN_ACT_MEAN
                              : DN_ACT_MODE,
@@ -99,7 +99,7 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
 }
 
 DN_API const char* dn_agent_env_id(const dn_agent* agent) {
-  return agent ? agent->impl->config.get_string("env.id").c_str() : nullptr;
+  return agent ? agent->impl->settings.env.id.c_str() : nullptr;
 }
 
 DN_API dn_status dn_agent_state_create(const dn_agent* agent, uint64_t seed, dn_agent_state** out) {
@@ -142,7 +142,7 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
     check_action(a, action, action_dim);
     const dn::agent::ActionMode m = action_mode(mode);
     dn::agent::act(*a.nets->model, *a.nets->policy, state->acting, obs, m,
-                   a.config.get_float("train.exploration_noise"), state->tape, state->rng, action);
+                   a.settings.train.exploration_noise, state->tape, state->rng, action);
   });
 }
 
@@ -155,13 +155,13 @@ DN_API dn_status dn_agent_act_state(const dn_agent* agent, dn_agent_state* state
     if (state->agent != agent) dn::fail(DN_EINVAL, "the state was created for another agent");
     const auto& a = *agent->impl;
     if (!a.nets->acts_on_state())
-      dn::fail(DN_EINVAL, "this agent acts on images (model.kind = " + a.config.get_string("model.kind") + "): use dn_agent_act");
+      dn::fail(DN_EINVAL, "this agent acts on images (model.kind = " + a.settings.model_kind + "): use dn_agent_act");
     check_buffer(n, static_cast<size_t>(a.env_info.state_dim), "env_state");
     check_action(a, action, action_dim);
     const dn::agent::ActionMode m = action_mode(mode);
     std::vector<float> s(env_state, env_state + a.env_info.state_dim);
     dn::agent::act_on_state(*a.nets->policy, state->acting, s.data(), a.env_info.state_dim, m,
-                            a.config.get_float("train.exploration_noise"), state->tape, state->rng, action);
+                            a.settings.train.exploration_noise, state->tape, state->rng, action);
   });
 }
 
@@ -205,7 +205,7 @@ DN_API dn_status dn_agent_evaluate(const dn_agent* agent, const dn_eval_params* 
     dn::train::Config config = a.config;
     if (p.env_id) {
       config.set("env.id", p.env_id);
-      const auto info = dn::train::make_run_env(config, 0)->info();
+      const auto info = dn::train::make_run_env(dn::train::run_settings(config), 0)->info();
       if (info.action_dim != a.env_info.action_dim || info.obs_height != a.env_info.obs_height ||
           info.obs_width != a.env_info.obs_width)
         dn::fail(DN_EINVAL, std::string("env ") + p.env_id + " does not match the agent's action or image size");
@@ -213,7 +213,7 @@ DN_API dn_status dn_agent_evaluate(const dn_agent* agent, const dn_eval_params* 
     dn::train::EvalOptions o;
     o.episodes = p.episodes;
     o.seed = p.seed;
-    o.mode = p.mode < 0 ? dn::agent::test_action_mode(a.config.get_string("test.policy")) : action_mode(p.mode);
+    o.mode = p.mode < 0 ? dn::agent::test_action_mode(a.settings.test.policy) : action_mode(p.mode);
     o.threads = p.threads;
     o.random_baseline = p.random_baseline != 0;
     if (p.on_frame) {

@@ -41,6 +41,7 @@ struct Progress {
   std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
   int64_t start_steps = -1;
   double last_return = NAN, last_eval = NAN, loss_obs = NAN, kl_x = NAN, kl_y = NAN, updates_per_s = NAN;
+  double q_loss = NAN, alpha = NAN;  // SAC learners
   std::string time_split;  // the run's closing time record, formatted
 };
 
@@ -82,15 +83,19 @@ int32_t on_progress(const dn_metrics* m, void* user) {
   p.kl_x = dn_metrics_find(m, "train/loss/kl_x", p.kl_x);
   p.kl_y = dn_metrics_find(m, "train/loss/kl_y", p.kl_y);
   p.updates_per_s = dn_metrics_find(m, "train/updates_per_s", p.updates_per_s);
+  p.q_loss = dn_metrics_find(m, "train/policy/q_loss", p.q_loss);
+  p.alpha = dn_metrics_find(m, "train/policy/alpha", p.alpha);
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - p.start).count();
   const double rate = (steps - static_cast<double>(p.start_steps)) / std::max(elapsed, 1e-9);
   const double eta = rate > 0 ? (static_cast<double>(p.total) - steps) / rate : NAN;
-  char line[320];
-  std::snprintf(line, sizeof line,
-                "%8.0f/%lld env steps (%3.0f%%) | return %6.1f | eval %6.1f | obs %8.1f kl_x %5.2f kl_y %5.2f | "
-                "%5.2f upd/s | ETA %s",
+  // The losses of what is trained: the world model's (obs, KLs) if there is one, SAC's Q loss and temperature.
+  char losses[96] = "", sac[64] = "";
+  if (!std::isnan(p.loss_obs)) std::snprintf(losses, sizeof losses, " | obs %8.1f kl_x %5.2f kl_y %5.2f", p.loss_obs, p.kl_x, p.kl_y);
+  if (!std::isnan(p.q_loss)) std::snprintf(sac, sizeof sac, " | q %7.3f alpha %6.4f", p.q_loss, p.alpha);
+  char line[360];
+  std::snprintf(line, sizeof line, "%8.0f/%lld env steps (%3.0f%%) | return %6.1f | eval %6.1f%s%s | %5.2f upd/s | ETA %s",
                 steps, static_cast<long long>(p.total), 100.0 * steps / std::max<int64_t>(p.total, 1), p.last_return,
-                p.last_eval, p.loss_obs, p.kl_x, p.kl_y, p.updates_per_s, format_eta(eta).c_str());
+                p.last_eval, losses, sac, p.updates_per_s, format_eta(eta).c_str());
   if (p.tty)
     std::fprintf(stderr, "\r%s\033[K", line);
   else

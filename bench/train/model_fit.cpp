@@ -104,7 +104,7 @@ int run(const Options& o) {
   for (const auto& s : o.sets) config.set(s);
   config.validate();
   nn::set_num_threads(o.threads);
-  auto env = train::make_run_env(config, 1);
+  auto env = train::make_run_env(train::run_settings(config), 1);
   const envs::EnvInfo info = env->info();
   auto load_all = [&](const std::string& run) {
     std::vector<train::ReplayBuffer::Episode> episodes;
@@ -153,12 +153,12 @@ int run(const Options& o) {
   // --region-env: a noiseless run scored on the twins of a video env's frames (the same agent pixels).
   train::Config region_config = config;
   if (!o.region_env.empty()) region_config.set("env.id=" + o.region_env);
-  const bool region = train::has_region_eval(region_config), on_clean = !o.region_env.empty();
-  const uint64_t region_seed = train::region_eval_seed(config);
-  const train::RegionSet region_set = region ? train::collect_region_set(region_config, region_seed, 100) : train::RegionSet{};
+  const bool region = train::has_region_eval(train::run_settings(region_config)), on_clean = !o.region_env.empty();
+  const uint64_t region_seed = train::region_eval_seed(train::run_settings(config));
+  const train::RegionSet region_set = region ? train::collect_region_set(train::run_settings(region_config), region_seed, 100) : train::RegionSet{};
   if (region)
     std::printf("region set: %lld frames of %s, foreground %.2f%% of the pixels%s\n", static_cast<long long>(region_set.steps),
-                region_config.get_string("env.id").c_str(),
+                train::run_settings(region_config).env.id.c_str(),
                 100.0 * std::count(region_set.foreground.begin(), region_set.foreground.end(), 1) / region_set.foreground.size(),
                 on_clean ? " (scored on the noiseless twins)" : "");
   auto print_region = [&]() {
@@ -203,13 +203,14 @@ int run(const Options& o) {
     if (!region) throw std::runtime_error("--autoencoder reports region errors only: RUN needs a video-background env");
     // decoder(encoder(o)) with the config's conv nets, the pixel loss of the world model (summed squared
     // error / 2 per frame), its Adam and clip: what the conv nets learn with no RSSM, sampling or KL.
-    const model::WorldModelConfig mc = train::family_config(config, info.action_dim, info.obs_height).network;
-    Rng init(config.get_int("train.seed"));
+    const model::FamilyConfig family = train::family_config(config, info.action_dim, info.obs_height);
+    const model::WorldModelConfig& mc = family.network;
+    Rng init(train::run_settings(config).train.seed);
     const model::Encoder encoder(mc.image_size, mc.cnn_depth, mc.embedding_size, init, mc.conv_style);
     const model::Decoder decoder(mc.image_size, mc.embedding_size, mc.decoder_hidden, mc.cnn_depth, init, 3, mc.conv_style);
     std::vector<nn::Parameter*> params = encoder.parameters();
     for (nn::Parameter* p : decoder.parameters()) params.push_back(p);
-    nn::Adam opt(params, nn::AdamOptions{.lr = config.get_float("model.lr"), .eps = config.get_float("model.adam_eps")});
+    nn::Adam opt(params, nn::AdamOptions{.lr = family.lr, .eps = family.adam_eps});
     const int S = info.obs_height;
     const int64_t n = region_set.steps;
     std::vector<float> images(static_cast<size_t>(n) * 3 * S * S);
@@ -231,7 +232,7 @@ int run(const Options& o) {
       if (!o.dump.empty()) write_panels(u, {&region_set.frames, &recon});
     };
     evaluate(0);
-    const double clip = config.get_float("model.grad_clip");
+    const double clip = family.grad_clip;
     for (int u = 1; u <= o.updates; ++u) {
       train_split.buffer.sample(o.batch, o.chunk, replay_rng, rb);
       train::to_model_batch(rb, S, batch);
@@ -316,7 +317,7 @@ int run(const Options& o) {
     std::fflush(stdout);
     dump_panels(0);
   }
-  const int augment_shift = static_cast<int>(config.get_int("model.augment_shift"));
+  const int augment_shift = train::run_settings(config).train.augment_shift;
   double reward_mse_sum = 0, obs_sum = 0, klx_sum = 0, kly_sum = 0, norm_sum = 0;
   int window = 0;
   for (int u = 1; u <= o.updates; ++u) {

@@ -194,7 +194,7 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
           break;
         case RegressPolicy::Agent:
           dn::agent::act(*agent->nets->model, *agent->nets->policy, acting, obs.data(), dn::agent::ActionMode::Explore,
-                     agent->config.get_float("train.exploration_noise"), tape, rng, action.data());
+                     agent->settings.train.exploration_noise, tape, rng, action.data());
           break;
       }
       const bool kept = t % frame_stride == 0;
@@ -258,7 +258,9 @@ std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& o, cons
     train::Config c = train::Config::preset(o.preset);
     c.set("env.id", o.env_id);
     c.resolve_network_defaults();
-    arch = {image_size, c.get_int("model.cnn_depth"), c.get_int("model.embedding_size")};
+    // The image size of family_config is the env's; the conv sizes are the preset's for this env.
+    const model::WorldModelConfig w = train::family_config(c, 1, image_size).network;
+    arch = {image_size, w.cnn_depth, w.embedding_size};
     if (image_size != 64 && image_size != 96)
       fail(DN_EINVAL, "regress: " + o.env_id + " gives " + std::to_string(image_size) + "x" + std::to_string(image_size) +
                           " images; the encoder takes 64x64 or 96x96");
@@ -285,7 +287,7 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
       fail(DN_EINVAL, "regress: " + o.env_id + " gives non-square images");
     (void)make_regression_net(o, agent.get(), info.obs_height);
   }
-  const bool agent_policy = agent && o.use_agent_policy && agent->config.get_string("env.id") == o.env_id;
+  const bool agent_policy = agent && o.use_agent_policy && agent->settings.env.id == o.env_id;
   const train::LoadedAgent* policy_agent = agent_policy ? agent.get() : nullptr;
 
   RegressResult r;

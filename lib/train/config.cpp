@@ -592,6 +592,28 @@ std::vector<std::vector<std::string>> config_reference() {
   return rows;
 }
 
+RunSettings run_settings(const Config& c) {
+  RunSettings s;
+  s.env.id = c.get_string("env.id");
+  s.env.action_repeat = static_cast<int>(c.get_int("env.action_repeat"));
+  s.train.seed = static_cast<uint64_t>(c.get_int("train.seed"));
+  s.train.prefill_steps = c.get_int("train.prefill_steps");
+  s.train.interval = c.get_int("train.interval");
+  s.train.iterations = c.get_int("train.iterations");
+  s.train.episode_length = c.get_int("train.episode_length");
+  s.train.batch_size = static_cast<int>(c.get_int("train.batch_size"));
+  s.train.chunk_length = static_cast<int>(c.get_int("train.chunk_length"));
+  s.train.augment_shift = static_cast<int>(c.get_int("model.augment_shift"));
+  s.train.exploration_noise = c.get_float("train.exploration_noise");
+  s.test.interval = c.get_int("test.interval");
+  s.test.episodes = static_cast<int>(c.get_int("test.episodes"));
+  s.test.seed = static_cast<uint64_t>(c.get_int("test.seed"));
+  s.test.policy = c.get_string("test.policy");
+  s.checkpoint_interval = c.get_int("checkpoint.interval");
+  s.model_kind = c.get_string("model.kind");
+  return s;
+}
+
 model::FamilyConfig family_config(const Config& c, int64_t action_dim, int image_size) {
   c.require_resolved();
   model::FamilyConfig f;

@@ -67,6 +67,30 @@ class Config {
   std::map<std::string, ConfigValue> values_;
 };
 
+// The run-level sections of a config as typed values, built once from it (run_settings): what the
+// trainer, the episode runner, the region eval and loaded agents read.
+struct RunSettings {
+  struct Env {
+    std::string id;
+    int action_repeat = 2;
+  } env;
+  struct Train {
+    uint64_t seed = 0;
+    int64_t prefill_steps = 0, interval = 0, iterations = 0, episode_length = 0;
+    int batch_size = 0, chunk_length = 0, augment_shift = 0;
+    double exploration_noise = 0;
+  } train;
+  struct Test {
+    int64_t interval = 0;
+    int episodes = 0;
+    uint64_t seed = 0;
+    std::string policy;  // test.policy: "sample_mode" or "mean"
+  } test;
+  int64_t checkpoint_interval = 0;
+  std::string model_kind;  // model.kind
+};
+RunSettings run_settings(const Config& config);
+
 // The typed settings of each component, built from a resolved config (the only readers of the model.*
 // and policy.* keys): the world-model family for an env's action size and image size, and the policy
 // learner. Throw DN_EINVAL when a per-env value is unresolved.

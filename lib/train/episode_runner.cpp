@@ -21,7 +21,7 @@ uint64_t episode_stream(uint64_t seed, RunStream stream, int episode) {
 
 // model.kind = state: physics-only steps, the policy acting on the env's true state.
 double play_state_episode(const Config& config, const Networks& nets, const EvalOptions& o, int e) {
-  auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
+  auto env = make_run_env(run_settings(config), derive_seed(o.seed, static_cast<uint64_t>(e)));
   const envs::EnvInfo info = env->info();
   std::vector<double> s(static_cast<size_t>(info.state_dim));
   std::vector<float> state(s.size()), action(static_cast<size_t>(info.action_dim));
@@ -48,7 +48,7 @@ double play_state_episode(const Config& config, const Networks& nets, const Eval
 
 double play_agent_episode(const Config& config, const Networks& nets, const EvalOptions& o, int e) {
   if (nets.acts_on_state()) return play_state_episode(config, nets, o, e);
-  auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
+  auto env = make_run_env(run_settings(config), derive_seed(o.seed, static_cast<uint64_t>(e)));
   std::vector<uint8_t> obs(env->observation_size());
   std::vector<float> action(static_cast<size_t>(env->info().action_dim));
   agent::ActingState state;
@@ -69,7 +69,7 @@ double play_agent_episode(const Config& config, const Networks& nets, const Eval
 }
 
 double play_random_episode(const Config& config, const EvalOptions& o, int e) {
-  auto env = make_run_env(config, derive_seed(o.seed, static_cast<uint64_t>(e)));
+  auto env = make_run_env(run_settings(config), derive_seed(o.seed, static_cast<uint64_t>(e)));
   std::vector<float> action(static_cast<size_t>(env->info().action_dim));
   Rng rng(episode_stream(o.seed, RunStream::RandomBaseline, e));
   // The random policy sees nothing: physics-only steps give the same rewards as rendered ones.

@@ -10,8 +10,9 @@ std::unique_ptr<LoadedAgent> LoadedAgent::load(const std::string& path) {
   a->checkpoint_dir = resolve_checkpoint(path);
   a->config = read_checkpoint_config(a->checkpoint_dir);
   a->config.validate();
+  a->settings = run_settings(a->config);
   // The env gives the action and image sizes the networks were built for.
-  a->env_info = make_run_env(a->config, 0)->info();
+  a->env_info = make_run_env(a->settings, 0)->info();
   a->nets = std::make_unique<Networks>(a->config, a->env_info.action_dim, a->env_info.obs_height, a->env_info.state_dim);
   read_checkpoint_weights(a->checkpoint_dir, *a->nets);
   a->env_steps = read_checkpoint_env_steps(a->checkpoint_dir);

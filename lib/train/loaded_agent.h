@@ -12,6 +12,7 @@ namespace dn::train {
 
 struct LoadedAgent {
   Config config;
+  RunSettings settings;  // config's run-level sections
   envs::EnvInfo env_info{};
   std::unique_ptr<Networks> nets;
   int64_t env_steps = 0;

@@ -51,8 +51,8 @@ nn::SafetensorsContent upgrade_first_format(const nn::SafetensorsContent& conten
 }  // namespace
 
 Networks::Networks(const Config& c, int64_t action_dim, int image_size, int64_t state_size)
-    : init_rng_(derive_seed(static_cast<uint64_t>(c.get_int("train.seed")), static_cast<uint64_t>(RunStream::ModelInit))) {
-  if (c.get_string("model.kind") != "state") model = model::make_world_model(family_config(c, action_dim, image_size), init_rng_);
+    : init_rng_(derive_seed(run_settings(c).train.seed, static_cast<uint64_t>(RunStream::ModelInit))) {
+  if (run_settings(c).model_kind != "state") model = model::make_world_model(family_config(c, action_dim, image_size), init_rng_);
   policy = agent::make_policy_learner(policy_config(c), model.get(), state_size, action_dim, init_rng_);
 }
 

@@ -3,22 +3,22 @@
 #include "core/error.h"
 #include "core/rng.h"
 #include "train/run_env.h"
-#include "train/trainer.h"
+#include "train/run_streams.h"
 
 namespace dn::train {
 
-bool has_region_eval(const Config& config) {
+bool has_region_eval(const RunSettings& settings) {
   // Camera jitter moves every pixel, so equality with the twin no longer marks the agent.
-  const std::string& id = config.get_string("env.id");
+  const std::string& id = settings.env.id;
   return Config::has_video_background(id) && id.find("camera_jitter") == std::string::npos;
 }
 
-uint64_t region_eval_seed(const Config& config) {
-  return derive_seed(static_cast<uint64_t>(config.get_int("test.seed")), static_cast<uint64_t>(RunStream::RegionEval));
+uint64_t region_eval_seed(const RunSettings& settings) {
+  return derive_seed(settings.test.seed, static_cast<uint64_t>(RunStream::RegionEval));
 }
 
-RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps) {
-  auto env = make_run_env(config, seed);
+RegionSet collect_region_set(const RunSettings& settings, uint64_t seed, int64_t steps) {
+  auto env = make_run_env(settings, seed);
   const envs::EnvInfo info = env->info();
   if (steps < 1 || steps > info.max_episode_steps)
     fail(DN_EINVAL, "region set: steps must be in [1, " + std::to_string(info.max_episode_steps) + "]");

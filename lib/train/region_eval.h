@@ -22,13 +22,13 @@ struct RegionSet {
 
 // Whether the run's env has a video background and no camera jitter: then the pixels equal to the
 // noiseless twin are the agent and the scene.
-bool has_region_eval(const Config& config);
+bool has_region_eval(const RunSettings& settings);
 
 // The seed of a run's region set and of its posterior samples: from test.seed (RunStream::RegionEval).
-uint64_t region_eval_seed(const Config& config);
+uint64_t region_eval_seed(const RunSettings& settings);
 
 // `steps` agent steps (at most one episode) of env.id from env seed `seed`.
-RegionSet collect_region_set(const Config& config, uint64_t seed, int64_t steps);
+RegionSet collect_region_set(const RunSettings& settings, uint64_t seed, int64_t steps);
 
 // The errors on the set's frames; with `on_clean`, on its noiseless twins (the same regions): how a
 // model trained on the noiseless env sees the same agent, the control for a video-background model.

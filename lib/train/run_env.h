@@ -13,12 +13,12 @@ namespace dn::train {
 
 enum class EpisodeUse { Test, Train };
 
-inline std::unique_ptr<envs::Environment> make_run_env(const Config& config, uint64_t seed,
+inline std::unique_ptr<envs::Environment> make_run_env(const RunSettings& settings, uint64_t seed,
                                                        EpisodeUse use = EpisodeUse::Test) {
   envs::EnvParams params;
-  params.action_repeat = static_cast<int>(config.get_int("env.action_repeat"));
-  if (use == EpisodeUse::Train) params.max_control_steps = static_cast<int>(config.get_int("train.episode_length"));
-  return envs::make_env(config.get_string("env.id"), seed, params);
+  params.action_repeat = settings.env.action_repeat;
+  if (use == EpisodeUse::Train) params.max_control_steps = static_cast<int>(settings.train.episode_length);
+  return envs::make_env(settings.env.id, seed, params);
 }
 
 }  // namespace dn::train

@@ -43,13 +43,14 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
       replay_(1, 1, 1, 1) {
   config_.resolve_env_defaults();
   config_.validate();
+  settings_ = run_settings(config_);
   if (threads < 1) fail(DN_EINVAL, "threads must be >= 1");
   nn::set_num_threads(threads);
   // Intermediate gradients are recycled during backward (parameter gradients are bitwise the same):
   // it lowers peak memory by about a quarter (bench train).
   tape_.set_release_grads(true);
-  const uint64_t root = static_cast<uint64_t>(config_.get_int("train.seed"));
-  env_ = make_run_env(config_, derive_seed(root, static_cast<uint64_t>(RunStream::CollectEnv)), EpisodeUse::Train);
+  const uint64_t root = settings_.train.seed;
+  env_ = make_run_env(settings_, derive_seed(root, static_cast<uint64_t>(RunStream::CollectEnv)), EpisodeUse::Train);
   info_ = env_->info();
   nets_ = std::make_unique<Networks>(config_, info_.action_dim, info_.obs_height, info_.state_dim);
   on_state_ = nets_->acts_on_state();
@@ -124,10 +125,8 @@ void accumulate(Metrics& sum, const model::Metrics& add) {
 
 void Trainer::train_round(Metrics& metrics) {
   const auto start = std::chrono::steady_clock::now();
-  const int64_t iterations = config_.get_int("train.iterations");
-  const int B = static_cast<int>(config_.get_int("train.batch_size"));
-  const int L = static_cast<int>(config_.get_int("train.chunk_length"));
-  const int augment_shift = static_cast<int>(config_.get_int("model.augment_shift"));
+  const int64_t iterations = settings_.train.iterations;
+  const int B = settings_.train.batch_size, L = settings_.train.chunk_length, augment_shift = settings_.train.augment_shift;
   Metrics model_sum, policy_sum;
   double model_grad_norm_sum = 0;
   for (int64_t it = 0; it < iterations; ++it) {
@@ -186,8 +185,7 @@ EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode
 
 void Trainer::test_round(Metrics& metrics) {
   const auto start = std::chrono::steady_clock::now();
-  const EvalResult r = evaluate(static_cast<int>(config_.get_int("test.episodes")),
-                                derive_seed(static_cast<uint64_t>(config_.get_int("test.seed")), static_cast<uint64_t>(test_rounds_)),
+  const EvalResult r = evaluate(settings_.test.episodes, derive_seed(settings_.test.seed, static_cast<uint64_t>(test_rounds_)),
                                 test_mode());
   ++test_rounds_;
   double lo = r.returns.front(), hi = r.returns.front();
@@ -197,11 +195,11 @@ void Trainer::test_round(Metrics& metrics) {
   }
   metrics.insert(metrics.end(), {{"eval/return_mean", r.mean}, {"eval/return_std", r.stddev}, {"eval/return_min", lo},
                                  {"eval/return_max", hi}, {"eval/episodes", static_cast<double>(r.returns.size())}});
-  if (!on_state_ && has_region_eval(config_)) {
+  if (!on_state_ && has_region_eval(settings_)) {
     // The same 100 random-action frames every round (made once from the test seed): does the model
     // reconstruct the agent, and does x hold it (the signal decode)?
-    const uint64_t seed = region_eval_seed(config_);
-    if (!region_set_) region_set_ = std::make_unique<RegionSet>(collect_region_set(config_, seed, std::min<int64_t>(100, info_.max_episode_steps)));
+    const uint64_t seed = region_eval_seed(settings_);
+    if (!region_set_) region_set_ = std::make_unique<RegionSet>(collect_region_set(settings_, seed, std::min<int64_t>(100, info_.max_episode_steps)));
     const analysis::RegionErrors e = region_errors(*nets_->model, *region_set_, seed);
     metrics.insert(metrics.end(), {{"eval/region_mse/foreground", e.foreground}, {"eval/region_mse/background", e.background}});
     if (e.signal_foreground) metrics.push_back({"eval/region_mse/signal_foreground", *e.signal_foreground});
@@ -214,16 +212,16 @@ void Trainer::test_round(Metrics& metrics) {
 void Trainer::agent_step() {
   const auto start = std::chrono::steady_clock::now();
   std::vector<float> action(static_cast<size_t>(info_.action_dim));
-  if (env_steps_ < config_.get_int("train.prefill_steps")) {
+  if (env_steps_ < settings_.train.prefill_steps) {
     for (auto& a : action) a = static_cast<float>(explore_rng_.uniform(-1, 1));
   } else if (on_state_) {
     std::vector<float> state(static_cast<size_t>(info_.state_dim));
     std::memcpy(state.data(), obs_.data(), obs_.size());
     agent::act_on_state(*nets_->policy, acting_, state.data(), info_.state_dim, agent::ActionMode::Explore,
-                        config_.get_float("train.exploration_noise"), tape_, explore_rng_, action.data());
+                        settings_.train.exploration_noise, tape_, explore_rng_, action.data());
   } else {
     agent::act(*nets_->model, *nets_->policy, acting_, obs_.data(), agent::ActionMode::Explore,
-               config_.get_float("train.exploration_noise"), tape_, explore_rng_, action.data());
+               settings_.train.exploration_noise, tape_, explore_rng_, action.data());
   }
   const auto acted = std::chrono::steady_clock::now();
   time_.act += std::chrono::duration<double>(acted - start).count();
@@ -251,11 +249,9 @@ void Trainer::log(const Metrics& metrics) {
 }
 
 bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std::atomic<bool>* stop) {
-  const int64_t prefill = config_.get_int("train.prefill_steps");
-  const int64_t train_interval = config_.get_int("train.interval");
-  const int64_t test_interval = config_.get_int("test.interval");
-  const int64_t checkpoint_interval = config_.get_int("checkpoint.interval");
-  const int chunk = static_cast<int>(config_.get_int("train.chunk_length"));
+  const int64_t prefill = settings_.train.prefill_steps, train_interval = settings_.train.interval;
+  const int64_t test_interval = settings_.test.interval, checkpoint_interval = settings_.checkpoint_interval;
+  const int chunk = settings_.train.chunk_length;
   const auto start = std::chrono::steady_clock::now();
   time_ = {};
   bool stopping = false;

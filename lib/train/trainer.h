@@ -62,7 +62,7 @@ class Trainer {
   EvalResult evaluate(int episodes, uint64_t seed, agent::ActionMode mode,
                       const std::function<void(int episode, const uint8_t* frame)>& on_frame = {});
   // The action mode of test episodes (config key test.policy).
-  agent::ActionMode test_mode() const { return agent::test_action_mode(config_.get_string("test.policy")); }
+  agent::ActionMode test_mode() const { return agent::test_action_mode(settings_.test.policy); }
   // Write a checkpoint now (only between episodes; the run loop does it at episode boundaries).
   void save_checkpoint();
 
@@ -88,6 +88,7 @@ class Trainer {
   bool finish_run(bool finished, double wall_seconds, const ProgressFn& progress);
 
   Config config_;
+  RunSettings settings_;  // config_'s run-level sections, typed
   std::string run_dir_;
   RunDirLock lock_;  // held while the trainer lives
   int threads_;
