@@ -10,11 +10,16 @@
 
 namespace dn::cli {
 
-// An agent handle destroyed on scope exit, with its info.
+// An agent handle destroyed on scope exit, with its info. The analysis commands read a world model's
+// latents and decodes: a run without one (`--model state`) is refused here, naming why.
 struct Agent {
   explicit Agent(const std::string& run) {
     check(dn_agent_load(&agent, run.c_str()));
     check(dn_agent_get_info(agent, &info));
+    if (info.state_dim > 0) {
+      dn_agent_destroy(agent);
+      throw CliError(run + " was trained with --model state: it has no world model, so no latents to probe or decode");
+    }
   }
   ~Agent() { dn_agent_destroy(agent); }
   Agent(const Agent&) = delete;
