@@ -1,6 +1,8 @@
 // C functions over the engine and training benchmarks (lib/nn/bench.h, lib/bench/train_bench.h).
 #include "denoise/bench.h"
 
+#include <cstddef>
+#include <cstring>
 #include <string>
 
 #include "bench/train_bench.h"
@@ -8,6 +10,7 @@
 #include "nn/bench.h"
 
 using dn::capi::check_struct_size;
+using dn::capi::check_struct_size_since;
 using dn::capi::guard;
 using dn::capi::require;
 
@@ -58,7 +61,7 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
 DN_API void dn_bench_train_params_init(dn_bench_train_params* params) {
   if (params)
     *params = dn_bench_train_params{sizeof(dn_bench_train_params), nullptr, nullptr, 0, 0, 6, 2, 3,
-                                    DN_BENCH_TRAIN_ALL, 0, 1, nullptr, 0};
+                                    DN_BENCH_TRAIN_ALL, 0, 1, nullptr, 0, 17};
 }
 
 namespace {
@@ -68,8 +71,10 @@ dn::bench::TrainBenchOptions train_options(const dn_bench_train_params* params) 
   dn_bench_train_params p;
   dn_bench_train_params_init(&p);
   if (params) {
-    check_struct_size(params->struct_size, sizeof(dn_bench_train_params), "dn_bench_train_params");
-    p = *params;
+    // 0.3's struct ends before state_dim: copy what it has, the rest keeps its default.
+    const bool full = check_struct_size_since(params->struct_size, offsetof(dn_bench_train_params, state_dim),
+                                              sizeof(dn_bench_train_params), "dn_bench_train_params", "0.3");
+    std::memcpy(&p, params, full ? sizeof p : offsetof(dn_bench_train_params, state_dim));
   }
   dn::bench::TrainBenchOptions o;
   if (p.preset) o.preset = p.preset;
@@ -81,6 +86,9 @@ dn::bench::TrainBenchOptions train_options(const dn_bench_train_params* params) 
   o.repeats = p.repeats;
   o.model_update = (p.rows & DN_BENCH_TRAIN_MODEL) != 0;
   o.policy_update = (p.rows & DN_BENCH_TRAIN_POLICY) != 0;
+  o.latent_sac_update = (p.rows & DN_BENCH_TRAIN_LATENT_SAC) != 0;
+  o.state_sac_update = (p.rows & DN_BENCH_TRAIN_STATE_SAC) != 0;
+  o.state_dim = p.state_dim;
   o.seed = p.seed;
   o.release_grads = p.release_grads != 0;
   if (p.settings_count > 0) require(p.settings, "dn_bench_train_params.settings");

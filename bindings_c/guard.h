@@ -50,15 +50,16 @@ inline void check_struct_size(uint32_t given, size_t known, const char* type) {
                           std::to_string(known) + " (set it to sizeof(" + type + "))");
 }
 
-// The same for a struct with fields appended since 0.1: `oldest` is 0.1's size (offsetof the first appended
-// field). Those two sizes are accepted; false means the caller's struct is 0.1's and the appended fields
-// take their defaults.
-inline bool check_struct_size_since(uint32_t given, size_t oldest, size_t known, const char* type) {
+// The same for a struct with fields appended since version `oldest_version` (0.1 unless told): `oldest` is
+// that version's size (offsetof the first appended field). Those two sizes are accepted; false means the
+// caller's struct is the older one and the appended fields take their defaults.
+inline bool check_struct_size_since(uint32_t given, size_t oldest, size_t known, const char* type,
+                                    const char* oldest_version = "0.1") {
   if (given == known) return true;
   if (given == oldest) return false;
   fail(DN_EVERSION, std::string(type) + ".struct_size is " + std::to_string(given) + ", this library knows " +
-                        std::to_string(oldest) + " (version 0.1) and " + std::to_string(known) + " (set it to sizeof(" +
-                        type + "))");
+                        std::to_string(oldest) + " (version " + oldest_version + ") and " + std::to_string(known) +
+                        " (set it to sizeof(" + type + "))");
 }
 
 // A caller-owned buffer of `given` elements must hold `needed`: DN_EBUFSIZE naming it otherwise.

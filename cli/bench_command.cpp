@@ -342,7 +342,7 @@ void print_comparison(const Comparison& c, bool json, bool train) {
     std::printf(", \"impl\": \"denoise_vs_pytorch\"}\n");
   } else {
     if (train)
-      std::printf("%-24s %3dx%-3d threads %d  ours %10.1f ms  torch %10.1f ms  ours/torch %.3f  peak RSS ours %.0f MiB, torch %.0f MiB%s\n",
+      std::printf("%-24s %4dx%-3d threads %d  ours %10.2f ms  torch %10.2f ms  ours/torch %.3f  peak RSS ours %.0f MiB, torch %.0f MiB%s\n",
                   c.name.c_str(), c.batch, c.chunk, c.threads, ours, torch, ratio, median(c.ours_rss), median(c.torch_rss),
                   roofline_text(c.flops, c.flops / ours * 1e-6, median(c.peak_fractions)).c_str());
     else
@@ -441,6 +441,7 @@ struct TrainBenchOptions {
   std::vector<int> threads{2};
   int repeats = 3;
   std::vector<std::string> rows{"model_update", "policy_update"};
+  int state_dim = 17;  // state_sac_update: env state length
   bool json = false;
   bool child = false;  // internal: measure in this process (the parent runs one child per row)
   bool keep_grads = false;
@@ -454,13 +455,20 @@ struct TrainBenchOptions {
 uint32_t train_row_bit(const std::string& name) {
   if (name == "model_update") return DN_BENCH_TRAIN_MODEL;
   if (name == "policy_update") return DN_BENCH_TRAIN_POLICY;
-  throw CliError("unknown row '" + name + "' (model_update, policy_update)");
+  if (name == "latent_sac_update") return DN_BENCH_TRAIN_LATENT_SAC;
+  if (name == "state_sac_update") return DN_BENCH_TRAIN_STATE_SAC;
+  throw CliError("unknown row '" + name + "' (model_update, policy_update, latent_sac_update, state_sac_update)");
 }
+
+constexpr uint32_t kSacRows = DN_BENCH_TRAIN_LATENT_SAC | DN_BENCH_TRAIN_STATE_SAC;
+
+// The PyTorch reference script of a row's case.
+const char* torch_script(uint32_t bit) { return (bit & kSacRows) ? "sac_torch.py" : "denoise_torch.py"; }
 
 // One text row of `bench train` (ours alone).
 void print_train_line(const std::string& name, int batch, int chunk, int threads, double ms, double ms_min,
                       double rss_mb, const std::string& roofline) {
-  std::printf("%-16s %3dx%-3d threads %d  %10.1f ms (min %.1f)  peak RSS %.0f MiB%s\n", name.c_str(), batch, chunk,
+  std::printf("%-17s %4dx%-3d threads %d  %10.2f ms (min %.2f)  peak RSS %.0f MiB%s\n", name.c_str(), batch, chunk,
               threads, ms, ms_min, rss_mb, roofline.c_str());
 }
 
@@ -498,6 +506,7 @@ dn_bench_train_params train_params(const TrainBenchOptions& o, int threads, int 
   p.repeats = o.repeats;
   p.rows = rows;
   p.release_grads = o.keep_grads ? 0 : 1;
+  p.state_dim = o.state_dim;
   settings.clear();
   for (const auto& s : o.settings) settings.push_back(s.c_str());
   p.settings = settings.data();
@@ -526,9 +535,10 @@ std::string run_train_row_child(const TrainBenchOptions& o, int threads, int bat
   const ssize_t n = readlink("/proc/self/exe", self.data(), self.size() - 1);
   if (n <= 0) throw CliError("cannot find this executable (/proc/self/exe) to run a child benchmark");
   std::string cmd = shell_quote(std::string(self.data(), static_cast<size_t>(n))) + " bench train --child --json" +
-                    " --preset " + shell_quote(o.preset) + " --batch " + std::to_string(batch) + " --chunk " +
-                    std::to_string(chunk) + " --threads " + std::to_string(threads) + " --repeats " +
-                    std::to_string(o.repeats) + " --rows " + row;
+                    " --preset " + shell_quote(o.preset) + " --threads " + std::to_string(threads) + " --repeats " +
+                    std::to_string(o.repeats) + " --rows " + row + " --state-dim " + std::to_string(o.state_dim);
+  if (batch > 0) cmd += " --batch " + std::to_string(batch);  // 0: the row's preset's (state_sac_update)
+  if (chunk > 0) cmd += " --chunk " + std::to_string(chunk);
   if (!o.model.empty()) cmd += " --model " + shell_quote(o.model);
   if (o.keep_grads) cmd += " --keep-grads";
   for (const auto& s : o.settings) cmd += " --set " + shell_quote(s);
@@ -551,9 +561,10 @@ struct TempDir {
   TempDir& operator=(const TempDir&) = delete;
 };
 
-void write_case(const TrainBenchOptions& o, int threads, int batch, int chunk, const std::string& path) {
+// The reference's input for `rows`: one SAC row's bit alone, or the model and policy updates' case.
+void write_case(const TrainBenchOptions& o, int threads, int batch, int chunk, uint32_t rows, const std::string& path) {
   std::vector<const char*> settings;
-  const dn_bench_train_params p = train_params(o, threads, batch, chunk, DN_BENCH_TRAIN_ALL, settings);
+  const dn_bench_train_params p = train_params(o, threads, batch, chunk, rows, settings);
   check(dn_bench_train_write_case(&p, path.c_str()));
 }
 
@@ -561,18 +572,25 @@ void run_train_bench(const TrainBenchOptions& o) {
   uint32_t bits = 0;
   for (const auto& r : o.rows) bits |= train_row_bit(r);
   if (!o.write_case.empty()) {
-    write_case(o, o.threads.front(), o.batch, o.chunk, o.write_case);
+    // One SAC row selected alone: its case; otherwise the model and policy updates' (C API errors on a mix).
+    write_case(o, o.threads.front(), o.batch, o.chunk, bits, o.write_case);
     std::fprintf(stderr, "wrote %s\n", o.write_case.c_str());
     return;
   }
   if (o.torch_check) {
-    // Our losses, gradient norms and updated parameters against the PyTorch reference's on one case.
+    // Our losses, gradient norms and updated parameters against the PyTorch reference's, one case per
+    // selected kind: the model and policy updates together, each SAC row alone.
     TempDir dir;
-    const std::string path = dir.path + "/case.safetensors";
-    write_case(o, o.threads.front(), o.batch, o.chunk, path);
-    const std::string out =
-        run_command(o.torch.command(1, "denoise_torch.py", "check " + shell_quote(path)));
-    std::printf("%s", out.c_str());
+    std::vector<uint32_t> cases;
+    if (bits & (DN_BENCH_TRAIN_MODEL | DN_BENCH_TRAIN_POLICY)) cases.push_back(DN_BENCH_TRAIN_ALL);
+    for (uint32_t bit : {DN_BENCH_TRAIN_LATENT_SAC, DN_BENCH_TRAIN_STATE_SAC})
+      if (bits & bit) cases.push_back(bit);
+    for (uint32_t rows : cases) {
+      const std::string path = dir.path + "/case-" + std::to_string(rows) + ".safetensors";
+      write_case(o, o.threads.front(), o.batch, o.chunk, rows, path);
+      const std::string out = run_command(o.torch.command(1, torch_script(rows), "check " + shell_quote(path)));
+      std::printf("%s", out.c_str());
+    }
     return;
   }
   for (const auto& s : o.settings)
@@ -582,22 +600,36 @@ void run_train_bench(const TrainBenchOptions& o) {
     for (int threads : o.threads) run_train_rows_here(o, threads, o.batch, o.chunk, bits, o.json);
     return;
   }
-  // Configurations: the given batch x chunk, or 50 x 50 and the quick preset's (16 x 32).
+  // Configurations: the given batch x chunk, or 50 x 50 and the quick preset's (16 x 32); the state SAC row
+  // takes its preset's state-SAC batch (B x 2) unless --batch or --chunk is given.
   std::vector<std::pair<int, int>> shapes;
-  if (o.batch > 0 || o.chunk > 0)
+  const bool given_shape = o.batch > 0 || o.chunk > 0;
+  if (given_shape)
     shapes.emplace_back(o.batch > 0 ? o.batch : 50, o.chunk > 0 ? o.chunk : 50);
   else
     shapes = {{50, 50}, {16, 32}};
   std::vector<Comparison> rows;
   for (int threads : o.threads)
-    for (const auto& [b, l] : shapes)
-      for (const auto& r : o.rows) rows.emplace_back(r, b * l, threads, b, l);
+    for (size_t shape = 0; shape < shapes.size(); ++shape)
+      for (const auto& r : o.rows) {
+        if (r != "state_sac_update" || given_shape)
+          rows.emplace_back(r, int64_t{shapes[shape].first} * shapes[shape].second, threads, shapes[shape].first,
+                            shapes[shape].second);
+        else if (shape == 0)
+          rows.emplace_back(r, 0, threads, 0, 0);  // the shape comes back with the row
+      }
   const int rounds = o.torch.enabled ? o.rounds : 1;
   TempDir cases;  // the reference's input, one case per batch shape
   int machine_line_threads = 0;  // the thread count whose machine line was printed last
   for (int round = 0; round < rounds; ++round)
     for (auto& c : rows) {
       const std::string ours = run_train_row_child(o, c.threads, c.batch, c.chunk, c.name);
+      if (c.batch == 0) {
+        // The row's own shape, which the reference's case below is then written for.
+        c.batch = static_cast<int>(json_number(ours, "batch"));
+        c.chunk = static_cast<int>(json_number(ours, "chunk"));
+        c.frames = int64_t{c.batch} * c.chunk;
+      }
       c.ours.push_back(json_number(ours, "ms"));
       c.ours_rss.push_back(json_number(ours, "peak_rss_mb"));
       c.flops = json_number(ours, "flops");
@@ -617,23 +649,28 @@ void run_train_bench(const TrainBenchOptions& o) {
         continue;
       }
       // The reference runs the same networks, settings and batch: the case our side writes for the shape.
-      const std::string case_path = cases.path + "/case-" + std::to_string(c.batch) + "x" + std::to_string(c.chunk) + ".safetensors";
-      if (access(case_path.c_str(), R_OK) != 0) write_case(o, c.threads, c.batch, c.chunk, case_path);
-      const std::string mode = c.name == "model_update" ? "model" : "policy";
-      const auto ms = [](const std::string& out) {
-        return 1000.0 * json_number(last_line_with(out, "RESULT ", "denoise_torch.py"), "median_s");
+      // The model and policy rows share one case per shape; a SAC row has its own.
+      const uint32_t bit = train_row_bit(c.name);
+      const uint32_t case_rows = (bit & kSacRows) ? bit : DN_BENCH_TRAIN_ALL;
+      const char* script = torch_script(bit);
+      const std::string case_path = cases.path + "/case-" + std::to_string(case_rows) + "-" + std::to_string(c.batch) + "x" +
+                                    std::to_string(c.chunk) + ".safetensors";
+      if (access(case_path.c_str(), R_OK) != 0) write_case(o, c.threads, c.batch, c.chunk, case_rows, case_path);
+      const std::string mode = c.name == "model_update" ? "model" : c.name == "policy_update" ? "policy" : "sac";
+      const auto ms = [script](const std::string& out) {
+        return 1000.0 * json_number(last_line_with(out, "RESULT ", script), "median_s");
       };
       const std::string out = o.torch.fastest(
-          c.threads, "denoise_torch.py",
+          c.threads, script,
           "time " + shell_quote(case_path) + " --mode " + mode + " --threads " + std::to_string(c.threads) +
               " --repeats " + std::to_string(o.torch.repeats > 0 ? o.torch.repeats : o.repeats),
           ms);
-      const std::string line = last_line_with(out, "RESULT ", "denoise_torch.py");
+      const std::string line = last_line_with(out, "RESULT ", script);
       c.torch.push_back(ms(out));
       c.torch_rss.push_back(json_number(line, "peak_rss_mib"));
       c.ratios.push_back(c.ours.back() / c.torch.back());
       if (!o.json)
-        std::fprintf(stderr, "round %d: %s %dx%d threads %d: ours %.1f ms (%.0f MiB), torch %.1f ms (%.0f MiB): %.3f\n",
+        std::fprintf(stderr, "round %d: %s %dx%d threads %d: ours %.2f ms (%.0f MiB), torch %.2f ms (%.0f MiB): %.3f\n",
                      round + 1, c.name.c_str(), c.batch, c.chunk, c.threads, c.ours.back(), c.ours_rss.back(),
                      c.torch.back(), c.torch_rss.back(), c.ratios.back());
     }
@@ -679,7 +716,8 @@ void add_bench_command(CLI::App& app) {
 
   auto train_opts = std::make_shared<TrainBenchOptions>();
   auto* train = bench->add_subcommand(
-      "train", "One world-model update and one policy update (default: at 50x50 and at the quick preset's 16x32)");
+      "train", "One world-model update and one policy update (default: at 50x50 and at the quick preset's 16x32), "
+               "and on request one latent or state SAC update");
   train->add_option("--batch", train_opts->batch, "Chunks per batch B")->check(CLI::Range(1, 100000));
   train->add_option("--chunk", train_opts->chunk, "Steps per chunk L")->check(CLI::Range(2, 100000));
   train->add_option("--preset", train_opts->preset, "Network configuration preset")->capture_default_str();
@@ -691,8 +729,14 @@ void add_bench_command(CLI::App& app) {
   train->add_option("--repeats", train_opts->repeats, "Timed updates per row (the median is reported)")
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
-  train->add_option("--rows", train_opts->rows, "Rows to run: model_update, policy_update")
+  train->add_option("--rows", train_opts->rows,
+                    "Rows to run: model_update, policy_update, latent_sac_update (policy.kind=sac on the preset's "
+                    "world model, batch x chunk signal features), state_sac_update (the preset's --model state SAC "
+                    "and its batch unless --batch/--chunk)")
       ->delimiter(',')
+      ->capture_default_str();
+  train->add_option("--state-dim", train_opts->state_dim, "state_sac_update: env state length (17: cheetah)")
+      ->check(CLI::Range(1, 100000))
       ->capture_default_str();
   train->add_option("--set", train_opts->settings, "Config setting key=value on the preset (repeatable)");
   train->add_option("--write-case", train_opts->write_case,

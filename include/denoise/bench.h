@@ -34,8 +34,9 @@ DN_BEGIN_DECL
 typedef struct dn_bench_row {
   uint32_t struct_size;
   const char* name;     /* "encoder_decoder_fwd_bwd", "gru_mlp_fwd_bwd", "matmul_1024", "model_update",
-                           "policy_update" */
-  int64_t frames;       /* frames (images or sequence steps) per timed run: batch * chunk for training rows */
+                           "policy_update", "latent_sac_update", "state_sac_update" */
+  int64_t frames;       /* frames (images or sequence steps) per timed run: batch * chunk for training rows
+                           (SAC rows: steps of the batch, (chunk - 1) * batch transitions) */
   int32_t threads;      /* worker threads */
   int32_t batch;        /* training rows: chunks per batch B */
   int32_t chunk;        /* training rows: steps per chunk L */
@@ -91,7 +92,15 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
 /* Rows of dn_bench_train_run, as bits of dn_bench_train_params.rows. */
 #define DN_BENCH_TRAIN_MODEL 1u  /* "model_update": world-model forward, backward, clip and Adam */
 #define DN_BENCH_TRAIN_POLICY 2u /* "policy_update": 15-step imagination from every posterior state, actor and value updates */
-#define DN_BENCH_TRAIN_ALL 3u
+#define DN_BENCH_TRAIN_ALL 3u    /* the two rows of a training iteration (the default); the SAC rows are opt-in */
+/* Added in 0.4.0: one SAC update on a fixed synthetic batch, as the trainer runs it (Q, actor and temperature
+ * Adam steps, Polyak targets per the config's interval). */
+#define DN_BENCH_TRAIN_LATENT_SAC 4u /* "latent_sac_update": policy.kind=sac on the preset's world model, on
+                                        batch x chunk signal features (N(0, 1)) and actions; the rewards are
+                                        the family's r_x of the next features, computed inside the update */
+#define DN_BENCH_TRAIN_STATE_SAC 8u  /* "state_sac_update": the state-SAC config of `--model state` for the
+                                        preset (paper: 2 x 1024, batch 1024; others: 2 x 256, batch 256; chunk
+                                        2; batch and chunk override them) on env states of state_dim values */
 
 /* Options of dn_bench_train_run. Initialise with dn_bench_train_params_init, then change fields. */
 typedef struct dn_bench_train_params {
@@ -111,13 +120,16 @@ typedef struct dn_bench_train_params {
   const char* const* settings; /* Nullable: settings_count "key=value" config settings (as dn_trainer_params),
                                   applied after batch and chunk, e.g. "model.cnn_depth=16" */
   size_t settings_count;
+  /* Appended in 0.4.0 (a struct of 0.3's size, without it, is still accepted and means the default): */
+  int32_t state_dim;      /* DN_BENCH_TRAIN_STATE_SAC: length of the synthetic env states; default 17 (cheetah) */
 } dn_bench_train_params;
 
 /* Set params to the defaults (struct_size included). */
 DN_API void dn_bench_train_params_init(dn_bench_train_params* params);
 
 /* One world-model update and one policy update on synthetic uint8 batches of batch x chunk frames (64x64),
- * timed as in training; one row each through on_row (not NULL). The GEMM peak of the rows' roofline
+ * and the SAC updates rows selects, timed as in training; one row each through on_row (not NULL), in the
+ * order of their bits. The GEMM peak of the rows' roofline
  * fields is measured first (about a second; VmHWM restarts after it). peak_rss_mb is the process's VmHWM after
  * the row, so run one configuration per process to attribute it (a policy row run alone restarts VmHWM
  * after the untimed forward pass that makes its start states). params may be NULL (defaults). Errors:
@@ -125,13 +137,17 @@ DN_API void dn_bench_train_params_init(dn_bench_train_params* params);
 DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_bench_row_fn on_row, void* user_data);
 
 /* Writes the input of the PyTorch reference (bench/torch/denoise_torch.py, installed under
- * share/denoise/torch) for the configuration of params (rows, repeats and release_grads are ignored) to
+ * share/denoise/torch) for the configuration of params (repeats and release_grads are ignored) to
  * the safetensors file `path` (not NULL; replaced if it exists): the networks' parameters before and after
  * one world-model update and one policy update run as dn_bench_train_run times them, the synthetic batch,
  * the policy's start states, and as metadata the resolved config, the seed of the noise stream and our
  * loss terms and gradient norms. The reference checks its own losses against these and times its updates
- * on the same case. Added in 0.3.0. Errors: as dn_bench_train_run, and DN_EIO when the file cannot be
- * written. Not thread-safe with other benchmark calls (it sets the worker-thread count). */
+ * on the same case. Added in 0.3.0. Since 0.4.0, rows with one SAC bit alone (DN_BENCH_TRAIN_LATENT_SAC or
+ * DN_BENCH_TRAIN_STATE_SAC) writes that row's case instead, for bench/torch/sac_torch.py: the networks
+ * before and after one SAC update, its batch and our SAC losses (metadata "case" is the row's name); other
+ * rows values write the case above. Errors: as dn_bench_train_run, DN_EINVAL for a SAC bit together with
+ * another bit, and DN_EIO when the file cannot be written. Not thread-safe with other benchmark calls (it
+ * sets the worker-thread count). */
 DN_API dn_status dn_bench_train_write_case(const dn_bench_train_params* params, const char* path);
 
 DN_END_DECL

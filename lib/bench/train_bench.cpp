@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <optional>
 #include <vector>
 
 #include "core/error.h"
@@ -42,6 +43,22 @@ bool reset_peak_rss() {
 
 namespace {
 
+// The configuration of a row: the preset, a model variant ("" keeps the preset's), `fixed` settings of the
+// row, then the options' batch, chunk and settings; resolved and validated.
+Config bench_config(const TrainBenchOptions& o, const std::string& variant, const std::vector<std::string>& fixed) {
+  if (o.threads < 1 || o.repeats < 1 || o.action_dim < 1)
+    fail(DN_EINVAL, "bench train: threads, repeats and action_dim must be >= 1");
+  Config config = Config::preset(o.preset);
+  if (!variant.empty()) config.apply_model_variant(variant, o.preset);
+  for (const auto& s : fixed) config.set(s);
+  if (o.batch > 0) config.set("train.batch_size", std::to_string(o.batch));
+  if (o.chunk > 0) config.set("train.chunk_length", std::to_string(o.chunk));
+  for (const auto& s : o.settings) config.set(s);
+  config.resolve_env_defaults();
+  config.validate();
+  return config;
+}
+
 // One benchmark configuration: the networks, their optimisers and a synthetic batch, built from the
 // options alone (seeded), so the PyTorch reference can be given the same case (write_torch_case).
 struct BenchCase {
@@ -55,15 +72,7 @@ struct BenchCase {
   Rng noise_rng;
 
   explicit BenchCase(const TrainBenchOptions& o) {
-    if (o.threads < 1 || o.repeats < 1 || o.action_dim < 1)
-      fail(DN_EINVAL, "bench train: threads, repeats and action_dim must be >= 1");
-    config = Config::preset(o.preset);
-    if (!o.model.empty()) config.apply_model_variant(o.model, o.preset);
-    if (o.batch > 0) config.set("train.batch_size", std::to_string(o.batch));
-    if (o.chunk > 0) config.set("train.chunk_length", std::to_string(o.chunk));
-    for (const auto& s : o.settings) config.set(s);
-    config.resolve_env_defaults();
-    config.validate();
+    config = bench_config(o, o.model, {});
     B = config.get_int("train.batch_size");
     L = config.get_int("train.chunk_length");
     nets = std::make_unique<Networks>(config, o.action_dim, S);
@@ -92,18 +101,91 @@ struct BenchCase {
   }
 };
 
-}  // namespace
+// The configuration of a SAC row: the preset's state variant, or the preset (and --model) with policy.kind = sac.
+Config sac_config(const TrainBenchOptions& o, bool state) {
+  if (state && o.state_dim < 1) fail(DN_EINVAL, "bench train: state_dim must be >= 1");
+  return state ? bench_config(o, "state", {}) : bench_config(o, o.model, {"policy.kind=sac"});
+}
 
-bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(const TrainBenchRow&)>& on_row) {
-  BenchCase c(o);
-  const double peak = nn::measure_gemm_peak_gflops(o.threads);
-  reset_peak_rss();  // the peak's matrices are not the rows' memory
+// A SAC row's case: the learner and a fixed synthetic batch of L x B steps, as the trainer hands
+// them to PolicyLearner::update. Latent SAC (policy.kind = sac on the preset's world model): signal
+// features [L * B, signal] drawn N(0, 1), the rewards are the family's r_x of the next features (computed
+// inside the update). State SAC (apply_model_variant("state")): env states [L * B, state_dim] N(0, 1) and
+// env rewards U(0, 1). Actions U(-1, 1) for both.
+struct SacCase {
+  bool state = false;
+  Config config;
+  int64_t B = 0, L = 0, F = 0, A = 0;
+  std::unique_ptr<Networks> nets;
+  std::vector<float> signal, actions, rewards;
+  Rng noise_rng;
+
+  SacCase(const TrainBenchOptions& o, bool state_sac) : state(state_sac), A(o.action_dim) {
+    config = sac_config(o, state);
+    B = config.get_int("train.batch_size");
+    L = config.get_int("train.chunk_length");
+    nets = std::make_unique<Networks>(config, A, BenchCase::S, state ? o.state_dim : 0);
+    F = state ? o.state_dim : nets->model->signal_size();
+    Rng data_rng(derive_seed(o.seed, 102));
+    noise_rng.reseed(derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise)));
+    signal.resize(static_cast<size_t>(L * B * F));
+    actions.resize(static_cast<size_t>(L * B * A));
+    rewards.resize(static_cast<size_t>(L * B));
+    for (auto& v : signal) v = static_cast<float>(data_rng.normal());
+    for (auto& a : actions) a = static_cast<float>(data_rng.uniform(-1.0, 1.0));
+    for (auto& r : rewards) r = static_cast<float>(data_rng.uniform());
+  }
+  const char* name() const { return state ? "state_sac_update" : "latent_sac_update"; }
+  model::Metrics update(nn::Tape& tape) {
+    return nets->policy->update(tape, agent::PolicyBatch{L, B, signal.data(), actions.data(), state ? rewards.data() : nullptr},
+                                noise_rng);
+  }
+};
+
+double term(const model::Metrics& m, const std::string& name) {
+  for (const auto& [n, v] : m)
+    if (n == name) return v;
+  return 0.0;  // a term this family or learner does not have
+}
+
+std::string number(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return std::string(buf);
+}
+
+// The SAC reference's case (bench/torch/sac_torch.py): see write_torch_case.
+void write_sac_case(const TrainBenchOptions& o, bool state, const std::string& path) {
+  SacCase c(o, state);
   nn::set_num_threads(o.threads);
+  std::vector<std::pair<std::string, nn::Tensor>> before;
+  for (const auto& [name, t] : c.nets->parameter_tensors()) before.emplace_back("before." + name, *t);
+  const uint64_t noise_seed = derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise));
   nn::Tape tape;
   tape.set_release_grads(o.release_grads);
-  auto emit = [&](const char* name, const nn::Timing& t) {
-    return on_row(TrainBenchRow{name, c.B, c.L, o.threads, o.repeats, t.median, t.min, peak_rss_mb(), t.flops, peak});
-  };
+  const model::Metrics m = c.update(tape);
+  const nn::Tensor signal(nn::Shape{c.L * c.B, c.F}, c.signal), actions(nn::Shape{c.L, c.B, c.A}, c.actions),
+      rewards(nn::Shape{c.L, c.B}, c.rewards);
+  nn::TensorRefs tensors{{"sac.signal", &signal}, {"batch.actions", &actions}, {"batch.rewards", &rewards}};
+  for (const auto& [name, t] : before) tensors.emplace_back(name, &t);
+  for (const auto& [name, t] : c.nets->parameter_tensors()) tensors.emplace_back("after." + name, t);
+  nn::Metadata meta{{"case", c.name()},
+                    {"config", c.config.to_toml()},
+                    {"action_dim", std::to_string(c.A)},
+                    {"state_dim", std::to_string(state ? c.F : 0)},
+                    {"image_size", std::to_string(BenchCase::S)},
+                    {"noise_seed", std::to_string(noise_seed)}};
+  for (const char* key : {"q_loss", "actor_loss", "alpha_loss", "alpha", "q_mean", "target_mean", "log_prob", "reward"})
+    meta.emplace(std::string("sac.") + key, number(term(m, std::string("policy/") + key)));
+  meta.emplace("sac.actor_grad_norm", number(term(m, "grad_norm/actor")));
+  meta.emplace("sac.q_grad_norm", number(term(m, "grad_norm/q")));
+  nn::save_safetensors(path, tensors, meta);
+}
+
+// The model_update and policy_update rows of one BenchCase.
+template <class Emit>
+bool run_iteration_rows(const TrainBenchOptions& o, BenchCase& c, nn::Tape& tape, const Emit& emit_row) {
+  auto emit = [&](const char* name, const nn::Timing& t) { return emit_row(name, c.B, c.L, t); };
   if (o.model_update) {
     if (!emit("model_update", nn::time_runs(o.repeats, [&] { c.model_update(tape); }))) return false;
   } else if (o.policy_update) {
@@ -116,11 +198,10 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
     }
     reset_peak_rss();
   }
-  if (o.policy_update && !emit("policy_update", nn::time_runs(o.repeats, [&] { c.policy_update(tape); }))) return false;
-  return true;
+  return !o.policy_update || emit("policy_update", nn::time_runs(o.repeats, [&] { c.policy_update(tape); }));
 }
 
-void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
+void write_iteration_case(const TrainBenchOptions& o, const std::string& path) {
   BenchCase c(o);
   nn::set_num_threads(o.threads);
   // Parameters before the updates, copied (the updates change them in place).
@@ -132,11 +213,6 @@ void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
   const model::ModelStep r = c.model_update(tape);
   const nn::Tensor start(nn::Shape{c.L * c.B, c.nets->model->signal_size()}, c.start_features);
   const model::Metrics p = c.policy_update(tape);
-  auto term = [](const model::Metrics& m, const std::string& name) {
-    for (const auto& [n, v] : m)
-      if (n == name) return v;
-    return 0.0;  // a term this family or learner does not have
-  };
 
   const int64_t A = o.action_dim, S = BenchCase::S;
   const nn::Tensor images(nn::Shape{c.L * c.B, 3, S, S}, c.batch.images), actions(nn::Shape{c.L, c.B, A}, c.batch.actions),
@@ -145,11 +221,6 @@ void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
                          {"policy.start", &start}};
   for (const auto& [name, t] : before) tensors.emplace_back(name, &t);
   for (const auto& [name, t] : c.nets->parameter_tensors()) tensors.emplace_back("after." + name, t);
-  auto number = [](double v) {
-    char buf[40];
-    std::snprintf(buf, sizeof buf, "%.17g", v);
-    return std::string(buf);
-  };
   nn::Metadata meta{{"config", c.config.to_toml()},
                     {"action_dim", std::to_string(A)},
                     {"image_size", std::to_string(S)},
@@ -168,6 +239,42 @@ void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
                     {"policy.imagined_reward", number(term(p, "policy/imagined_reward"))},
                     {"policy.entropy", number(term(p, "policy/entropy"))}};
   nn::save_safetensors(path, tensors, meta);
+}
+
+}  // namespace
+
+bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(const TrainBenchRow&)>& on_row) {
+  // Every selected row's configuration is checked before the first is timed.
+  std::optional<BenchCase> iteration;
+  if (o.model_update || o.policy_update) iteration.emplace(o);
+  if (o.latent_sac_update) sac_config(o, false);
+  if (o.state_sac_update) sac_config(o, true);
+  const double peak = nn::measure_gemm_peak_gflops(o.threads);
+  reset_peak_rss();  // the peak's matrices are not the rows' memory
+  nn::set_num_threads(o.threads);
+  nn::Tape tape;
+  tape.set_release_grads(o.release_grads);
+  auto emit = [&](const char* name, int64_t B, int64_t L, const nn::Timing& t) {
+    return on_row(TrainBenchRow{name, B, L, o.threads, o.repeats, t.median, t.min, peak_rss_mb(), t.flops, peak});
+  };
+  if (iteration && !run_iteration_rows(o, *iteration, tape, emit)) return false;
+  iteration.reset();
+  for (bool state : {false, true}) {
+    if (!(state ? o.state_sac_update : o.latent_sac_update)) continue;
+    SacCase c(o, state);
+    if (!emit(c.name(), c.B, c.L, nn::time_runs(o.repeats, [&] { c.update(tape); }))) return false;
+  }
+  return true;
+}
+
+void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
+  if (o.latent_sac_update || o.state_sac_update) {
+    if (o.model_update || o.policy_update || (o.latent_sac_update && o.state_sac_update))
+      fail(DN_EINVAL, "bench train: a PyTorch case is of one SAC row alone, or of the model and policy updates");
+    write_sac_case(o, o.state_sac_update, path);
+    return;
+  }
+  write_iteration_case(o, path);
 }
 
 }  // namespace dn::bench

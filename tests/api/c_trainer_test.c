@@ -69,6 +69,25 @@ static void* play_episode(void* arg) {
   return NULL;
 }
 
+/* The SAC rows' names and shapes, in order. */
+struct sac_rows {
+  int count;
+  char names[2][32];
+  int32_t batch[2], chunk[2];
+};
+
+static int32_t record_sac_row(const dn_bench_row* row, void* user) {
+  struct sac_rows* seen = (struct sac_rows*)user;
+  EXPECT(row->flops > 0 && row->ms > 0 && row->frames == (int64_t)row->batch * row->chunk);
+  if (seen->count < 2) {
+    snprintf(seen->names[seen->count], sizeof seen->names[0], "%s", row->name);
+    seen->batch[seen->count] = row->batch;
+    seen->chunk[seen->count] = row->chunk;
+  }
+  ++seen->count;
+  return 0;
+}
+
 static int32_t count_row(const dn_bench_row* row, void* user) {
   /* 0.3.0 rows carry the roofline: the counted FLOPs, the peak measured in the same call, their ratio. */
   if (row->struct_size >= sizeof(dn_bench_row)) {
@@ -169,6 +188,37 @@ int main(void) {
         fclose(f);
       }
       remove(case_path);
+    }
+
+    /* The SAC rows (0.4.0): selected by their bits, in bit order, each with its own batch shape (the state
+     * row's from the debug preset's --model state: 32 x 2); a 0.3-sized struct, without state_dim, still
+     * runs them; a case of a SAC row and another row is refused. */
+    {
+      struct sac_rows seen;
+      memset(&seen, 0, sizeof seen);
+      bp.settings = NULL;
+      bp.settings_count = 0;
+      bp.rows = DN_BENCH_TRAIN_LATENT_SAC | DN_BENCH_TRAIN_STATE_SAC;
+      EXPECT(bp.state_dim == 17);
+      bp.state_dim = 0;
+      EXPECT(dn_bench_train_run(&bp, record_sac_row, &seen) == DN_EINVAL);
+      EXPECT(contains(dn_last_error(), "state_dim"));
+      bp.state_dim = 17;
+      EXPECT(dn_bench_train_run(&bp, record_sac_row, &seen) == DN_OK && seen.count == 2);
+      EXPECT(strcmp(seen.names[0], "latent_sac_update") == 0 && seen.batch[0] == 4 && seen.chunk[0] == 8);
+      EXPECT(strcmp(seen.names[1], "state_sac_update") == 0 && seen.batch[1] == 32 && seen.chunk[1] == 2);
+      bp.struct_size = (uint32_t)offsetof(dn_bench_train_params, state_dim);
+      bp.rows = DN_BENCH_TRAIN_STATE_SAC;
+      bp.state_dim = 0; /* beyond a 0.3 struct: not read */
+      seen.count = 0;
+      EXPECT(dn_bench_train_run(&bp, record_sac_row, &seen) == DN_OK && seen.count == 1);
+      bp.struct_size = (uint32_t)offsetof(dn_bench_train_params, state_dim) - 8;
+      EXPECT(dn_bench_train_run(&bp, record_sac_row, &seen) == DN_EVERSION);
+      bp.struct_size = sizeof bp;
+      bp.state_dim = 17;
+      bp.rows = DN_BENCH_TRAIN_STATE_SAC | DN_BENCH_TRAIN_POLICY;
+      EXPECT(dn_bench_train_write_case(&bp, "/nonexistent-dir/case.safetensors") == DN_EINVAL);
+      EXPECT(contains(dn_last_error(), "SAC"));
     }
   }
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The PyTorch reference (bench/torch/denoise_torch.py, found by the CLI in share/denoise/torch beside bin/)
-# computes our losses, gradient norms and updated parameters on the same case, for every network variant the
-# configs reach. Skipped (exit 77) where Debian's python3-torch is absent: it is a yardstick, not a dependency.
+# The PyTorch references (bench/torch/denoise_torch.py for the model and policy updates, sac_torch.py for the
+# latent and state SAC updates; found by the CLI in share/denoise/torch beside bin/) compute our losses,
+# gradient norms and updated parameters on the same case, for every network variant and SAC loss the configs
+# reach. Skipped (exit 77) where Debian's python3-torch is absent: it is a yardstick, not a dependency.
 # Usage: torch_reference_test.sh DENOISE
 set -euo pipefail
 denoise=$1
@@ -11,10 +12,22 @@ if ! /usr/bin/python3 -c 'import torch' 2>/dev/null; then
 fi
 check() {
   echo "== $*"
-  out=$("$denoise" bench train --threads 1 --batch 2 --chunk 6 "$@" --torch-check)
+  out=$("$denoise" bench train --threads 1 --batch 2 --chunk 6 "$@" --torch-check 2>&1) ||
+    { echo "$out"; echo "mismatch with the PyTorch reference: $*"; exit 1; }
   echo "$out" | grep -E "FAIL|check:" || true
   echo "$out" | grep -q "denoise_torch check: losses, gradient norms and updated parameters agree" ||
     { echo "$out"; echo "mismatch with the PyTorch reference: $*"; exit 1; }
+}
+# The SAC rows: one case per row, each must agree ($1: how many rows are given).
+check_sac() {
+  local n=$1
+  shift
+  echo "== $*"
+  out=$("$denoise" bench train --threads 1 --batch 2 --chunk 6 "$@" --torch-check 2>&1) ||
+    { echo "$out"; echo "mismatch with the SAC reference: $*"; exit 1; }
+  echo "$out" | grep -E "FAIL|check:|max abs" || true
+  [ "$(echo "$out" | grep -c "sac_torch check: losses, gradient norms and updated parameters agree")" = "$n" ] ||
+    { echo "$out"; echo "mismatch with the SAC reference: $*"; exit 1; }
 }
 check --preset debug
 check --preset quick
@@ -22,6 +35,15 @@ check --preset quick --set model.cnn_activation=elu --set model.cnn_norm=channel
 check --preset quick --model dreamer
 check --preset debug --set model.z.belief_size=8 --set model.z.state_size=3 --set model.kl.balance=0.8 \
   --set model.kl.beta_free_nats_x=0.25 --set model.reward_scale=10
+# Latent SAC (the official code's losses, scaled tanh-Normal actor, ELU) and state SAC (pytorch_sac's: clipped
+# log std, ReLU, summed Q MSEs, the alpha loss on alpha; paper: orthogonal init, targets every 2 updates).
+check_sac 2 --preset debug --rows latent_sac_update,state_sac_update
+check_sac 1 --preset quick --model dreamer --rows latent_sac_update --set policy.sac.grad_clip=0.5 \
+  --set policy.sac.init_alpha=0.3 --set policy.sac.official_target_logprob=false
+check_sac 1 --preset paper --rows state_sac_update
+check_sac 1 --preset debug --rows state_sac_update --set policy.sac.actor=scaled --set policy.sac.activation=elu \
+  --set policy.sac.q_loss=half --set policy.sac.alpha_loss=log_alpha --set policy.sac.official_target_logprob=true \
+  --set policy.sac.init_alpha=2 --set policy.sac.target_update_interval=3
 # A broken reference is caught: a 1% change of the latent min std fails the check.
 case=$(mktemp -d)
 trap 'rm -rf "$case"' EXIT
@@ -31,4 +53,15 @@ sed 's/return mean, F.softplus(raw) + self.min_std$/return mean, F.softplus(raw)
 if /usr/bin/python3 "$case/bad.py" check "$case/case.safetensors" > "$case/out" 2>&1; then
   cat "$case/out"; echo "the check passed a reference with another min std"; exit 1
 fi
-echo "torch_reference_test: the PyTorch reference agrees on 5 configurations and catches a changed one"
+# ... and a broken SAC reference: the clipped actor's lower log std bound -5 moved by 1%.
+"$denoise" bench train --preset debug --threads 1 --batch 2 --chunk 6 --rows state_sac_update \
+  --write-case "$case/sac.safetensors" 2>/dev/null
+mkdir "$case/badsac"
+cp "$(dirname "$ref")/denoise_torch.py" "$case/badsac/"
+sed 's/self.log_std_min, self.log_std_max = -5.0, 2.0/self.log_std_min, self.log_std_max = -5.05, 2.0/' \
+  "$(dirname "$ref")/sac_torch.py" > "$case/badsac/sac_torch.py"
+cmp -s "$(dirname "$ref")/sac_torch.py" "$case/badsac/sac_torch.py" && { echo "the SAC sed did not apply"; exit 1; }
+if /usr/bin/python3 "$case/badsac/sac_torch.py" check "$case/sac.safetensors" > "$case/out" 2>&1; then
+  cat "$case/out"; echo "the SAC check passed a reference with another log std bound"; exit 1
+fi
+echo "torch_reference_test: the PyTorch references agree on 5 model/policy and 5 SAC configurations and catch changed ones"
