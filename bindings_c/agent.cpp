@@ -41,6 +41,16 @@ void reset_acting(const dn::train::LoadedAgent& a, dn::agent::ActingState& actin
     acting.reset(*a.nets->model);
 }
 
+// The agent behind an act call, after the checks both act calls share.
+const dn::train::LoadedAgent& acting_agent(const dn_agent* agent, const dn_agent_state* state, const void* observation,
+                                           const char* observation_name) {
+  require(agent, "agent");
+  require(state, "state");
+  require(observation, observation_name);
+  if (state->agent != agent) dn::fail(DN_EINVAL, "the state was created for another agent");
+  return *agent->impl;
+}
+
 void check_action(const dn::train::LoadedAgent& a, const float* action, size_t action_dim) {
   require(action, "action");
   if (action_dim != static_cast<size_t>(a.env_info.action_dim))
@@ -129,11 +139,7 @@ DN_API dn_status dn_agent_state_reset(dn_agent_state* state) {
 DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, const uint8_t* obs, size_t obs_size,
                               int32_t mode, float* action, size_t action_dim) {
   return guard(__func__, [&] {
-    require(agent, "agent");
-    require(state, "state");
-    require(obs, "obs");
-    if (state->agent != agent) dn::fail(DN_EINVAL, "the state was created for another agent");
-    const auto& a = *agent->impl;
+    const auto& a = acting_agent(agent, state, obs, "obs");
     if (a.nets->acts_on_state())
       dn::fail(DN_EINVAL, "this agent acts on the env's state (model.kind = state): use dn_agent_act_state");
     const size_t needed = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
@@ -149,11 +155,7 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
 DN_API dn_status dn_agent_act_state(const dn_agent* agent, dn_agent_state* state, const double* env_state, size_t n,
                                     int32_t mode, float* action, size_t action_dim) {
   return guard(__func__, [&] {
-    require(agent, "agent");
-    require(state, "state");
-    require(env_state, "env_state");
-    if (state->agent != agent) dn::fail(DN_EINVAL, "the state was created for another agent");
-    const auto& a = *agent->impl;
+    const auto& a = acting_agent(agent, state, env_state, "env_state");
     if (!a.nets->acts_on_state())
       dn::fail(DN_EINVAL, "this agent acts on images (model.kind = " + a.settings.model_kind + "): use dn_agent_act");
     check_buffer(n, static_cast<size_t>(a.env_info.state_dim), "env_state");
