@@ -73,8 +73,8 @@ struct BenchCase {
 
   explicit BenchCase(const TrainBenchOptions& o) {
     config = bench_config(o, o.model, {});
-    B = config.get_int("train.batch_size");
-    L = config.get_int("train.chunk_length");
+    B = train::run_settings(config).train.batch_size;
+    L = train::run_settings(config).train.chunk_length;
     nets = std::make_unique<Networks>(config, o.action_dim, S);
     Rng data_rng(derive_seed(o.seed, 101));
     noise_rng.reseed(derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise)));
@@ -122,8 +122,8 @@ struct SacCase {
 
   SacCase(const TrainBenchOptions& o, bool state_sac) : state(state_sac), A(o.action_dim) {
     config = sac_config(o, state);
-    B = config.get_int("train.batch_size");
-    L = config.get_int("train.chunk_length");
+    B = train::run_settings(config).train.batch_size;
+    L = train::run_settings(config).train.chunk_length;
     nets = std::make_unique<Networks>(config, A, BenchCase::S, state ? o.state_dim : 0);
     F = state ? o.state_dim : nets->model->signal_size();
     Rng data_rng(derive_seed(o.seed, 102));
