@@ -37,6 +37,6 @@ for json in "$out"/*/eval100.json; do
                           if (match($0, /"return_std": [-0-9.e+]*/)) s = substr($0, RSTART + 14, RLENGTH - 14)
                           if (match($0, /"random_mean": [-0-9.e+]*/)) r = substr($0, RSTART + 15, RLENGTH - 15)
                           if (match($0, /"env_steps": [0-9]*/)) n = substr($0, RSTART + 13, RLENGTH - 13) }
-    FILENAME ~ /metrics/ { if (match($0, /"time\/wall_s":[0-9.e+]*/)) w += substr($0, RSTART + 13, RLENGTH - 13) }
+    FILENAME ~ /metrics/ { if (match($0, /"time\/wall_s":[0-9.e+]*/)) w += substr($0, RSTART + 14, RLENGTH - 14) }
     END { printf "| %s | %d | %.1f +- %.1f | %.1f | %d:%02d |\n", run, n, m, s, r, w / 60, w % 60 }' "$json" "$run/metrics.jsonl"
 done
