@@ -58,26 +58,35 @@ void orthogonal_fill(nn::Tensor& weight, Rng& rng) {
   const int64_t rows = weight.shape()[0], cols = weight.numel() / rows;
   std::vector<double> g(static_cast<size_t>(rows * cols));
   for (double& v : g) v = rng.normal();
-  // Orthonormalise the columns of the tall orientation M [n, m] (n >= m) in place: M = G, or G^T when G is
-  // wide. Gram-Schmidt gives R a positive diagonal, which is torch's Q * sign(diag R). Either way the
-  // result's row-major layout is W's.
+  // Orthonormalise the columns of the tall orientation M [n, m] (n >= m): M = G, or G^T when G is wide.
+  // Gram-Schmidt gives R a positive diagonal, which is torch's Q * sign(diag R). The columns are worked on
+  // in a column-major copy (each contiguous: a strided walk down a row-major 1024 x 1024 G took minutes),
+  // with the same operations in the same order, so the bits are those of working on G in place.
   const bool wide = rows < cols;
   const int64_t n = wide ? cols : rows, m = wide ? rows : cols;
-  const auto at = [&](int64_t i, int64_t j) -> double& {
+  std::vector<double> q(static_cast<size_t>(n * m));  // column j of M at q[j * n, (j + 1) * n)
+  const auto g_at = [&](int64_t i, int64_t j) -> double& {
     return g[static_cast<size_t>(wide ? j * cols + i : i * cols + j)];
   };
+  for (int64_t j = 0; j < m; ++j)
+    for (int64_t i = 0; i < n; ++i) q[static_cast<size_t>(j * n + i)] = g_at(i, j);
   for (int64_t j = 0; j < m; ++j) {
+    double* cj = q.data() + j * n;
     for (int pass = 0; pass < 2; ++pass)  // twice: modified Gram-Schmidt loses orthogonality on near-dependent columns
       for (int64_t l = 0; l < j; ++l) {
+        const double* cl = q.data() + l * n;
         double dot = 0;
-        for (int64_t i = 0; i < n; ++i) dot += at(i, l) * at(i, j);
-        for (int64_t i = 0; i < n; ++i) at(i, j) -= dot * at(i, l);
+        for (int64_t i = 0; i < n; ++i) dot += cl[i] * cj[i];
+        for (int64_t i = 0; i < n; ++i) cj[i] -= dot * cl[i];
       }
     double norm = 0;
-    for (int64_t i = 0; i < n; ++i) norm += at(i, j) * at(i, j);
+    for (int64_t i = 0; i < n; ++i) norm += cj[i] * cj[i];
     norm = std::sqrt(norm);
-    for (int64_t i = 0; i < n; ++i) at(i, j) /= norm;
+    for (int64_t i = 0; i < n; ++i) cj[i] /= norm;
   }
+  // Either way the result's row-major layout is W's.
+  for (int64_t j = 0; j < m; ++j)
+    for (int64_t i = 0; i < n; ++i) g_at(i, j) = q[static_cast<size_t>(j * n + i)];
   for (int64_t i = 0; i < weight.numel(); ++i) weight[i] = static_cast<float>(g[static_cast<size_t>(i)]);
 }
 

@@ -605,6 +605,48 @@ TEST_CASE("sac: orthogonal init gives orthonormal weights and zero biases; the c
   }
 }
 
+// orthogonal_fill as first written: Gram-Schmidt in place on the row-major draws (strided columns).
+std::vector<float> orthogonal_in_place(int64_t rows, int64_t cols, Rng& rng) {
+  std::vector<double> g(static_cast<size_t>(rows * cols));
+  for (double& v : g) v = rng.normal();
+  const bool wide = rows < cols;
+  const int64_t n = wide ? cols : rows, m = wide ? rows : cols;
+  const auto at = [&](int64_t i, int64_t j) -> double& { return g[static_cast<size_t>(wide ? j * cols + i : i * cols + j)]; };
+  for (int64_t j = 0; j < m; ++j) {
+    for (int pass = 0; pass < 2; ++pass)
+      for (int64_t l = 0; l < j; ++l) {
+        double dot = 0;
+        for (int64_t i = 0; i < n; ++i) dot += at(i, l) * at(i, j);
+        for (int64_t i = 0; i < n; ++i) at(i, j) -= dot * at(i, l);
+      }
+    double norm = 0;
+    for (int64_t i = 0; i < n; ++i) norm += at(i, j) * at(i, j);
+    norm = std::sqrt(norm);
+    for (int64_t i = 0; i < n; ++i) at(i, j) /= norm;
+  }
+  return std::vector<float>(g.begin(), g.end());
+}
+
+TEST_CASE("sac: orthogonal_fill gives the bits of Gram-Schmidt in place, and a 1024 x 1024 weight in seconds") {
+  for (const auto& [rows, cols] : {std::pair<int64_t, int64_t>{7, 5}, {5, 7}, {40, 40}, {3, 64}, {64, 3}, {1, 9}}) {
+    Rng a(91), b(91);
+    nn::Tensor w(nn::Shape{rows, cols});
+    dn::agent::orthogonal_fill(w, a);
+    const std::vector<float> expected = orthogonal_in_place(rows, cols, b);
+    CHECK(std::memcmp(w.data(), expected.data(), expected.size() * sizeof(float)) == 0);
+  }
+  // The paper's state-SAC layers (2 x 1024): the in-place walk took about 35 s per such weight.
+  Rng rng(92);
+  nn::Tensor big(nn::Shape{1024, 1024});
+  const auto t0 = std::chrono::steady_clock::now();
+  dn::agent::orthogonal_fill(big, rng);
+  CHECK(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < 10.0);
+  double dot01 = 0, norm0 = 0;
+  for (int64_t i = 0; i < 1024; ++i) dot01 += double(big[i * 1024]) * big[i * 1024 + 1], norm0 += double(big[i * 1024]) * big[i * 1024];
+  CHECK(dot01 == doctest::Approx(0.0).scale(1.0).epsilon(1e-5));
+  CHECK(norm0 == doctest::Approx(1.0).epsilon(1e-5));
+}
+
 TEST_CASE("sac: two agents from one seed stay bitwise equal over 3 updates") {
   for (const SacConfig& c : {tiny_config(), pytorch_sac_config()}) {
     Rng init_a(81), init_b(81), data(82), rng_a(83), rng_b(83);
