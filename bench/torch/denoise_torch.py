@@ -516,6 +516,16 @@ def load_case(path, with_after=True):
     return learner, tensors, meta
 
 
+def worst_parameter_diff(learner, tensors):
+    """The largest |ours - theirs| over the learner's parameters after the update(s), and where."""
+    worst, where = 0.0, ''
+    for name, p in learner.named_parameters():
+        d = (p.detach() - tensors['after.' + name]).abs().max().item()
+        if d > worst:
+            worst, where = d, name
+    return worst, where
+
+
 def check(args):
     torch.set_num_threads(args.threads)
     learner, tensors, meta = load_case(args.case)
@@ -542,11 +552,7 @@ def check(args):
         if key in policy_terms:
             compare('policy.' + key, float(meta['policy.' + key]), policy_terms[key], args.rtol)
     # Parameters after both updates: backward, clipping and the three Adam steps.
-    worst, where = 0.0, ''
-    for name, p in learner.named_parameters():
-        d = (p.detach() - tensors['after.' + name]).abs().max().item()
-        if d > worst:
-            worst, where = d, name
+    worst, where = worst_parameter_diff(learner, tensors)
     compare(f'after-update params (max abs diff, {where})', 0.0, worst, 0.0, atol=args.atol_params)
     if failures:
         print(f'denoise_torch check: {len(failures)} mismatches: {", ".join(failures)}')

@@ -237,11 +237,7 @@ def check(args):
                 'q_grad_norm', 'actor_grad_norm'):
         compare('sac.' + key, float(meta['sac.' + key]), terms[key], args.rtol)
     # Parameters after the update: the three Adam steps and the Polyak targets.
-    worst, where = 0.0, ''
-    for name, p in learner.named_parameters():
-        d = (p.detach() - tensors['after.' + name]).abs().max().item()
-        if d > worst:
-            worst, where = d, name
+    worst, where = dt.worst_parameter_diff(learner, tensors)
     compare(f'after-update params (max abs diff, {where})', 0.0, worst, 0.0, atol=args.atol_params)
     if failures:
         print(f'sac_torch check: {len(failures)} mismatches: {", ".join(failures)}')

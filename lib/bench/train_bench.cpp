@@ -154,12 +154,18 @@ std::string number(double v) {
   return std::string(buf);
 }
 
+// Copies of the parameters under "before.<name>", taken before an update changes them in place.
+std::vector<std::pair<std::string, nn::Tensor>> parameters_before(const Networks& nets) {
+  std::vector<std::pair<std::string, nn::Tensor>> before;
+  for (const auto& [name, t] : nets.parameter_tensors()) before.emplace_back("before." + name, *t);
+  return before;
+}
+
 // The SAC reference's case (bench/torch/sac_torch.py): see write_torch_case.
 void write_sac_case(const TrainBenchOptions& o, bool state, const std::string& path) {
   SacCase c(o, state);
   nn::set_num_threads(o.threads);
-  std::vector<std::pair<std::string, nn::Tensor>> before;
-  for (const auto& [name, t] : c.nets->parameter_tensors()) before.emplace_back("before." + name, *t);
+  const auto before = parameters_before(*c.nets);
   const uint64_t noise_seed = derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise));
   nn::Tape tape;
   tape.set_release_grads(o.release_grads);
@@ -205,8 +211,7 @@ void write_iteration_case(const TrainBenchOptions& o, const std::string& path) {
   BenchCase c(o);
   nn::set_num_threads(o.threads);
   // Parameters before the updates, copied (the updates change them in place).
-  std::vector<std::pair<std::string, nn::Tensor>> before;
-  for (const auto& [name, t] : c.nets->parameter_tensors()) before.emplace_back("before." + name, *t);
+  const auto before = parameters_before(*c.nets);
   const uint64_t noise_seed = derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise));
   nn::Tape tape;
   tape.set_release_grads(o.release_grads);
