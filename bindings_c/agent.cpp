@@ -38,7 +38,7 @@ void reset_acting(const dn::train::LoadedAgent& a, dn::agent::ActingState& actin
   if (a.nets->acts_on_state())
     acting.reset(a.env_info.action_dim);
   else
-    acting.reset(*a.nets->model);
+    acting.reset(*a.nets->model, dn::model::FilterScope::all);  // dn_agent_state_features reads every group
 }
 
 // The agent behind an act call, after the checks both act calls share.
@@ -68,6 +68,7 @@ DN_API dn_status dn_agent_load(dn_agent** out, const char* path) {
     require(path, "run_or_checkpoint");
     auto a = std::make_unique<dn_agent>();
     a->impl = dn::train::LoadedAgent::load(path);
+    if (a->impl->nets->model) a->decode_views = a->impl->nets->model->decode_views();
     *out = a.release();
   });
 }

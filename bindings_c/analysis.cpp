@@ -16,6 +16,50 @@ using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
 
+namespace {
+
+// The agent's world model; throws DN_EINVAL for NULL or a state agent.
+const dn::model::WorldModelFamily& world_model(const dn_agent* agent) {
+  require(agent, "agent");
+  if (!agent->impl->nets->model)
+    dn::fail(DN_EINVAL, "this agent has no world model (model.kind = state): nothing to encode or decode");
+  return *agent->impl->nets->model;
+}
+
+// The x, y, z arrays of a decode call (feature groups 0, 1, 2) checked and put side by side in rows of
+// all groups, as the family decodes them; images checked for count frames.
+std::vector<float> feature_rows(const dn_agent* agent, const dn::model::WorldModelFamily& model, const float* x, size_t x_n,
+                                const float* y, size_t y_n, const float* z, size_t z_n, size_t count, const uint8_t* images,
+                                size_t images_size) {
+  require(x, "x");
+  require(images, "images");
+  if (count == 0) dn::fail(DN_EINVAL, "count is 0");
+  const auto& a = *agent->impl;
+  const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
+  const auto& groups = model.feature_groups();
+  const float* parts[3] = {x, y, z};
+  const size_t part_n[3] = {x_n, y_n, z_n};
+  const char* names[3] = {"x", "y", "z"};
+  const size_t F = static_cast<size_t>(model.feature_size());
+  for (size_t g = 0; g < 3 && g < groups.size(); ++g) {
+    const size_t n = static_cast<size_t>(groups[g].size);
+    require(parts[g], (std::string(names[g]) + " (the agent has a " + names[g] + " part)").c_str());
+    check_buffer(part_n[g], count * n, (std::string(names[g]) + " (floats)").c_str());
+  }
+  if (groups.size() > 3) dn::fail(DN_EINTERNAL, "the agent's model has more feature groups than x, y, z");
+  check_buffer(images_size, count * frame, "images (bytes)");
+  std::vector<float> rows(count * F);
+  size_t offset = 0;
+  for (size_t g = 0; g < groups.size(); ++g) {
+    const size_t n = static_cast<size_t>(groups[g].size);
+    for (size_t r = 0; r < count; ++r) std::copy_n(parts[g] + r * n, n, rows.begin() + r * F + offset);
+    offset += n;
+  }
+  return rows;
+}
+
+}  // namespace
+
 extern "C" {
 
 DN_API void dn_encode_params_init(dn_encode_params* p) {
@@ -66,35 +110,47 @@ DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* 
 DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x_n, const float* y, size_t y_n,
                                  const float* z, size_t z_n, size_t count, uint8_t* images, size_t images_size) {
   return guard(__func__, [&] {
-    require(agent, "agent");
-    require(x, "x");
-    require(images, "images");
-    if (count == 0) dn::fail(DN_EINVAL, "count is 0");
-    const auto& a = *agent->impl;
-    if (!a.nets->model) dn::fail(DN_EINVAL, "this agent has no world model (model.kind = state): nothing to encode or decode");
-    const auto& model = *a.nets->model;
-    const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
-    const auto& groups = model.feature_groups();
-    const float* parts[3] = {x, y, z};
-    const size_t part_n[3] = {x_n, y_n, z_n};
-    const char* names[3] = {"x", "y", "z"};
-    const size_t F = static_cast<size_t>(model.feature_size());
-    for (size_t g = 0; g < 3 && g < groups.size(); ++g) {
-      const size_t n = static_cast<size_t>(groups[g].size);
-      require(parts[g], (std::string(names[g]) + " (the agent has a " + names[g] + " part)").c_str());
-      check_buffer(part_n[g], count * n, (std::string(names[g]) + " (floats)").c_str());
-    }
-    if (groups.size() > 3) dn::fail(DN_EINTERNAL, "the agent's model has more feature groups than x, y, z");
-    check_buffer(images_size, count * frame, "images (bytes)");
-    // Rows of all groups side by side, as the family decodes them.
-    std::vector<float> rows(count * F);
-    size_t offset = 0;
-    for (size_t g = 0; g < groups.size(); ++g) {
-      const size_t n = static_cast<size_t>(groups[g].size);
-      for (size_t r = 0; r < count; ++r) std::copy_n(parts[g] + r * n, n, rows.begin() + r * F + offset);
-      offset += n;
-    }
+    const dn::model::WorldModelFamily& model = world_model(agent);
+    const std::vector<float> rows = feature_rows(agent, model, x, x_n, y, y_n, z, z_n, count, images, images_size);
     dn::analysis::decode_features(model, rows.data(), static_cast<int64_t>(count), images);
+  });
+}
+
+DN_API int32_t dn_agent_feature_group_count(const dn_agent* agent) {
+  if (!agent || !agent->impl->nets->model) return 0;
+  return static_cast<int32_t>(agent->impl->nets->model->feature_groups().size());
+}
+
+DN_API const char* dn_agent_feature_group_name(const dn_agent* agent, int32_t part) {
+  if (part < 0 || part >= dn_agent_feature_group_count(agent)) return nullptr;
+  return agent->impl->nets->model->feature_groups()[static_cast<size_t>(part)].name.c_str();
+}
+
+DN_API int32_t dn_agent_decode_view_count(const dn_agent* agent) {
+  if (!agent || !agent->impl->nets->model) return 0;
+  return static_cast<int32_t>(agent->decode_views.size());
+}
+
+DN_API const char* dn_agent_decode_view_name(const dn_agent* agent, int32_t view) {
+  if (view < 0 || view >= dn_agent_decode_view_count(agent)) return nullptr;
+  return agent->decode_views[static_cast<size_t>(view)].name.c_str();
+}
+
+DN_API const char* dn_agent_decode_view_label(const dn_agent* agent, int32_t view) {
+  if (view < 0 || view >= dn_agent_decode_view_count(agent)) return nullptr;
+  return agent->decode_views[static_cast<size_t>(view)].label.c_str();
+}
+
+DN_API dn_status dn_agent_decode_view(const dn_agent* agent, int32_t view, const float* x, size_t x_n, const float* y,
+                                      size_t y_n, const float* z, size_t z_n, size_t steps, uint8_t* images,
+                                      size_t images_size) {
+  return guard(__func__, [&] {
+    const dn::model::WorldModelFamily& model = world_model(agent);
+    if (view < 0 || view >= dn_agent_decode_view_count(agent))
+      dn::fail(DN_EINVAL, "view " + std::to_string(view) + " is not one of the agent's " +
+                              std::to_string(dn_agent_decode_view_count(agent)) + " decode views");
+    const std::vector<float> rows = feature_rows(agent, model, x, x_n, y, y_n, z, z_n, steps, images, images_size);
+    model.decode_view(static_cast<size_t>(view), rows.data(), static_cast<int64_t>(steps), images);
   });
 }
 

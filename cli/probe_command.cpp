@@ -147,10 +147,12 @@ void run_probe(const ProbeOptions& o) {
               static_cast<long long>(split_rows[2]));
   std::printf("%-16s %-24s %-24s\n", "features", ("agent state (" + std::to_string(state_dim) + " dims)").c_str(),
               ("noise state (" + std::to_string(noise_dim) + " dims)").c_str());
-  std::printf("%-16s %-24s %-24s\n", ("x (" + std::to_string(xd) + ")").c_str(), cell(cells[0][0]).c_str(),
-              cell(cells[0][1]).c_str());
-  std::printf("%-16s %-24s %-24s\n", ("y (" + std::to_string(yd) + ")").c_str(), cell(cells[1][0]).c_str(),
-              cell(cells[1][1]).c_str());
+  // Rows: the signal part (x; TIA's task latent), then the noise part (y; TIA's distractor latent).
+  for (int32_t part = 0; part < 2; ++part) {
+    const char* name = dn_agent_feature_group_name(a.agent, part);
+    const std::string label = std::string(name ? name : part == 0 ? "x" : "y") + " (" + std::to_string(part == 0 ? xd : yd) + ")";
+    std::printf("%-16s %-24s %-24s\n", label.c_str(), cell(cells[part][0]).c_str(), cell(cells[part][1]).c_str());
+  }
 }
 
 }  // namespace

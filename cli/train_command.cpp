@@ -168,12 +168,12 @@ void run_train(const TrainOptions& o) {
 
 void add_train_command(CLI::App& app) {
   auto o = std::make_shared<TrainOptions>();
-  auto* cmd = app.add_subcommand("train", "Train a Denoised MDP (or Dreamer) agent online; re-running resumes");
+  auto* cmd = app.add_subcommand("train", "Train a Denoised MDP (or Dreamer, TIA, state SAC) agent online; re-running resumes");
   cmd->add_option("--env", o->env_id, "Environment id (default: the config's env.id, reacher_easy)");
   cmd->add_option("--model", o->model,
-                  "denoised, dreamer, or state (SAC on the env's true state: no pixels, no world model; the "
-                  "paper's upper bound)")
-      ->check(CLI::IsMember({"denoised", "dreamer", "state"}));
+                  "denoised, dreamer, tia (task and distractor latent MDPs with a pixel mask, Fu et al. 2021), or "
+                  "state (SAC on the env's true state: no pixels, no world model; the paper's upper bound)")
+      ->check(CLI::IsMember({"denoised", "dreamer", "tia", "state"}));
   cmd->add_option("--learner", o->learner,
                   "Policy learner: backprop (through the learned dynamics, the default) or sac (soft actor-critic on "
                   "the posterior signal features); sets policy.kind")

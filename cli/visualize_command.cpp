@@ -1,7 +1,8 @@
 // denoise visualize: what the signal and the noise latents see (algorithm.md §6). For each episode a
-// video and a PNG strip of labelled panels: observation | reconstruction | signal = Dec(x_t, y_0, z_0)
-// | noise = Dec(x_0, y_t, z_t), the constants being the first step's posterior of the same episode.
-// Dreamer runs have one latent: observation | reconstruction.
+// video and a PNG strip of labelled panels: observation | reconstruction | the model family's decode
+// views (dn_agent_decode_view). Denoised MDP: signal = Dec(x_t, y_0, z_0) | noise = Dec(x_0, y_t, z_t),
+// the constants being the first step's posterior of the same episode; TIA: task stream | distractor
+// stream | mask | distractor-only decoder (tia.md §11); Dreamer: observation | reconstruction.
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -25,19 +26,17 @@ struct VisualizeOptions {
   int strip_rows = 6;
 };
 
-// Rows of `part` features with every row replaced by row 0 (the first step's posterior).
-std::vector<float> first_row_repeated(const std::vector<float>& f, int64_t steps, int64_t dim) {
-  std::vector<float> out(f.size());
-  for (int64_t t = 0; t < steps; ++t) std::copy(f.begin(), f.begin() + dim, out.begin() + t * dim);
-  return out;
-}
-
-std::vector<uint8_t> decode(const Agent& a, const std::vector<float>& x, const std::vector<float>& y,
+std::vector<uint8_t> decode(const Agent& a, int32_t view, const std::vector<float>& x, const std::vector<float>& y,
                             const std::vector<float>& z, int64_t steps, size_t frame) {
   std::vector<uint8_t> images(static_cast<size_t>(steps) * frame);
-  check(dn_agent_decode(a.agent, x.data(), x.size(), y.empty() ? nullptr : y.data(), y.size(),
-                        z.empty() ? nullptr : z.data(), z.size(), static_cast<size_t>(steps), images.data(),
-                        images.size()));
+  const float* yp = y.empty() ? nullptr : y.data();
+  const float* zp = z.empty() ? nullptr : z.data();
+  if (view < 0)
+    check(dn_agent_decode(a.agent, x.data(), x.size(), yp, y.size(), zp, z.size(), static_cast<size_t>(steps),
+                          images.data(), images.size()));
+  else
+    check(dn_agent_decode_view(a.agent, view, x.data(), x.size(), yp, y.size(), zp, z.size(), static_cast<size_t>(steps),
+                               images.data(), images.size()));
   return images;
 }
 
@@ -50,7 +49,6 @@ void run_visualize(const VisualizeOptions& o) {
   const int W = a.info.obs_width, H = a.info.obs_height;
   const size_t frame = static_cast<size_t>(W) * H * a.info.obs_channels;
   const int64_t xd = a.info.x_feature_dim, yd = a.info.y_feature_dim, zd = a.info.z_feature_dim;
-  const bool denoised = yd > 0 || zd > 0;
   for (int e = 0; e < o.episodes; ++e) {
     const uint64_t seed = o.seed + static_cast<uint64_t>(e);
     const Episode ep = play_episode(a, env_id, seed, DN_ACT_MODE);
@@ -62,21 +60,13 @@ void run_visualize(const VisualizeOptions& o) {
     check(dn_agent_encode_sequence(a.agent, ep.frames.data(), ep.frames.size(), ep.actions.data(), ep.actions.size(),
                                    static_cast<size_t>(T), &params, x.data(), x.size(), yd ? y.data() : nullptr,
                                    y.size(), zd ? z.data() : nullptr, z.size()));
-    const std::vector<uint8_t> recon = decode(a, x, y, z, T, frame);
-    std::vector<uint8_t> signal, noise;
-    std::string signal_label = "signal x_t", noise_label = "noise x_0";
-    if (denoised) {
-      signal = decode(a, x, first_row_repeated(y, T, yd), first_row_repeated(z, T, zd), T, frame);
-      noise = decode(a, first_row_repeated(x, T, xd), y, z, T, frame);
-      signal_label += yd ? ", y_0" : "", signal_label += zd ? ", z_0" : "";
-      noise_label += yd ? ", y_t" : "", noise_label += zd ? ", z_t" : "";
-    }
+    const std::vector<uint8_t> recon = decode(a, -1, x, y, z, T, frame);
+    std::vector<std::vector<uint8_t>> views;
+    for (int32_t v = 0; v < dn_agent_decode_view_count(a.agent); ++v) views.push_back(decode(a, v, x, y, z, T, frame));
     auto panels_at = [&](int64_t t, const std::string& obs_label) {
       std::vector<Panel> p{{ep.frames.data() + t * frame, obs_label}, {recon.data() + t * frame, "reconstruction"}};
-      if (denoised) {
-        p.push_back({signal.data() + t * frame, signal_label});
-        p.push_back({noise.data() + t * frame, noise_label});
-      }
+      for (size_t v = 0; v < views.size(); ++v)
+        p.push_back({views[v].data() + t * frame, dn_agent_decode_view_label(a.agent, static_cast<int32_t>(v))});
       return p;
     };
     char name[64];

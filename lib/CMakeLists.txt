@@ -13,9 +13,10 @@ target_link_libraries(dn_core INTERFACE denoise_headers)
 # lib/nn: tensors, autodiff, layers, Adam, safetensors on Eigen.
 add_subdirectory(nn)
 
-# lib/model and lib/agent: the Denoised MDP / Dreamer world model and the policy learner on lib/nn.
+# lib/model and lib/agent: the world-model families (Denoised MDP / Dreamer, TIA) and the policy learners on lib/nn.
 add_library(dn_model STATIC
   model/rssm.cpp model/conv_nets.cpp model/world_model.cpp model/family.cpp model/rssm_family.cpp
+  model/tia.cpp model/tia_family.cpp
   agent/actor_critic.cpp agent/acting.cpp agent/policy_learner.cpp agent/sac.cpp agent/latent_sac.cpp)
 target_link_libraries(dn_model PUBLIC dn_nn)
 

@@ -4,6 +4,9 @@
  *   observation + action sequence, as the agent filters it.
  * - dn_agent_decode: images decoded from chosen x/y/z features, e.g. Dec(x_t, y_0, z_0) (the signal
  *   alone: the noise latents frozen at the first step) and Dec(x_0, y_t, z_t) (the noise alone).
+ *   For TIA, x is the task latent and y the distractor latent.
+ * - dn_agent_decode_view: the images a model family shows each part with (Denoised MDP: the two decodes
+ *   above; TIA: its task and distractor streams and the mask), named by dn_agent_decode_view_name.
  * - dn_probe_ridge: held-out R^2 of a ridge regression from features to targets (how much of the true
  *   agent state or of the noise state a latent holds).
  * - dn_plot_runs: learning curves of run directories as one PNG; dn_plot_curves: any named (x, y) curves.
@@ -56,6 +59,34 @@ DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* 
  * of step 0. Errors: DN_EINVAL (NULL, count 0, a required part NULL), DN_EBUFSIZE. */
 DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x_n, const float* y, size_t y_n,
                                  const float* z, size_t z_n, size_t count, uint8_t* images, size_t images_size);
+
+/* The agent's latent parts by name: the feature groups that x, y, z of the calls above hold, in order
+ * (DN_LATENT_X = 0 is the signal). Denoised MDP: "x", "y" (and "z"); Dreamer: "x"; TIA: "task",
+ * "distractor". dn_agent_feature_group_count is 0 for NULL or an agent with no world model;
+ * dn_agent_feature_group_name is NULL past the last part. The strings live as long as the agent.
+ * Thread-safe (read-only). */
+DN_API int32_t dn_agent_feature_group_count(const dn_agent* agent);
+DN_API const char* dn_agent_feature_group_name(const dn_agent* agent, int32_t part);
+
+/* Decode views: images that show a part of the model alone, decoded from the features of one filtered
+ * sequence (dn_agent_encode_sequence of an episode, rows in time order), beside dn_agent_decode's full
+ * reconstruction. The model family defines them:
+ * - Denoised MDP: "signal" = Dec(x_t, y_0, z_0) and "noise" = Dec(x_0, y_t, z_t), the held parts taken
+ *   from row 0 of the sequence (the paper's visualisation); Dreamer: none;
+ * - TIA: "signal" = the task decoder's image, "noise" = the distractor decoder's image (both before the
+ *   mask composes them, as the paper shows TIA), "mask" (gray: 255 = all task image), "noise_only" =
+ *   the distractor-only decoder's image.
+ * count is 0 for NULL or an agent with no world model; name and label (a caption for a panel, e.g.
+ * "signal x_t, y_0") are NULL past the last view and live as long as the agent. dn_agent_decode_view takes
+ * x, y, z as dn_agent_decode does, steps rows each, and writes steps images of the same format. Errors:
+ * DN_EINVAL (NULL, steps 0, a bad view index, a required part NULL, no world model), DN_EBUFSIZE.
+ * Thread-safe for one agent (read-only). */
+DN_API int32_t dn_agent_decode_view_count(const dn_agent* agent);
+DN_API const char* dn_agent_decode_view_name(const dn_agent* agent, int32_t view);
+DN_API const char* dn_agent_decode_view_label(const dn_agent* agent, int32_t view);
+DN_API dn_status dn_agent_decode_view(const dn_agent* agent, int32_t view, const float* x, size_t x_n, const float* y,
+                                      size_t y_n, const float* z, size_t z_n, size_t steps, uint8_t* images,
+                                      size_t images_size);
 
 /* ---- Linear probes ---- */
 

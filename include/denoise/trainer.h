@@ -40,7 +40,7 @@ typedef int32_t (*dn_progress_fn)(const dn_metrics* metrics, void* user_data);
 typedef struct dn_trainer_params {
   uint32_t struct_size;
   const char* preset;               /* "paper", "quick" or "debug"; NULL means "quick" (as `denoise train`) */
-  const char* model;                /* Nullable: "denoised" or "dreamer" (applied after the preset) */
+  const char* model;                /* Nullable: "denoised", "dreamer", "tia" or "state" (applied after the preset) */
   const char* config_file;          /* Nullable: a TOML file merged after the preset and model */
   const char* const* settings;      /* Nullable: settings_count "key=value" strings, applied last */
   size_t settings_count;

@@ -8,8 +8,8 @@
 
 namespace dn::agent {
 
-void ActingState::reset(const model::WorldModelFamily& model) {
-  filter = model.start_episode();
+void ActingState::reset(const model::WorldModelFamily& model, model::FilterScope scope) {
+  filter = model.start_episode(scope);
   action.assign(static_cast<size_t>(model.action_dim()), 0.0f);
   features.assign(static_cast<size_t>(model.feature_size()), 0.0f);
 }

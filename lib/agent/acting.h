@@ -28,7 +28,9 @@ struct ActingState {
   std::unique_ptr<model::FilterState> filter;
   std::vector<float> action;    // a_{t-1}; zero at an episode start
   std::vector<float> features;  // all feature groups of the last posterior (zero before the first step)
-  void reset(const model::WorldModelFamily& model);
+  // scope: what the filter computes; signal (the default) is all that acting needs. The actions are the
+  // same either way (a family's noise branch draws from a stream of its own).
+  void reset(const model::WorldModelFamily& model, model::FilterScope scope = model::FilterScope::signal);
   void reset(int64_t action_dim);  // no world model: acting on the env's state
 };
 

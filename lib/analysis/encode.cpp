@@ -56,17 +56,4 @@ void decode_features(const model::WorldModelFamily& model, const float* features
   model.decode(features, count, images);
 }
 
-std::vector<float> hold_groups_at_first_step(const Encoding& e, const std::vector<bool>& keep) {
-  std::vector<float> out = e.features;
-  const int64_t W = e.width();
-  int64_t offset = 0;
-  for (size_t g = 0; g < e.groups.size(); ++g) {
-    const int64_t n = e.groups[g].size;
-    if (g >= keep.size() || !keep[g])
-      for (int64_t t = 1; t < e.steps; ++t) std::copy_n(e.features.begin() + offset, n, out.begin() + t * W + offset);
-    offset += n;
-  }
-  return out;
-}
-
 }  // namespace dn::analysis

@@ -32,8 +32,4 @@ Encoding encode_sequence(const model::WorldModelFamily& model, const uint8_t* fr
 // model's size: the decoder mean, + 0.5, x 255, rounded and clamped.
 void decode_features(const model::WorldModelFamily& model, const float* features, int64_t count, uint8_t* images);
 
-// `features` [steps, width] with the groups for which keep[g] is false replaced by their step-0 values
-// in every row: the input of a signal decode (noise held at its first value) or a noise decode.
-std::vector<float> hold_groups_at_first_step(const Encoding& e, const std::vector<bool>& keep);
-
 }  // namespace dn::analysis

@@ -26,15 +26,13 @@ SequenceDecodes decode_sequence(const model::WorldModelFamily& model, const uint
   SequenceDecodes d;
   d.full.resize(static_cast<size_t>(steps * S * S * 3));
   decode_features(model, e.features.data(), steps, d.full.data());
-  if (e.groups.size() > 1) {
-    // Signal decode: the noise groups held at step 0; noise decode: the signal held at step 0.
-    std::vector<bool> signal_only(e.groups.size(), false), noise_only(e.groups.size(), true);
-    signal_only[0] = true;
-    noise_only[0] = false;
-    d.signal.resize(d.full.size());
-    d.noise.resize(d.full.size());
-    decode_features(model, hold_groups_at_first_step(e, signal_only).data(), steps, d.signal.data());
-    decode_features(model, hold_groups_at_first_step(e, noise_only).data(), steps, d.noise.data());
+  // The family's "signal" and "noise" views (Denoised MDP: the noise held at step 0 / the signal held).
+  const auto views = model.decode_views();
+  for (size_t v = 0; v < views.size(); ++v) {
+    std::vector<uint8_t>* out = views[v].name == "signal" ? &d.signal : views[v].name == "noise" ? &d.noise : nullptr;
+    if (!out) continue;
+    out->resize(d.full.size());
+    model.decode_view(v, e.features.data(), steps, out->data());
   }
   return d;
 }

@@ -23,9 +23,9 @@ struct RegionErrors {
 };
 
 // The decodes of a filtered sequence (uint8 HWC, as decode_features writes them): the reconstruction
-// Dec(x_t, y_t, z_t), and for a family with noise groups the signal decode Dec(x_t, y_0, z_0) (noise
-// held at step 0) and the noise decode Dec(x_0, y_t, z_t) (empty otherwise), with the posterior of
-// encode_sequence(..., seed, false); x is the signal group, y and z the others.
+// Dec(x_t, y_t, z_t), and for a family with noise groups its "signal" and "noise" decode views
+// (Denoised MDP: Dec(x_t, y_0, z_0), noise held at step 0, and Dec(x_0, y_t, z_t); TIA: its task and
+// distractor streams; empty otherwise), with the posterior of encode_sequence(..., seed, false).
 struct SequenceDecodes {
   std::vector<uint8_t> full, signal, noise;
 };

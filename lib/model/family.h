@@ -3,8 +3,8 @@
 // A family declares its latent features as named groups; group 0 is the signal, the part a policy sees
 // (Denoised MDP's x, Dreamer's only latent); the other groups are the noise parts a family separates
 // out (Denoised MDP's y and z). Nothing outside lib/model knows more of a family than this header.
-// Families: rssm (model.kind denoised and dreamer, model/rssm_family.h). New families are new files here
-// and one entry in make_world_model.
+// Families: rssm (model.kind denoised and dreamer, model/rssm_family.h) and tia (model.kind tia,
+// model/tia_family.h). New families are new files here and one entry in make_world_model.
 #pragma once
 
 #include <cstdint>
@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "core/rng.h"
+#include "model/tia.h"
 #include "model/world_model.h"
 #include "nn/adam.h"
 #include "nn/modules.h"
@@ -31,6 +32,16 @@ struct FeatureGroup {
 class FilterState {
  public:
   virtual ~FilterState() = default;
+};
+
+// What a filter computes: every group, or only the signal (what acting needs: a family with independent
+// branches, TIA, then skips its noise branch and leaves the noise features zero).
+enum class FilterScope { all, signal };
+
+// An image a family can decode from a filtered sequence beside its full reconstruction: "signal" and
+// "noise" (what each part sees), and family-specific ones ("mask").
+struct DecodeView {
+  std::string name, label;  // label: for panels, e.g. "signal x_t, y_0"
 };
 
 // What one step on a training batch gives: named terms for the logs, and the posterior signal features
@@ -70,11 +81,17 @@ class WorldModelFamily {
   // episode start) and write each step's features [steps, feature_size()], all groups in order: the
   // posterior samples, or the posterior means with posterior_mean (the recurrence always continues from
   // the samples). Only reads the model: threads may filter concurrently, each with its own state and tape.
-  virtual std::unique_ptr<FilterState> start_episode() const = 0;
+  virtual std::unique_ptr<FilterState> start_episode(FilterScope scope = FilterScope::all) const = 0;
   virtual void filter(FilterState& state, const uint8_t* frames, const float* actions, int64_t steps,
                       bool posterior_mean, nn::Tape& tape, Rng& rng, float* features) const = 0;
   // Decoded observations of feature rows [count, feature_size()], uint8 HWC (the decoder's mean).
   virtual void decode(const float* features, int64_t count, uint8_t* images) const = 0;
+  // The views of a filtered sequence's features [steps, feature_size()] (one episode, in order), uint8
+  // HWC like decode. Default, for a family whose groups share one decoder: with noise groups, "signal" =
+  // decode with the noise groups held at their step-0 values (Dec(x_t, y_0, z_0)) and "noise" = decode
+  // with the signal held (Dec(x_0, y_t, z_t)); none with one group. Throws DN_EINVAL for a bad index.
+  virtual std::vector<DecodeView> decode_views() const;
+  virtual void decode_view(size_t view, const float* features, int64_t steps, uint8_t* images) const;
   // The pixel encoder (the regression experiment fits heads on it).
   virtual const Encoder& encoder() const = 0;
 
@@ -84,11 +101,13 @@ class WorldModelFamily {
   std::vector<std::pair<std::string, const nn::Adam*>> optimizers() const;
 };
 
-// The family that config.kind names ("denoised", "dreamer": the rssm family). Throws DN_EINVAL otherwise.
+// The family that config.kind names ("denoised", "dreamer": the rssm family; "tia"). Throws DN_EINVAL
+// otherwise. lr, adam_eps and grad_clip apply to every model-side Adam (TIA: each clips its own group).
 struct FamilyConfig {
   std::string kind = "denoised";
   WorldModelConfig network;
   double lr = 6e-4, adam_eps = 1e-7, grad_clip = 100.0;
+  TiaWeights tia{};  // model.kind = tia only
 };
 std::unique_ptr<WorldModelFamily> make_world_model(const FamilyConfig& config, Rng& init);
 

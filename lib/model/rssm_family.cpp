@@ -79,7 +79,7 @@ Var RssmFamily::imagine_step(Var signal, Var action, Rng& rng) const {
   return nn::concat({hs[0], hs[1]}, 1);
 }
 
-std::unique_ptr<FilterState> RssmFamily::start_episode() const {
+std::unique_ptr<FilterState> RssmFamily::start_episode(FilterScope) const {
   const LatentSizes& s = model_.config().sizes;
   auto state = std::make_unique<RssmFilterState>();
   state->hx.assign(static_cast<size_t>(s.x_belief), 0.0f);
@@ -129,13 +129,7 @@ void RssmFamily::decode(const float* features, int64_t count, uint8_t* images) c
     tape.clear();
     const Var in = tape.constant(nn::Shape{n, F}, std::vector<float>(features + r0 * F, features + (r0 + n) * F));
     const Var out = model_.decoder()(in);  // [n, 3, S, S]
-    const float* v = out.data();
-    for (int64_t r = 0; r < n; ++r)
-      for (int64_t ch = 0; ch < 3; ++ch)
-        for (int64_t p = 0; p < S * S; ++p) {
-          const float value = std::round((v[(r * 3 + ch) * S * S + p] + 0.5f) * 255.0f);
-          images[((r0 + r) * S * S + p) * 3 + ch] = static_cast<uint8_t>(std::clamp(value, 0.0f, 255.0f));
-        }
+    model_output_to_frames(out.data(), n, 3, static_cast<int>(S), 0.5f, images + r0 * S * S * 3);
   }
 }
 

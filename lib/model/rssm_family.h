@@ -24,7 +24,8 @@ class RssmFamily final : public WorldModelFamily {
   nn::Var reward(nn::Var signal) const override { return model_.reward_x(signal); }
   std::vector<nn::Parameter*> imagination_parameters() const override { return model_.imagination_parameters(); }
 
-  std::unique_ptr<FilterState> start_episode() const override;
+  // x and y share one posterior: the filter always computes every group, whatever the scope.
+  std::unique_ptr<FilterState> start_episode(FilterScope scope) const override;
   void filter(FilterState& state, const uint8_t* frames, const float* actions, int64_t steps, bool posterior_mean,
               nn::Tape& tape, Rng& rng, float* features) const override;
   void decode(const float* features, int64_t count, uint8_t* images) const override;

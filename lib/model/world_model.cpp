@@ -1,5 +1,6 @@
 #include "model/world_model.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -136,6 +137,18 @@ void frames_to_model_input(const uint8_t* frames, int64_t count, int size, float
     for (int64_t p = 0; p < plane; ++p)
       for (int c = 0; c < 3; ++c) dst[c * plane + p] = static_cast<float>(src[p * 3 + c]) / 255.0f - 0.5f;
   }
+}
+
+void model_output_to_frames(const float* images, int64_t count, int64_t channels, int size, float offset, uint8_t* frames) {
+  const int64_t plane = static_cast<int64_t>(size) * size;
+  for (int64_t n = 0; n < count; ++n)
+    for (int64_t ch = 0; ch < 3; ++ch) {
+      const float* src = images + (n * channels + (channels == 1 ? 0 : ch)) * plane;
+      for (int64_t p = 0; p < plane; ++p) {
+        const float value = std::round((src[p] + offset) * 255.0f);
+        frames[(n * plane + p) * 3 + ch] = static_cast<uint8_t>(std::clamp(value, 0.0f, 255.0f));
+      }
+    }
 }
 
 }  // namespace dn::model

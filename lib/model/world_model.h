@@ -88,5 +88,8 @@ class WorldModel : public nn::Module {
 
 // uint8 HWC frames to the model's float CHW in [-0.5, 0.5] (x / 255 - 0.5), `count` frames of S x S.
 void frames_to_model_input(const uint8_t* frames, int64_t count, int size, float* out);
+// The inverse for decoder outputs: `count` CHW images of `channels` (3, or 1: written to all three) to
+// uint8 HWC frames: (value + offset) x 255, rounded and clamped (offset 0.5 for images, 0 for masks).
+void model_output_to_frames(const float* images, int64_t count, int64_t channels, int size, float offset, uint8_t* frames);
 
 }  // namespace dn::model

@@ -65,6 +65,17 @@ const std::vector<KeySpec>& schema() {
        "replicated (0: none, as the paper)", 0, 32},
       {"model.grad_clip", 100.0, "global L2 norm clip of the world-model gradients", 0.0, kInf},
       {"model.adam_eps", 1e-7, "Adam epsilon (all optimisers)", 0.0, 1.0},
+      // TIA (model.kind = tia; tia.md §0, §5): the task latent is model.x, the distractor latent model.y.
+      {"model.tia.free_nats", 3.0, "TIA: free nats of each branch's KL, clamping its batch mean", 0.0, kInf},
+      {"model.tia.kl_scale", 1.0, "TIA: weight of the task KL", 0.0, kInf},
+      {"model.tia.distractor_kl_scale", 1.0, "TIA: weight of the distractor KL", 0.0, kInf},
+      {"model.tia.adversarial_scale", -1.0,
+       "TIA: lambda_Radv, weight of the distractor's adversarial reward log-likelihood (-1: per env, DMC 20000, desk 25000)",
+       -1.0, kInf},
+      {"model.tia.distractor_recon_scale", -1.0,
+       "TIA: lambda_Os, weight of the distractor-only reconstruction (-1: per env, DMC 1.5, desk 2)", -1.0, kInf},
+      {"model.tia.reward_opt_iters", int64_t{20}, "TIA: Adam steps of the adversarial reward head per update", 0, 10000},
+      {"model.tia.reward_lr", 6e-4, "TIA: learning rate of the adversarial reward head's Adam", 0.0, 1.0},
       // Policy learning by backpropagation through the x dynamics (§4a).
       {"policy.kind", std::string("backprop"),
        "the policy learner: backprop (through the learned dynamics, the paper's default) or sac (soft "
@@ -129,8 +140,9 @@ const std::vector<KeySpec>& schema() {
       {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env)", 1,
        1000},
       {"model.kind", std::string("denoised"),
-       "denoised (x and y latents), dreamer (one latent) or state (no world model: the policy learns from the "
-       "env's true state, the paper's upper bound)", -kInf, kInf, {"denoised", "dreamer", "state"}},
+       "denoised (x and y latents), dreamer (one latent), tia (task and distractor latent MDPs, Fu et al. 2021) or "
+       "state (no world model: the policy learns from the env's true state, the paper's upper bound)",
+       -kInf, kInf, {"denoised", "dreamer", "tia", "state"}},
   };
   return keys;
 }
@@ -323,6 +335,19 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
       assign(k, int64_t{0}, "--model");
     return;
   }
+  if (variant == "tia") {
+    // TIA's task (x) and distractor (y) RSSMs. `paper`: the Denoised MDP paper's TIA sizes (its §9.2 table:
+    // (120+20) x 2, encoder output and decoder width m = 490, conv width k = 24; 7,475,567 parameters
+    // on reacher with the actor and value nets). quick and debug keep their widths, now per branch.
+    assign("model.kind", std::string("tia"), "--model");
+    for (const char* k : {"model.z.belief_size", "model.z.state_size"}) assign(k, int64_t{0}, "--model");
+    if (preset == "paper") {
+      assign("model.embedding_size", int64_t{490}, "--model tia");
+      assign("model.decoder_hidden", int64_t{490}, "--model tia");
+      assign("model.cnn_depth", int64_t{24}, "--model tia");
+    }
+    return;
+  }
   if (variant == "state") {
     // State-space SAC, the paper's upper bound (baselines.md §2): no pixels and no world model, SAC on
     // the env's true state with the env's reward. `paper`: pytorch_sac's column (2 x 1024 ReLU, batch
@@ -362,7 +387,7 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
     return;
   }
-  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, state");
+  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, tia, state");
 }
 
 void Config::assign(const std::string& key, const ConfigValue& value, const std::string& source) {
@@ -525,6 +550,10 @@ void Config::resolve_network_defaults() {
   if (get_int("model.cnn_depth") == -1) values_["model.cnn_depth"] = int64_t{video ? 16 : 8};
   if (get_string("model.cnn_activation") == "auto") values_["model.cnn_activation"] = std::string(video ? "elu" : "relu");
   if (get_string("model.cnn_norm") == "auto") values_["model.cnn_norm"] = std::string(video ? "channel" : "none");
+  // TIA's loss weights (tia.md §10): the official DMC values; RoboDesk's as the Denoised MDP paper ran it.
+  const bool desk = get_string("env.id").rfind("desk", 0) == 0;
+  if (get_float("model.tia.adversarial_scale") == -1.0) values_["model.tia.adversarial_scale"] = desk ? 25000.0 : 20000.0;
+  if (get_float("model.tia.distractor_recon_scale") == -1.0) values_["model.tia.distractor_recon_scale"] = desk ? 2.0 : 1.5;
 }
 
 bool Config::has_video_background(const std::string& env_id) {
@@ -533,8 +562,10 @@ bool Config::has_video_background(const std::string& env_id) {
 
 void Config::require_resolved() const {
   if (get_int("model.cnn_depth") < 1 || get_string("model.cnn_activation") == "auto" ||
-      get_string("model.cnn_norm") == "auto")
-    fail(DN_EINVAL, "config keys model.cnn_depth (-1), model.cnn_activation or model.cnn_norm (auto) are per-env "
+      get_string("model.cnn_norm") == "auto" || get_float("model.tia.adversarial_scale") < 0 ||
+      get_float("model.tia.distractor_recon_scale") < 0)
+    fail(DN_EINVAL, "config keys model.cnn_depth (-1), model.cnn_activation or model.cnn_norm (auto), "
+                    "model.tia.adversarial_scale or model.tia.distractor_recon_scale (-1) are per-env "
                     "values that were not resolved for env '" + get_string("env.id") + "' (Config::resolve_env_defaults)");
 }
 
@@ -564,6 +595,13 @@ void Config::validate() const {
     fail(DN_EINVAL, "model.kind = state has no world model to backpropagate through: it needs policy.kind = sac");
   if (get_string("model.kind") == "state" && get_int("train.chunk_length") < 2)
     fail(DN_EINVAL, "model.kind = state samples transitions as chunks of train.chunk_length >= 2");
+  if (get_string("model.kind") == "tia" && (get_int("model.y.state_size") == 0 || get_int("model.z.state_size") != 0))
+    fail(DN_EINVAL, "model.kind = tia has a task latent (model.x) and a distractor latent (model.y): set model.y's sizes "
+                    "> 0 and model.z's to 0");
+  for (const char* key : {"model.tia.adversarial_scale", "model.tia.distractor_recon_scale"}) {
+    const double v = get_float(key);
+    if (v < 0 && v != -1.0) fail(DN_EINVAL, std::string("config key '") + key + "' must be -1 (per env) or >= 0");
+  }
   if (get_string("model.kind") == "dreamer" && (get_int("model.y.state_size") != 0 || get_int("model.z.state_size") != 0))
     fail(DN_EINVAL, "model.kind = dreamer has no y or z latent: set their sizes to 0");
 }
@@ -637,6 +675,13 @@ model::FamilyConfig family_config(const Config& c, int64_t action_dim, int image
           c.get_float("model.kl.beta_z"),      c.get_float("model.kl.free_nats_x"), c.get_float("model.kl.free_nats_y"),
           c.get_float("model.kl.free_nats_z"), c.get_float("model.kl.beta_free_nats_x")};
   m.kl.balance = c.get_float("model.kl.balance");
+  f.tia.free_nats = c.get_float("model.tia.free_nats");
+  f.tia.kl_scale = c.get_float("model.tia.kl_scale");
+  f.tia.distractor_kl_scale = c.get_float("model.tia.distractor_kl_scale");
+  f.tia.adversarial_scale = c.get_float("model.tia.adversarial_scale");
+  f.tia.distractor_recon_scale = c.get_float("model.tia.distractor_recon_scale");
+  f.tia.reward_opt_iters = static_cast<int>(c.get_int("model.tia.reward_opt_iters"));
+  f.tia.reward_lr = c.get_float("model.tia.reward_lr");
   m.conv_style.activation = c.get_string("model.cnn_activation") == "elu" ? model::ConvActivation::elu : model::ConvActivation::relu;
   m.conv_style.channel_norm = c.get_string("model.cnn_norm") == "channel";
   return f;

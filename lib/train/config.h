@@ -27,7 +27,8 @@ class Config {
   static Config preset(const std::string& name);
   static std::vector<std::string> preset_names();
 
-  // Model variants: "denoised" (x, y latents), "dreamer" (one x latent of 200/30, no y or z), "state"
+  // Model variants: "denoised" (x, y latents), "dreamer" (one x latent of 200/30, no y or z), "tia" (task
+  // latent x, distractor latent y, no z; paper: the Denoised MDP paper's TIA widths), "state"
   // (state-space SAC; its sizes and schedule depend on the preset the config was made from: "paper",
   // "debug", or anything else for its default).
   void apply_model_variant(const std::string& variant, const std::string& preset = "");

@@ -35,7 +35,7 @@ class DoubleFamily final : public dn::model::WorldModelFamily {
   Var imagine_step(Var, Var, Rng&) const override { unused(); }
   Var reward(Var signal) const override { return dn::nn::sum(signal, 1, true) * 2.0f + 1.0f; }
   std::vector<dn::nn::Parameter*> imagination_parameters() const override { return {}; }
-  std::unique_ptr<dn::model::FilterState> start_episode() const override { unused(); }
+  std::unique_ptr<dn::model::FilterState> start_episode(dn::model::FilterScope) const override { unused(); }
   void filter(dn::model::FilterState&, const uint8_t*, const float*, int64_t, bool, dn::nn::Tape&, Rng&,
               float*) const override {
     unused();
