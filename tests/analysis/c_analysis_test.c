@@ -18,6 +18,8 @@ int main(void) {
   dn_trainer_params params;
   dn_trainer* trainer = NULL;
   dn_agent* agent = NULL;
+  dn_agent* tia = NULL;
+  char tia_dir[300];
   dn_agent_info info = DN_AGENT_INFO_INIT;
   dn_env* env = NULL;
   dn_agent_state* state = NULL;
@@ -28,7 +30,7 @@ int main(void) {
   dn_plot_params plot;
   const char* runs[1];
   size_t frame, xd, yd, i;
-  uint8_t *obs, *images, *images2;
+  uint8_t *obs, *images, *images2, *images3;
   float *actions, *x, *y, *x2, *y2;
   double *states, r2[16];
   int t, differs;
@@ -120,6 +122,21 @@ int main(void) {
   for (t = 0; t < STEPS; ++t) memcpy(y2 + (size_t)t * yd, y, yd * sizeof(float));
   EXPECT(dn_agent_decode(agent, x, STEPS * xd, y2, STEPS * yd, NULL, 0, STEPS, images2, STEPS * frame) == DN_OK);
   EXPECT(memcmp(images, images2, frame) == 0); /* step 0 is the same posterior */
+  /* decode views: Denoised MDP's "signal" view is Dec(x_t, y_0), as just decoded into images2 */
+  EXPECT(dn_agent_feature_group_count(agent) == 2);
+  EXPECT(strcmp(dn_agent_feature_group_name(agent, 0), "x") == 0 && strcmp(dn_agent_feature_group_name(agent, 1), "y") == 0);
+  EXPECT(dn_agent_feature_group_name(agent, 2) == NULL && dn_agent_feature_group_name(agent, -1) == NULL);
+  EXPECT(dn_agent_decode_view_count(agent) == 2);
+  EXPECT(strcmp(dn_agent_decode_view_name(agent, 0), "signal") == 0 && strcmp(dn_agent_decode_view_name(agent, 1), "noise") == 0);
+  EXPECT(strcmp(dn_agent_decode_view_label(agent, 0), "signal x_t, y_0") == 0);
+  EXPECT(strcmp(dn_agent_decode_view_label(agent, 1), "noise x_0, y_t") == 0);
+  EXPECT(dn_agent_decode_view_name(agent, 2) == NULL && dn_agent_decode_view_count(NULL) == 0);
+  images3 = (uint8_t*)malloc(STEPS * frame);
+  EXPECT(dn_agent_decode_view(agent, 0, x, STEPS * xd, y, STEPS * yd, NULL, 0, STEPS, images3, STEPS * frame) == DN_OK);
+  EXPECT(memcmp(images3, images2, STEPS * frame) == 0);
+  EXPECT(dn_agent_decode_view(agent, 2, x, STEPS * xd, y, STEPS * yd, NULL, 0, STEPS, images3, STEPS * frame) == DN_EINVAL);
+  EXPECT(strstr(dn_last_error(), "view") != NULL);
+  EXPECT(dn_agent_decode_view(agent, 1, x, STEPS * xd, NULL, 0, NULL, 0, STEPS, images3, STEPS * frame) == DN_EINVAL);
   EXPECT(dn_agent_decode(agent, x, STEPS * xd, NULL, 0, NULL, 0, 1, images, frame) == DN_EINVAL);
   EXPECT(dn_agent_decode(agent, x, STEPS * xd, y, STEPS * yd, NULL, 0, 2, images, frame) == DN_EBUFSIZE);
   EXPECT(dn_agent_decode(agent, x, STEPS * xd, y, STEPS * yd, NULL, 0, 0, images, frame) == DN_EINVAL);
@@ -147,9 +164,41 @@ int main(void) {
   EXPECT(dn_plot_runs(runs, 1, path, NULL) == DN_ENOTFOUND);
   EXPECT(dn_plot_runs(runs, 0, path, NULL) == DN_EINVAL);
 
+  /* TIA: task and distractor groups; views task stream, distractor stream, mask (gray), distractor-only */
+  dn_agent_destroy(tia);
+  snprintf(tia_dir, sizeof tia_dir, "%s/tia", run_dir);
+  dn_trainer_params_init(&params);
+  params.preset = "debug";
+  params.model = "tia";
+  params.env_id = "reacher_easy";
+  params.run_dir = tia_dir;
+  EXPECT(dn_trainer_create(&trainer, &params) == DN_OK);
+  EXPECT(dn_trainer_run(trainer, 1000, NULL, NULL) == DN_OK);
+  dn_trainer_destroy(trainer);
+  EXPECT(dn_agent_load(&tia, tia_dir) == DN_OK);
+  if (tia) {
+    EXPECT(strcmp(dn_agent_feature_group_name(tia, 0), "task") == 0);
+    EXPECT(strcmp(dn_agent_feature_group_name(tia, 1), "distractor") == 0);
+    EXPECT(dn_agent_decode_view_count(tia) == 4);
+    EXPECT(strcmp(dn_agent_decode_view_name(tia, 2), "mask") == 0);
+    EXPECT(strcmp(dn_agent_decode_view_name(tia, 3), "noise_only") == 0);
+    EXPECT(dn_agent_get_info(tia, &info) == DN_OK);
+    EXPECT((size_t)info.x_feature_dim == xd && (size_t)info.y_feature_dim > 0);
+    yd = (size_t)info.y_feature_dim;
+    EXPECT(dn_agent_encode_sequence(tia, obs, STEPS * frame, actions, STEPS * 2, STEPS, NULL, x, STEPS * xd, y2,
+                                    STEPS * yd, NULL, 0) == DN_OK);
+    EXPECT(dn_agent_decode(tia, x, STEPS * xd, y2, STEPS * yd, NULL, 0, STEPS, images, STEPS * frame) == DN_OK);
+    EXPECT(dn_agent_decode_view(tia, 2, x, STEPS * xd, y2, STEPS * yd, NULL, 0, STEPS, images2, STEPS * frame) == DN_OK);
+    for (i = 0, differs = 0; i < STEPS * frame; i += 3) differs += images2[i] != images2[i + 1] || images2[i] != images2[i + 2];
+    EXPECT(differs == 0); /* the mask is gray */
+    EXPECT(dn_agent_decode_view(tia, 0, x, STEPS * xd, y2, STEPS * yd, NULL, 0, STEPS, images3, STEPS * frame) == DN_OK);
+    EXPECT(memcmp(images3, images, STEPS * frame) != 0); /* the task stream is not the composed image */
+  }
+
   dn_agent_state_destroy(state);
   dn_env_destroy(env);
   dn_agent_destroy(agent);
+  dn_agent_destroy(tia);
   free(obs);
   free(actions);
   free(states);
@@ -159,6 +208,7 @@ int main(void) {
   free(y2);
   free(images);
   free(images2);
+  free(images3);
   snprintf(path, sizeof path, "rm -rf '%s'", run_dir);
   if (system(path) != 0) fprintf(stderr, "could not remove %s\n", run_dir);
   printf("%d passed, %d failed\n", passed, failed);

@@ -133,7 +133,39 @@ TEST_CASE("config: dreamer variant") {
   CHECK(c.get_int("model.y.belief_size") == 0);
   CHECK(c.get_int("model.y.state_size") == 0);
   c.validate();
-  CHECK(status_of([&] { c.apply_model_variant("tia"); }) == DN_EINVAL);
+  CHECK(status_of([&] { c.apply_model_variant("planet"); }) == DN_EINVAL);
+}
+
+TEST_CASE("config: tia variant: the paper's TIA widths, no z; its loss weights resolve per env (tia.md §0, §9.2, §10)") {
+  Config c = Config::preset("paper");
+  c.set("model.z.belief_size=16");
+  c.set("model.z.state_size=4");
+  c.apply_model_variant("tia", "paper");
+  CHECK(c.get_string("model.kind") == "tia");
+  CHECK(c.get_int("model.embedding_size") == 490);
+  CHECK(c.get_int("model.decoder_hidden") == 490);
+  CHECK(c.get_int("model.cnn_depth") == 24);
+  CHECK(c.get_int("model.z.state_size") == 0);
+  CHECK(c.get_int("model.x.belief_size") == 120);
+  CHECK(c.get_int("model.y.state_size") == 20);
+  CHECK(c.get_int("model.tia.reward_opt_iters") == 20);
+  c.validate();
+  Config dmc = c, desk = c;
+  dmc.set("env.id=cheetah_run_video_background");
+  dmc.resolve_env_defaults();
+  CHECK(dmc.get_float("model.tia.adversarial_scale") == 20000.0);
+  CHECK(dmc.get_float("model.tia.distractor_recon_scale") == 1.5);
+  desk.set("env.id=desk_tv_green_hue_noisy");
+  desk.resolve_env_defaults();
+  CHECK(desk.get_float("model.tia.adversarial_scale") == 25000.0);
+  CHECK(desk.get_float("model.tia.distractor_recon_scale") == 2.0);
+  // quick keeps its widths; a TIA without a distractor latent is refused
+  Config q = Config::preset("quick");
+  q.apply_model_variant("tia", "quick");
+  CHECK(q.get_int("model.embedding_size") == 256);
+  q.set("model.y.belief_size=0");
+  q.set("model.y.state_size=0");
+  CHECK(status_of([&] { q.validate(); }) == DN_EINVAL);
 }
 
 TEST_CASE("config: key=value settings are typed and checked, errors name the key") {
@@ -153,7 +185,7 @@ TEST_CASE("config: key=value settings are typed and checked, errors name the key
   CHECK(status_of([&] { c.set("train.batch_size=0"); }) == DN_EINVAL);
   CHECK(message_of([&] { c.set("model.kl.beta_y=2"); }).find("outside") != std::string::npos);
   CHECK(status_of([&] { c.set("model.kl.beta_y=nan"); }) == DN_EINVAL);
-  CHECK(status_of([&] { c.set("model.kind=tia"); }) == DN_EINVAL);
+  CHECK(status_of([&] { c.set("model.kind=planet"); }) == DN_EINVAL);
   CHECK(status_of([&] { c.set("no_equals_sign"); }) == DN_EINVAL);
   CHECK(c.get_int("train.batch_size") == 16);  // failed settings change nothing
 }

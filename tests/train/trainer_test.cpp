@@ -208,6 +208,84 @@ TEST_CASE("trainer: latent SAC and state SAC train, name their tensors by compon
   }
 }
 
+TEST_CASE("trainer: TIA trains with both learners, names its tensors and optimisers by component and resumes bit-exactly") {
+  for (const std::string learner : {"backprop", "sac"}) {
+    CAPTURE(learner);
+    Config config = debug_config();
+    config.apply_model_variant("tia", "debug");
+    config.set("policy.kind", learner);
+    const std::string whole = fresh_dir("tia_whole_" + learner), parts = fresh_dir("tia_parts_" + learner);
+    const int64_t total = 3000;
+    {
+      Trainer t(config, whole, 1);
+      CHECK(t.run(total, {}));
+    }
+    {
+      Trainer t(config, parts, 1);
+      CHECK_FALSE(t.run(total, [](const dn::train::Metrics& m) {
+        for (const auto& [k, v] : m)
+          if (k == "env_steps") return v < 1500;
+        return true;
+      }));
+    }
+    {
+      Trainer t(config, parts, 1);
+      CHECK(t.resumed());
+      CHECK(t.run(total, {}));
+    }
+    const auto lines = deterministic_metrics(whole);
+    CHECK(lines == deterministic_metrics(parts));
+    bool logged = false;
+    for (const auto& line : lines) logged |= line.find("train/loss/reward_adversary") != std::string::npos;
+    CHECK(logged);
+    for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
+      INFO(f);
+      CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
+    }
+    const auto weights = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/model.safetensors").string());
+    for (const char* tensor : {"model.tia.task_encoder.conv0.weight", "model.tia.distractor_transition.x_gru.weight_ih",
+                               "model.tia.mask.weight", "model.tia.adversarial_reward.0.weight"}) {
+      INFO(tensor);
+      CHECK(weights.tensors.count(tensor) == 1);
+    }
+    // Four model-side Adams; the adversary's took reward_opt_iters steps per model update.
+    const int64_t updates = 4 * config.get_int("train.iterations");
+    const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
+    for (const char* opt : {"task_adam", "distractor_adam", "decode_adam"})
+      CHECK(moments.metadata.at(std::string("model.tia.") + opt + ".step") == std::to_string(updates));
+    CHECK(moments.metadata.at("model.tia.adversary_adam.step") ==
+          std::to_string(updates * config.get_int("model.tia.reward_opt_iters")));
+    // The loaded agent acts on the task branch and plays the trainer's episodes for a seed.
+    const auto agent = dn::train::LoadedAgent::load(whole);
+    CHECK(std::string(agent->nets->model->kind()) == "tia");
+    CHECK(agent->nets->model->feature_groups()[0].name == "task");
+    dn::train::EvalOptions o;
+    o.episodes = 2;
+    o.seed = 5;
+    o.mode = dn::agent::ActionMode::Mean;
+    Trainer t(config, whole, 2);
+    CHECK(t.evaluate(2, 5, dn::agent::ActionMode::Mean).returns == dn::train::run_test_episodes(agent->config, *agent->nets, o).returns);
+    if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
+      fs::remove_all(whole);
+      fs::remove_all(parts);
+    }
+  }
+}
+
+TEST_CASE("policy: TIA's paper sizes with the actor and value nets have 7,475,567 parameters on reacher (tia.md §9.2)") {
+  Config c = Config::preset("paper");
+  c.apply_model_variant("tia", "paper");
+  c.set("env.id=reacher_easy");
+  c.resolve_env_defaults();
+  dn::train::Networks nets(c, 2, 64);
+  int64_t n = 0;
+  for (auto* p : nets.model->parameters()) n += p->value.numel();
+  const auto& backprop = dynamic_cast<const dn::agent::DynamicsBackprop&>(*nets.policy);
+  for (auto* p : backprop.actor().parameters()) n += p->value.numel();
+  for (auto* p : backprop.value_net().parameters()) n += p->value.numel();
+  CHECK(n == 7475567);
+}
+
 TEST_CASE("trainer: a checkpoint of the first format (model., actor., value.) loads under today's names") {
   const std::string run = fresh_dir("first_format");
   const Config config = debug_config();
