@@ -64,6 +64,22 @@ std::vector<std::string> deterministic_metrics(const std::string& run) {
   return lines;
 }
 
+// Train `total` env steps into `run` in two calls: the first stopped by its progress callback at 1500
+// env steps, the second a fresh trainer that resumes from the checkpoint.
+void train_stopped_at_1500_then_resumed(const Config& config, const std::string& run, int64_t total) {
+  {
+    Trainer t(config, run, 1);
+    CHECK_FALSE(t.run(total, [](const dn::train::Metrics& m) {
+      for (const auto& [k, v] : m)
+        if (k == "env_steps") return v < 1500;
+      return true;
+    }));
+  }
+  Trainer t(config, run, 1);
+  CHECK(t.resumed());
+  CHECK(t.run(total, {}));
+}
+
 }  // namespace
 
 TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed run equals an uninterrupted one") {
@@ -161,19 +177,7 @@ TEST_CASE("trainer: latent SAC and state SAC train, name their tensors by compon
       CHECK(rounds == (on_state ? 200 : 4));
       CHECK(t.updates() == (on_state ? 2000 : 4 * config.get_int("train.iterations")));
     }
-    {
-      Trainer t(config, parts, 1);
-      CHECK_FALSE(t.run(total, [](const dn::train::Metrics& m) {
-        for (const auto& [k, v] : m)
-          if (k == "env_steps") return v < 1500;
-        return true;
-      }));
-    }
-    {
-      Trainer t(config, parts, 1);
-      CHECK(t.resumed());
-      CHECK(t.run(total, {}));
-    }
+    train_stopped_at_1500_then_resumed(config, parts, total);
     CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
     for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
       INFO(f);
@@ -220,19 +224,7 @@ TEST_CASE("trainer: TIA trains with both learners, names its tensors and optimis
       Trainer t(config, whole, 1);
       CHECK(t.run(total, {}));
     }
-    {
-      Trainer t(config, parts, 1);
-      CHECK_FALSE(t.run(total, [](const dn::train::Metrics& m) {
-        for (const auto& [k, v] : m)
-          if (k == "env_steps") return v < 1500;
-        return true;
-      }));
-    }
-    {
-      Trainer t(config, parts, 1);
-      CHECK(t.resumed());
-      CHECK(t.run(total, {}));
-    }
+    train_stopped_at_1500_then_resumed(config, parts, total);
     const auto lines = deterministic_metrics(whole);
     CHECK(lines == deterministic_metrics(parts));
     bool logged = false;
