@@ -462,8 +462,25 @@ uint32_t train_row_bit(const std::string& name) {
 
 constexpr uint32_t kSacRows = DN_BENCH_TRAIN_LATENT_SAC | DN_BENCH_TRAIN_STATE_SAC;
 
-// The PyTorch reference script of a row's case.
-const char* torch_script(uint32_t bit) { return (bit & kSacRows) ? "sac_torch.py" : "denoise_torch.py"; }
+// The world-model kind the options select: the last --set model.kind=K, else --model (the presets' is
+// denoised).
+std::string model_kind(const TrainBenchOptions& o) {
+  std::string kind = o.model.empty() ? "denoised" : o.model;
+  for (const auto& s : o.settings)
+    if (s.rfind("model.kind=", 0) == 0) {
+      kind = s.substr(11);
+      kind.erase(0, kind.find_first_not_of(" \"'"));
+      kind.erase(kind.find_last_not_of(" \"'") + 1);
+    }
+  return kind;
+}
+
+// The PyTorch reference script of a row's case: SAC rows have theirs; the model and policy updates of TIA
+// theirs (tia_torch.py), of the rssm family (denoised, dreamer) denoise_torch.py.
+const char* torch_script(uint32_t bit, const TrainBenchOptions& o) {
+  if (bit & kSacRows) return "sac_torch.py";
+  return model_kind(o) == "tia" ? "tia_torch.py" : "denoise_torch.py";
+}
 
 // One text row of `bench train` (ours alone).
 void print_train_line(const std::string& name, int batch, int chunk, int threads, double ms, double ms_min,
@@ -588,7 +605,7 @@ void run_train_bench(const TrainBenchOptions& o) {
     for (uint32_t rows : cases) {
       const std::string path = dir.path + "/case-" + std::to_string(rows) + ".safetensors";
       write_case(o, o.threads.front(), o.batch, o.chunk, rows, path);
-      const std::string out = run_command(o.torch.command(1, torch_script(rows), "check " + shell_quote(path)));
+      const std::string out = run_command(o.torch.command(1, torch_script(rows, o), "check " + shell_quote(path)));
       std::printf("%s", out.c_str());
     }
     return;
@@ -652,7 +669,7 @@ void run_train_bench(const TrainBenchOptions& o) {
       // The model and policy rows share one case per shape; a SAC row has its own.
       const uint32_t bit = train_row_bit(c.name);
       const uint32_t case_rows = (bit & kSacRows) ? bit : DN_BENCH_TRAIN_ALL;
-      const char* script = torch_script(bit);
+      const char* script = torch_script(bit, o);
       const std::string case_path = cases.path + "/case-" + std::to_string(case_rows) + "-" + std::to_string(c.batch) + "x" +
                                     std::to_string(c.chunk) + ".safetensors";
       if (access(case_path.c_str(), R_OK) != 0) write_case(o, c.threads, c.batch, c.chunk, case_rows, case_path);
@@ -721,7 +738,8 @@ void add_bench_command(CLI::App& app) {
   train->add_option("--batch", train_opts->batch, "Chunks per batch B")->check(CLI::Range(1, 100000));
   train->add_option("--chunk", train_opts->chunk, "Steps per chunk L")->check(CLI::Range(2, 100000));
   train->add_option("--preset", train_opts->preset, "Network configuration preset")->capture_default_str();
-  train->add_option("--model", train_opts->model, "denoised or dreamer");
+  train->add_option("--model", train_opts->model,
+                    "World model: denoised, dreamer or tia (TIA's PyTorch reference: bench/torch/tia_torch.py)");
   train->add_option("--threads", train_opts->threads, "Worker threads (comma-separate to run several)")
       ->delimiter(',')
       ->check(CLI::Range(1, 1024))

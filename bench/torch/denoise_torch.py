@@ -171,15 +171,16 @@ class Encoder(nn.Module):
 
 
 class Decoder(nn.Module):
-    def __init__(self, image_size, feature, hidden, depth, act, norm):
+    def __init__(self, image_size, feature, hidden, depth, act, norm, out_channels=3):
         super().__init__()
         self.hidden = hidden
         self.add_module('in', nn.Linear(feature, hidden))
         if image_size == 64:
-            layers = [(hidden, 4 * depth, 5, 2), (4 * depth, 2 * depth, 5, 2), (2 * depth, depth, 6, 2), (depth, 3, 6, 2)]
+            layers = [(hidden, 4 * depth, 5, 2), (4 * depth, 2 * depth, 5, 2), (2 * depth, depth, 6, 2),
+                      (depth, out_channels, 6, 2)]
         else:
             layers = [(hidden, 4 * depth, 3, 1), (4 * depth, 4 * depth, 5, 2), (4 * depth, 2 * depth, 5, 2),
-                      (2 * depth, depth, 6, 2), (depth, 3, 6, 2)]
+                      (2 * depth, depth, 6, 2), (depth, out_channels, 6, 2)]
         self.deconvs = [nn.ConvTranspose2d(i, o, k, s) for i, o, k, s in layers]
         for i, d in enumerate(self.deconvs):
             self.add_module(f'deconv{i}', d)
@@ -511,6 +512,8 @@ def flatten(table, prefix=''):
 def load_case(path, with_after=True):
     tensors, meta = load_safetensors(path, lambda name: with_after or not name.startswith('after.'))
     config = flatten(tomllib.loads(meta['config']))
+    if config['model.kind'] == 'tia':
+        raise SystemExit(f'{path}: a TIA case (model.kind = tia): its reference is tia_torch.py')
     learner = Learner(config, int(meta['action_dim']), int(meta['image_size']))
     learner.load(tensors, 'before.')
     return learner, tensors, meta

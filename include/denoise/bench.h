@@ -107,7 +107,9 @@ typedef struct dn_bench_train_params {
   uint32_t struct_size;
   const char* preset;     /* Nullable: configuration preset for the networks ("paper", "quick", "debug");
                              NULL means "paper" */
-  const char* model;      /* Nullable: "denoised" (default) or "dreamer" */
+  const char* model;      /* Nullable: "denoised" (default), "dreamer" or "tia" (TIA's two latent MDPs and
+                             its four model-side Adams; model_update includes the adversarial head's
+                             model.tia.reward_opt_iters inner steps) */
   int32_t batch;          /* chunks per batch B; <= 0 takes the preset's */
   int32_t chunk;          /* steps per chunk L; <= 0 takes the preset's */
   int32_t action_dim;     /* action dimension of the synthetic batches; default 6 (cheetah, walker) */
@@ -145,7 +147,9 @@ DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_benc
  * on the same case. Added in 0.3.0. Since 0.4.0, rows with one SAC bit alone (DN_BENCH_TRAIN_LATENT_SAC or
  * DN_BENCH_TRAIN_STATE_SAC) writes that row's case instead, for bench/torch/sac_torch.py: the networks
  * before and after one SAC update, its batch and our SAC losses (metadata "case" is the row's name); other
- * rows values write the case above. Errors: as dn_bench_train_run, DN_EINVAL for a SAC bit together with
+ * rows values write the case above. The model-update case also records every loss term of the family's
+ * update as metadata "model.terms.<name>" and the family as "model.family"; a TIA case ("tia") is the input
+ * of bench/torch/tia_torch.py. Errors: as dn_bench_train_run, DN_EINVAL for a SAC bit together with
  * another bit, and DN_EIO when the file cannot be written. Not thread-safe with other benchmark calls (it
  * sets the worker-thread count). */
 DN_API dn_status dn_bench_train_write_case(const dn_bench_train_params* params, const char* path);

@@ -242,7 +242,10 @@ void write_iteration_case(const TrainBenchOptions& o, const std::string& path) {
                     {"policy.actor_grad_norm", number(term(p, "grad_norm/actor"))},
                     {"policy.value_grad_norm", number(term(p, "grad_norm/value"))},
                     {"policy.imagined_reward", number(term(p, "policy/imagined_reward"))},
-                    {"policy.entropy", number(term(p, "policy/entropy"))}};
+                    {"policy.entropy", number(term(p, "policy/entropy"))},
+                    {"model.family", c.nets->model->family()}};
+  // Every term of the family's update (the TIA reference, bench/torch/tia_torch.py, checks all of them).
+  for (const auto& [name, v] : r.terms) meta.emplace("model.terms." + name, number(v));
   nn::save_safetensors(path, tensors, meta);
 }
 

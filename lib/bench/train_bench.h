@@ -20,7 +20,7 @@ namespace dn::bench {
 
 struct TrainBenchOptions {
   std::string preset = "paper";
-  std::string model;     // "" keeps the preset's; "denoised" or "dreamer" (state_sac_update: always "state")
+  std::string model;     // "" keeps the preset's; "denoised", "dreamer" or "tia" (state_sac_update: always "state")
   int64_t batch = 0;     // <= 0: the preset's train.batch_size (state_sac_update: the state variant's)
   int64_t chunk = 0;     // <= 0: the preset's train.chunk_length (state_sac_update: the state variant's, 2)
   int64_t action_dim = 6;
@@ -49,7 +49,8 @@ struct TrainBenchRow {
 // Returns false if stopped.
 bool run_train_benchmarks(const TrainBenchOptions& options, const std::function<bool(const TrainBenchRow&)>& on_row);
 
-// The input of the PyTorch reference. With none of the SAC rows selected (bench/torch/denoise_torch.py): the
+// The input of the PyTorch reference. With none of the SAC rows selected (bench/torch/denoise_torch.py, or
+// tia_torch.py for model.kind = tia; metadata "model.family" and every loss term as "model.terms.<name>"): the
 // configuration's networks before one model update and one policy update, the synthetic batch and the
 // policy's start states, the parameters after both updates, and as metadata the resolved config (TOML),
 // the noise stream's seed and our loss terms and gradient norms. With latent_sac_update or

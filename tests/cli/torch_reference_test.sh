@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The PyTorch references (bench/torch/denoise_torch.py for the model and policy updates, sac_torch.py for the
-# latent and state SAC updates; found by the CLI in share/denoise/torch beside bin/) compute our losses,
+# The PyTorch references (bench/torch/denoise_torch.py for the model and policy updates, tia_torch.py for
+# TIA's, sac_torch.py for the latent and state SAC updates; found by the CLI in share/denoise/torch beside bin/) compute our losses,
 # gradient norms and updated parameters on the same case, for every network variant and SAC loss the configs
 # reach. Skipped (exit 77) where Debian's python3-torch is absent: it is a yardstick, not a dependency.
 # Usage: torch_reference_test.sh DENOISE
@@ -17,6 +17,16 @@ check() {
   echo "$out" | grep -E "FAIL|check:" || true
   echo "$out" | grep -q "denoise_torch check: losses, gradient norms and updated parameters agree" ||
     { echo "$out"; echo "mismatch with the PyTorch reference: $*"; exit 1; }
+}
+# TIA (--model tia, bench/torch/tia_torch.py): every loss term, the gradient norm and the parameters after the
+# model update (the adversary's inner steps, the three groups' clips and Adams) and the policy update.
+check_tia() {
+  echo "== $*"
+  out=$("$denoise" bench train --threads 1 --batch 2 --chunk 6 --model tia "$@" --torch-check 2>&1) ||
+    { echo "$out"; echo "mismatch with the TIA reference: $*"; exit 1; }
+  echo "$out" | grep -E "FAIL|check:|noise-level" || true
+  echo "$out" | grep -q "tia_torch check: losses, gradient norms and updated parameters agree" ||
+    { echo "$out"; echo "mismatch with the TIA reference: $*"; exit 1; }
 }
 # The SAC rows: one case per row, each must agree ($1: how many rows are given).
 check_sac() {
@@ -35,6 +45,15 @@ check --preset quick --set model.cnn_activation=elu --set model.cnn_norm=channel
 check --preset quick --model dreamer
 check --preset debug --set model.z.belief_size=8 --set model.z.state_size=3 --set model.kl.balance=0.8 \
   --set model.kl.beta_free_nats_x=0.25 --set model.reward_scale=10
+# TIA: debug; quick (its mask decoders' half-gradient inputs, the per-group clips, the inner steps and the
+# mask's channel order all show in its terms); the video nets; other weights, the KL gradient (free nats 0),
+# and a clip and Adam epsilon at which the adversary's clip and the groups' gradient sizes show.
+check_tia --preset debug
+check_tia --preset quick
+check_tia --preset quick --set model.cnn_activation=elu --set model.cnn_norm=channel
+check_tia --preset debug --set model.tia.free_nats=0 --set model.tia.reward_opt_iters=3 --set model.tia.adversarial_scale=100 \
+  --set model.tia.distractor_recon_scale=2 --set model.tia.kl_scale=0.5 --set model.tia.distractor_kl_scale=2 \
+  --set model.reward_scale=3 --set model.tia.reward_lr=1e-3 --set model.grad_clip=0.05 --set model.adam_eps=1e-3
 # Latent SAC (the official code's losses, scaled tanh-Normal actor, ELU) and state SAC (pytorch_sac's: clipped
 # log std, ReLU, summed Q MSEs, the alpha loss on alpha; paper: orthogonal init, targets every 2 updates).
 check_sac 2 --preset debug --rows latent_sac_update,state_sac_update
@@ -64,4 +83,13 @@ cmp -s "$(dirname "$ref")/sac_torch.py" "$case/badsac/sac_torch.py" && { echo "t
 if /usr/bin/python3 "$case/badsac/sac_torch.py" check "$case/sac.safetensors" > "$case/out" 2>&1; then
   cat "$case/out"; echo "the SAC check passed a reference with another log std bound"; exit 1
 fi
-echo "torch_reference_test: the PyTorch references agree on 5 model/policy and 5 SAC configurations and catch changed ones"
+# ... and a broken TIA reference: the mask decoders' inputs with their full gradient.
+"$denoise" bench train --preset quick --model tia --threads 1 --batch 2 --chunk 6 --write-case "$case/tia.safetensors" 2>/dev/null
+mkdir "$case/badtia"
+cp "$(dirname "$ref")/denoise_torch.py" "$case/badtia/"
+sed 's/return x \* 0.5 + x.detach() \* 0.5$/return x/' "$(dirname "$ref")/tia_torch.py" > "$case/badtia/tia_torch.py"
+cmp -s "$(dirname "$ref")/tia_torch.py" "$case/badtia/tia_torch.py" && { echo "the TIA sed did not apply"; exit 1; }
+if /usr/bin/python3 "$case/badtia/tia_torch.py" check "$case/tia.safetensors" > "$case/out" 2>&1; then
+  cat "$case/out"; echo "the TIA check passed a reference without the half-gradient decoder inputs"; exit 1
+fi
+echo "torch_reference_test: the PyTorch references agree on 5 model/policy, 4 TIA and 5 SAC configurations and catch changed ones"
