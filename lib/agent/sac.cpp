@@ -5,6 +5,7 @@
 
 #include "core/error.h"
 #include "nn/distributions.h"
+#include "nn/threads.h"
 
 namespace dn::agent {
 
@@ -187,7 +188,9 @@ void Sac::polyak(const nn::MLP& online, const nn::MLP& target) const {
     const float* p = src[k]->value.data();
     float* t = dst[k]->value.data();
     const int64_t n = dst[k]->value.numel();
-    // fma: the same bits whatever the compiler contracts (tests compare them exactly)
+    // fma: the same bits whatever the compiler contracts (tests compare them exactly); each element
+    // alone, so threading the long tensors changes no value.
+#pragma omp parallel for schedule(static) if (n >= nn::kParallelGrain)
     for (int64_t i = 0; i < n; ++i) t[i] = std::fma(mix, p[i], keep * t[i]);
   }
 }

@@ -11,10 +11,14 @@
 
 namespace dn::nn {
 
+// The kernels run over fixed blocks of the array (Eigen's vectorised loop treats a block's unaligned head
+// and its tail element by element, with scalar functions: the blocks fix which elements those are).
+inline constexpr int64_t kActivationBlock = int64_t{1} << 14;
+
 // Applies `kernel` to `v` in fixed blocks (threaded for long arrays; the split does not change any value).
 template <class Kernel>
 void for_blocks(float* v, int64_t count, Kernel kernel) {
-  constexpr int64_t kBlock = int64_t{1} << 14;
+  constexpr int64_t kBlock = kActivationBlock;
   const int64_t blocks = (count + kBlock - 1) / kBlock;
 #pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t b = 0; b < blocks; ++b) {
@@ -26,9 +30,10 @@ void for_blocks(float* v, int64_t count, Kernel kernel) {
 // ELU in place: x for x > 0, alpha (e^x - 1) otherwise. Computed as max(x, 0) + alpha (exp(min(x, 0)) - 1)
 // with Eigen's vectorised exp rather than libm's scalar expm1, which took as long as all the GEMMs of a
 // quick training run: 15x faster, exact for x > 0, within 6e-8 absolute of expm1 below (the relative
-// accuracy of expm1 near 0 is lost, which an activation does not need).
+// accuracy of expm1 near 0 is lost, which an activation does not need). elu_block is one block's kernel.
+inline void elu_block(Eigen::Map<Eigen::ArrayXf>& x, float alpha) { x = x.max(0.0f) + alpha * (x.min(0.0f).exp() - 1.0f); }
 inline void elu_inplace(float* v, int64_t count, float alpha = 1.0f) {
-  for_blocks(v, count, [alpha](Eigen::Map<Eigen::ArrayXf>& x) { x = x.max(0.0f) + alpha * (x.min(0.0f).exp() - 1.0f); });
+  for_blocks(v, count, [alpha](Eigen::Map<Eigen::ArrayXf>& x) { elu_block(x, alpha); });
 }
 
 // tanh and the logistic sigmoid in place, with Eigen's vectorised tanh and exp (a few ulp from libm's).

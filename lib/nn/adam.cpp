@@ -1,9 +1,11 @@
 #include "nn/adam.h"
 
 #include <cmath>
+#include <algorithm>
 #include <cstdlib>
 
 #include "core/error.h"
+#include "nn/threads.h"
 
 namespace dn::nn {
 
@@ -16,7 +18,12 @@ Adam::Adam(std::vector<Parameter*> params, AdamOptions options) : params_(std::m
 }
 
 void Adam::zero_grad() {
-  for (Parameter* p : params_) p->grad.fill(0.0f);
+  for (Parameter* p : params_) {
+    float* g = p->grad.data();
+    const int64_t n = p->grad.numel();
+#pragma omp parallel for schedule(static) if (n >= kParallelGrain)
+    for (int64_t i = 0; i < n; ++i) g[i] = 0.0f;
+  }
 }
 
 void Adam::step() {
@@ -34,7 +41,9 @@ void Adam::step() {
     float* m = exp_avg_[k].data();
     float* v = exp_avg_sq_[k].data();
     const int64_t n = params_[k]->value.numel();
+    // Each element alone: threaded for long tensors, the split changes no value.
     if (wd == 0.0f) {
+#pragma omp parallel for schedule(static) if (n >= kParallelGrain)
       for (int64_t i = 0; i < n; ++i) {
         m[i] = fb1 * m[i] + (1.0f - fb1) * g[i];
         v[i] = fb2 * v[i] + (1.0f - fb2) * g[i] * g[i];
@@ -42,6 +51,7 @@ void Adam::step() {
       }
     } else {
       // torch.optim.Adam: grad = grad.add(param, alpha=weight_decay), the param's value before this step
+#pragma omp parallel for schedule(static) if (n >= kParallelGrain)
       for (int64_t i = 0; i < n; ++i) {
         const float gi = g[i] + wd * w[i];
         m[i] = fb1 * m[i] + (1.0f - fb1) * gi;
@@ -89,15 +99,47 @@ void Adam::import_state(const std::string& prefix, const std::map<std::string, T
 }
 
 double clip_grad_norm(std::span<Parameter* const> params, double max_norm) {
+  // The squares are summed in fixed chunks of every gradient (8 running sums each, combined in order),
+  // and the chunks' sums in order: the same bits for any thread count, and the long gradients' chunks
+  // spread over the threads.
+  constexpr int64_t kChunk = int64_t{1} << 14;
+  struct Piece {
+    const float* g;
+    int64_t n;
+  };
+  std::vector<Piece> pieces;
+  int64_t total = 0;
+  for (const Parameter* p : params) {
+    const float* g = p->grad.data();
+    const int64_t n = p->grad.numel();
+    for (int64_t i = 0; i < n; i += kChunk) pieces.push_back({g + i, std::min(kChunk, n - i)});
+    total += n;
+  }
+  std::vector<double> partial(pieces.size());
+  const int64_t count = static_cast<int64_t>(pieces.size());
+#pragma omp parallel for schedule(static) if (total >= kParallelGrain)
+  for (int64_t k = 0; k < count; ++k) {
+    const float* g = pieces[static_cast<size_t>(k)].g;
+    const int64_t n = pieces[static_cast<size_t>(k)].n;
+    double s[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    int64_t i = 0;
+    for (; i + 8 <= n; i += 8)
+      for (int l = 0; l < 8; ++l) s[l] += static_cast<double>(g[i + l]) * g[i + l];
+    for (; i < n; ++i) s[i % 8] += static_cast<double>(g[i]) * g[i];
+    partial[static_cast<size_t>(k)] = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+  }
   double sq = 0.0;
-  for (const Parameter* p : params)
-    for (float g : p->grad.span()) sq += static_cast<double>(g) * g;
+  for (double v : partial) sq += v;
   const double norm = std::sqrt(sq);
   const double coef = max_norm / (norm + 1e-6);
   if (coef < 1.0) {
     const float c = static_cast<float>(coef);
-    for (Parameter* p : params)
-      for (float& g : p->grad.span()) g *= c;
+    for (Parameter* p : params) {
+      float* g = p->grad.data();
+      const int64_t n = p->grad.numel();
+#pragma omp parallel for schedule(static) if (n >= kParallelGrain)
+      for (int64_t i = 0; i < n; ++i) g[i] *= c;
+    }
   }
   return norm;
 }
