@@ -562,8 +562,9 @@ bool Config::has_video_background(const std::string& env_id) {
 
 void Config::require_resolved() const {
   if (get_int("model.cnn_depth") < 1 || get_string("model.cnn_activation") == "auto" ||
-      get_string("model.cnn_norm") == "auto" || get_float("model.tia.adversarial_scale") < 0 ||
-      get_float("model.tia.distractor_recon_scale") < 0)
+      get_string("model.cnn_norm") == "auto" ||
+      (get_string("model.kind") == "tia" &&
+       (get_float("model.tia.adversarial_scale") < 0 || get_float("model.tia.distractor_recon_scale") < 0)))
     fail(DN_EINVAL, "config keys model.cnn_depth (-1), model.cnn_activation or model.cnn_norm (auto), "
                     "model.tia.adversarial_scale or model.tia.distractor_recon_scale (-1) are per-env "
                     "values that were not resolved for env '" + get_string("env.id") + "' (Config::resolve_env_defaults)");
