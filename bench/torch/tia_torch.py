@@ -225,8 +225,9 @@ class NoiseLevelGradients:
     its tensor's largest). Adam's first step moves an element by lr g / (|g| + eps): for such elements a
     rounding difference between two correct float32 implementations can decide the direction (up to 2 lr
     apart). TIA's distractor branch sums gradients of the 20000-weighted adversarial term that largely
-    cancel; there ours differ from a float64 run of this reference by up to ~5e-6 of the tensor's largest
-    gradient (this reference in float32: ~2e-8), enough to flip a few of the smallest elements' steps."""
+    cancel; there (quick case, small elements) ours differ from a float64 run of this reference by up to
+    ~5e-6 of the tensor's largest gradient (this reference in float32: ~3e-8), enough to flip a few of the
+    smallest elements' steps."""
 
     def __init__(self, optimizers):
         self.masks = {}
