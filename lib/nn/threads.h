@@ -15,10 +15,11 @@ inline constexpr int64_t kParallelGrain = int64_t{1} << 18;
 
 // Matrix products with fewer multiply-adds than this run on one thread (Eigen's own cut-off, 50k per
 // thread, forks for products of microseconds, whose threads then spin on each other's packed blocks).
-// 2^26 (67M, about 0.4 ms on one core): the SAC updates' products of 16.8M-36M (quick state 256^3, quick
-// latent 2450 x 100 x 100 and x 146) were 2-4x slower split over 2 threads of a loaded machine than on
-// one, and gained little split on an idle one (README, Performance, "SAC updates").
-inline constexpr double kParallelGemmWork = double(int64_t{1} << 26);
+// 2^24 (16.8M): on an idle machine the quick latent SAC update at 50 x 50 (products of 2450 x 100 x 100
+// and x 146, 24.5M-36M) takes 26 ms with them split over 2 threads against 31 ms unsplit (0.50x against
+// 0.575x torch); on a loaded one they were 2-4x slower split, so 2^26 wins there (README, Performance,
+// "SAC updates"). The product counts are the idle machine's.
+inline constexpr double kParallelGemmWork = double(int64_t{1} << 24);
 
 // Runs the Eigen products in its scope on one thread when m * n * k < kParallelGemmWork. The choice
 // depends only on the shape, so results stay bitwise reproducible for a fixed thread count. Affects
