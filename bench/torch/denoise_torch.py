@@ -564,9 +564,10 @@ def check(args):
     return 0
 
 
-def time_update(args):
+def time_update(args, load=None):
+    """Times the model or policy update of a case; `load` reads it (default load_case; tia_torch.py passes its own)."""
     torch.set_num_threads(args.threads)
-    learner, tensors, meta = load_case(args.case, with_after=False)
+    learner, tensors, meta = (load or load_case)(args.case, with_after=False)
     noise = FastNoise()
     images, actions, rewards = tensors['batch.images'], tensors['batch.actions'], tensors['batch.rewards']
     start = tensors['policy.start']
@@ -588,8 +589,10 @@ def time_update(args):
     return 0
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(doc=None, check_case=None, load=None):
+    """The command line of a reference: `check CASE` and `time CASE --mode model|policy`; another reference
+    (tia_torch.py) passes its own docstring, check and case loader."""
+    p = argparse.ArgumentParser(description=doc or __doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest='command', required=True)
     c = sub.add_parser('check', help='compare with the losses recorded in the case')
     c.add_argument('case')
@@ -602,7 +605,7 @@ def main():
     t.add_argument('--threads', type=int, default=2)
     t.add_argument('--repeats', type=int, default=3)
     args = p.parse_args()
-    return check(args) if args.command == 'check' else time_update(args)
+    return (check_case or check)(args) if args.command == 'check' else time_update(args, load)
 
 
 if __name__ == '__main__':

@@ -35,13 +35,8 @@ The policy update is denoise_torch.py's, on the task RSSM's prior and the task r
 
 Runs with Debian's python3-torch (1.13).
 """
-import argparse
-import json
 import os
-import resource
-import statistics
 import sys
-import time
 import tomllib
 from types import SimpleNamespace
 
@@ -299,45 +294,8 @@ def check(args):
     return 0
 
 
-def time_update(args):
-    torch.set_num_threads(args.threads)
-    learner, tensors, meta = load_case(args.case, with_after=False)
-    noise = dt.FastNoise()
-    images, actions, rewards = tensors['batch.images'], tensors['batch.actions'], tensors['batch.rewards']
-    start = tensors['policy.start']
-    if args.mode == 'model':
-        run = lambda: learner.model_update(images, actions, rewards, noise)
-    else:
-        run = lambda: learner.policy_update(start, noise)
-    run()  # two warm-ups, as ours (lib/nn/bench.cpp time_runs)
-    run()
-    times = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - t0)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print('RESULT ' + json.dumps({'mode': args.mode, 'threads': args.threads, 'repeats': args.repeats,
-                                  'median_s': statistics.median(times), 'min_s': min(times), 'peak_rss_mib': peak,
-                                  'torch': torch.__version__}))
-    return 0
-
-
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest='command', required=True)
-    c = sub.add_parser('check', help='compare with the losses recorded in the case')
-    c.add_argument('case')
-    c.add_argument('--rtol', type=float, default=2e-4, help='relative tolerance of losses and norms')
-    c.add_argument('--atol-params', type=float, default=1e-4, help='absolute tolerance of states and parameters')
-    c.add_argument('--threads', type=int, default=1)
-    t = sub.add_parser('time', help='time one update on the case')
-    t.add_argument('case')
-    t.add_argument('--mode', choices=['model', 'policy'], required=True)
-    t.add_argument('--threads', type=int, default=2)
-    t.add_argument('--repeats', type=int, default=3)
-    args = p.parse_args()
-    return check(args) if args.command == 'check' else time_update(args)
+    return dt.main(doc=__doc__, check_case=check, load=load_case)
 
 
 if __name__ == '__main__':
