@@ -60,7 +60,7 @@ DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* 
 DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x_n, const float* y, size_t y_n,
                                  const float* z, size_t z_n, size_t count, uint8_t* images, size_t images_size);
 
-/* The agent's latent parts by name: the feature groups that x, y, z of the calls above hold, in order
+/* Added in 0.5.0. The agent's latent parts by name: the feature groups that x, y, z of the calls above hold, in order
  * (DN_LATENT_X = 0 is the signal). Denoised MDP: "x", "y" (and "z"); Dreamer: "x"; TIA: "task",
  * "distractor". dn_agent_feature_group_count is 0 for NULL or an agent with no world model;
  * dn_agent_feature_group_name is NULL past the last part. The strings live as long as the agent.
@@ -68,7 +68,7 @@ DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x
 DN_API int32_t dn_agent_feature_group_count(const dn_agent* agent);
 DN_API const char* dn_agent_feature_group_name(const dn_agent* agent, int32_t part);
 
-/* Decode views: images that show a part of the model alone, decoded from the features of one filtered
+/* Added in 0.5.0. Decode views: images that show a part of the model alone, decoded from the features of one filtered
  * sequence (dn_agent_encode_sequence of an episode, rows in time order), beside dn_agent_decode's full
  * reconstruction. The model family defines them:
  * - Denoised MDP: "signal" = Dec(x_t, y_0, z_0) and "noise" = Dec(x_0, y_t, z_t), the held parts taken
