@@ -97,7 +97,13 @@ class SacLearner:
 
     def __init__(self, c, feature, action_dim, image_size, latent):
         self.c = c
-        self.model = dt.WorldModel(c, action_dim, image_size) if latent else None
+        # The world model whose signal reward head gives the rewards, under its family's checkpoint names.
+        self.model, self.model_prefix = None, None
+        if latent and c['model.kind'] == 'tia':
+            import tia_torch  # noqa: E402  (beside this file, as denoise_torch)
+            self.model, self.model_prefix = tia_torch.TiaModel(c, action_dim, image_size), tia_torch.PREFIX
+        elif latent:
+            self.model, self.model_prefix = dt.WorldModel(c, action_dim, image_size), 'model.rssm.'
         act = c['policy.sac.activation']
         qh, ql = c['policy.sac.q_hidden'], c['policy.sac.q_layers']
         self.actor = Actor(c, feature, action_dim)
@@ -118,7 +124,7 @@ class SacLearner:
         # denoise's checkpoint names (train/networks.h, Sac::parameter_groups).
         if self.model is not None:
             for name, p in self.model.named_parameters():
-                yield 'model.rssm.' + name, p
+                yield self.model_prefix + name, p
         for group, m in (('actor', self.actor), ('q1', self.q1), ('q2', self.q2), ('q1_target', self.q1_target),
                          ('q2_target', self.q2_target)):
             for name, p in m.named_parameters():

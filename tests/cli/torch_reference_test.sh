@@ -59,6 +59,7 @@ check_tia --preset debug --set model.tia.free_nats=0 --set model.tia.reward_opt_
 check_sac 2 --preset debug --rows latent_sac_update,state_sac_update
 check_sac 1 --preset quick --model dreamer --rows latent_sac_update --set policy.sac.grad_clip=0.5 \
   --set policy.sac.init_alpha=0.3 --set policy.sac.official_target_logprob=false
+check_sac 1 --preset debug --model tia --rows latent_sac_update  # rewards from TIA's task reward head
 check_sac 1 --preset paper --rows state_sac_update
 check_sac 1 --preset debug --rows state_sac_update --set policy.sac.actor=scaled --set policy.sac.activation=elu \
   --set policy.sac.q_loss=half --set policy.sac.alpha_loss=log_alpha --set policy.sac.official_target_logprob=true \
