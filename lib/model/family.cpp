@@ -1,6 +1,7 @@
 #include "model/family.h"
 
 #include <algorithm>
+#include <span>
 #include <string>
 
 #include "core/error.h"
@@ -41,6 +42,21 @@ void WorldModelFamily::decode_view(size_t view, const float* features, int64_t s
   const int64_t begin = view == 0 ? signal : 0, end = view == 0 ? width : signal;
   for (int64_t t = 1; t < steps; ++t) std::copy(features + begin, features + end, held.begin() + t * width + begin);
   decode(held.data(), steps, images);
+}
+
+void WorldModelFamily::decode_in_chunks(const float* features, int64_t count, uint8_t* images,
+                                        const std::function<std::pair<nn::Var, float>(nn::Var rows)>& image_of) const {
+  if (!features) fail(DN_EINVAL, "decode: features are NULL");
+  constexpr int64_t kChunk = 50;  // feature rows decoded per tape
+  const int64_t S = image_size(), F = feature_size();
+  nn::Tape tape;
+  for (int64_t r0 = 0; r0 < count; r0 += kChunk) {
+    const int64_t n = std::min(kChunk, count - r0);
+    tape.clear();
+    const nn::Var rows = tape.constant(nn::Shape{n, F}, std::span<const float>(features + r0 * F, static_cast<size_t>(n * F)));
+    const auto [image, offset] = image_of(rows);
+    model_output_to_frames(image.data(), n, image.shape()[1], static_cast<int>(S), offset, images + r0 * S * S * 3);
+  }
 }
 
 // The one factory of world-model families: a new family is a new entry here.

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -99,6 +100,13 @@ class WorldModelFamily {
   virtual std::vector<nn::Parameter*> parameters() const = 0;
   virtual std::vector<std::pair<std::string, nn::Adam*>> optimizers() = 0;
   std::vector<std::pair<std::string, const nn::Adam*>> optimizers() const;
+
+ protected:
+  // For decode and decode_view: feature rows [count, feature_size()] in chunks on a tape of its own;
+  // image_of(rows) gives the chunk's images [n, C, S, S] (C = 3, or 1 for a gray image written to all
+  // three channels) and the offset added before x 255 (model_output_to_frames).
+  void decode_in_chunks(const float* features, int64_t count, uint8_t* images,
+                        const std::function<std::pair<nn::Var, float>(nn::Var rows)>& image_of) const;
 };
 
 // The family that config.kind names ("denoised", "dreamer": the rssm family; "tia"). Throws DN_EINVAL

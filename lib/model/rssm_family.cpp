@@ -12,8 +12,6 @@ using nn::Var;
 
 namespace {
 
-constexpr int64_t kDecodeChunk = 50;  // feature rows decoded per tape
-
 struct RssmFilterState final : FilterState {
   std::vector<float> hx, sx, hy, sy, hz, sz;  // the last posterior (empty parts: absent latents)
 };
@@ -122,15 +120,7 @@ void RssmFamily::filter(FilterState& base, const uint8_t* frames, const float* a
 }
 
 void RssmFamily::decode(const float* features, int64_t count, uint8_t* images) const {
-  const int64_t S = model_.config().image_size, F = feature_size();
-  nn::Tape tape;
-  for (int64_t r0 = 0; r0 < count; r0 += kDecodeChunk) {
-    const int64_t n = std::min(kDecodeChunk, count - r0);
-    tape.clear();
-    const Var in = tape.constant(nn::Shape{n, F}, std::vector<float>(features + r0 * F, features + (r0 + n) * F));
-    const Var out = model_.decoder()(in);  // [n, 3, S, S]
-    model_output_to_frames(out.data(), n, 3, static_cast<int>(S), 0.5f, images + r0 * S * S * 3);
-  }
+  decode_in_chunks(features, count, images, [&](Var rows) { return std::pair(model_.decoder()(rows), 0.5f); });
 }
 
 }  // namespace dn::model

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <numbers>
 #include <span>
-#include <tuple>
+#include <utility>
 
 #include "core/error.h"
 #include "nn/distributions.h"
@@ -14,8 +14,6 @@ namespace dn::model {
 using nn::Var;
 
 namespace {
-
-constexpr int64_t kDecodeChunk = 50;  // feature rows decoded per tape
 
 struct TiaFilterState final : FilterState {
   FilterScope scope = FilterScope::all;
@@ -246,24 +244,11 @@ void TiaFamily::filter(FilterState& base, const uint8_t* frames, const float* ac
   }
 }
 
-template <class Pick>
-void TiaFamily::decode_rows(const float* features, int64_t count, uint8_t* images, Pick pick) const {
-  if (!features) fail(DN_EINVAL, "decode: features are NULL");
-  const int64_t S = image_size(), F = feature_size(), Ft = signal_size();
-  nn::Tape tape;
-  for (int64_t r0 = 0; r0 < count; r0 += kDecodeChunk) {
-    const int64_t n = std::min(kDecodeChunk, count - r0);
-    tape.clear();
-    const Var rows = tape.constant(nn::Shape{n, F}, std::vector<float>(features + r0 * F, features + (r0 + n) * F));
-    const int64_t parts[2] = {Ft, F - Ft};
-    const auto f = nn::split(rows, 1, parts);
-    const auto [image, channels, offset] = pick(f[0], f[1]);
-    model_output_to_frames(image.data(), n, channels, static_cast<int>(S), offset, images + r0 * S * S * 3);
-  }
-}
-
 void TiaFamily::decode(const float* features, int64_t count, uint8_t* images) const {
-  decode_rows(features, count, images, [&](Var ft, Var fd) { return std::tuple(net_.compose(ft, fd).joint, int64_t{3}, 0.5f); });
+  decode_in_chunks(features, count, images, [&](Var rows) {
+    const auto [ft, fd] = split_groups(rows);
+    return std::pair(net_.compose(ft, fd).joint, 0.5f);
+  });
 }
 
 std::vector<DecodeView> TiaFamily::decode_views() const {
@@ -274,13 +259,20 @@ std::vector<DecodeView> TiaFamily::decode_views() const {
 }
 
 void TiaFamily::decode_view(size_t view, const float* features, int64_t steps, uint8_t* images) const {
-  if (view >= 4) fail(DN_EINVAL, "decode view " + std::to_string(view) + " does not exist");
-  decode_rows(features, steps, images, [&](Var ft, Var fd) {
-    if (view == 3) return std::tuple(net_.distractor_only_decoder(fd), int64_t{3}, 0.5f);
+  if (view >= decode_views().size()) fail(DN_EINVAL, "decode view " + std::to_string(view) + " does not exist");
+  decode_in_chunks(features, steps, images, [&](Var rows) {
+    const auto [ft, fd] = split_groups(rows);
+    if (view == 3) return std::pair(net_.distractor_only_decoder(fd), 0.5f);
     const TiaImages img = net_.compose(ft, fd);
-    if (view == 2) return std::tuple(img.mask, int64_t{1}, 0.0f);
-    return std::tuple(view == 0 ? img.task : img.distractor, int64_t{3}, 0.5f);
+    if (view == 2) return std::pair(img.mask, 0.0f);
+    return std::pair(view == 0 ? img.task : img.distractor, 0.5f);
   });
+}
+
+std::pair<Var, Var> TiaFamily::split_groups(Var rows) const {
+  const int64_t parts[2] = {signal_size(), feature_size() - signal_size()};
+  const auto f = nn::split(rows, 1, parts);
+  return {f[0], f[1]};
 }
 
 }  // namespace dn::model

@@ -50,9 +50,8 @@ class TiaFamily final : public WorldModelFamily {
   const TiaNetwork& network() const { return net_; }
 
  private:
-  // The images of feature rows [count, feature_size()] that `pick` chooses from the composition.
-  template <class Pick>
-  void decode_rows(const float* features, int64_t count, uint8_t* images, Pick pick) const;
+  // Feature rows [n, feature_size()] as the task and distractor features.
+  std::pair<nn::Var, nn::Var> split_groups(nn::Var rows) const;
 
   TiaNetwork net_;
   TiaWeights weights_;
