@@ -15,7 +15,8 @@ packages=(
   libtomlplusplus-dev # TOML configuration files
   nlohmann-json3-dev  # checkpoint state files
   opencv-doc          # examples/data/*.avi: the built-in natural videos for distractors
-  python3             # the ctypes example
+  python3             # the ctypes example and the sweep driver (bench/paper/sweep.py)
+  parallel            # GNU parallel: the sweep driver's local runs
 )
 
 missing=()

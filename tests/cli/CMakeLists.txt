@@ -7,3 +7,8 @@ set_tests_properties(cli_eval_threads PROPERTIES FIXTURES_REQUIRED example_run)
 # Our world-model and policy updates against the PyTorch reference on the same case (skips without torch).
 add_test(NAME cli_torch_reference COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/torch_reference_test.sh $<TARGET_FILE:denoise_cli>)
 set_tests_properties(cli_torch_reference PROPERTIES SKIP_RETURN_CODE 77)
+
+# The comparison-grid driver (bench/paper/sweep.py) on a tiny debug grid (skips without GNU parallel).
+add_test(NAME cli_paper_sweep
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/sweep_test.sh $<TARGET_FILE:denoise_cli> ${PROJECT_SOURCE_DIR})
+set_tests_properties(cli_paper_sweep PROPERTIES SKIP_RETURN_CODE 77)

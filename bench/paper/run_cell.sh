@@ -1,0 +1,87 @@
+#!/bin/sh
+# One cell of a sweep: train a run (or resume it) to STEPS env steps, then measure it: DENOISE eval over
+# EVAL test episodes beside the random policy on the same episodes, DENOISE probe, and one visualize strip.
+# The measurements of each step target go to RUN/cell-STEPS/; RUN/cell-STEPS/done is written last, so a
+# re-run skips a finished cell and a killed one resumes from the run's checkpoint. Several targets in one call
+# (--steps 100000 --steps 300000) extend the same run in order. A failure writes RUN/cell-STEPS/failed (the
+# step that failed and its exit code) and exits non-zero; every command's output is in RUN/cell.log.
+#
+#   bench/paper/run_cell.sh RUN --env ID --model M --steps N [--steps N2 ...] [--seed S] [--preset P]
+#       [--learner L] [--threads T] [--eval-episodes E] [--probe-episodes P] [--set key=value ...]
+#   env: DENOISE (the CLI; default build/bin/denoise)
+set -eu
+usage() {
+  echo "usage: $0 RUN --env ID --model M --steps N [--steps N2 ...] [--seed S] [--preset P] [--learner L]" \
+       "[--threads T] [--eval-episodes E] [--probe-episodes P] [--set key=value ...]" >&2
+  exit 2
+}
+[ $# -ge 1 ] || usage
+denoise=${DENOISE:-build/bin/denoise}
+run=$1
+shift
+env_id="" model="" seed=1 preset=quick learner=backprop threads=1 eval_episodes=100 probe_episodes=10
+steps_list="" sets=""
+while [ $# -gt 0 ]; do
+  [ $# -ge 2 ] || { echo "$0: $1 needs a value" >&2; usage; }
+  case $1 in
+    --env) env_id=$2 ;;
+    --model) model=$2 ;;
+    --seed) seed=$2 ;;
+    --preset) preset=$2 ;;
+    --learner) learner=$2 ;;
+    --threads) threads=$2 ;;
+    --eval-episodes) eval_episodes=$2 ;;
+    --probe-episodes) probe_episodes=$2 ;;
+    --steps) steps_list="$steps_list $2" ;;
+    # key=value pairs hold no spaces (config values are numbers, names and booleans).
+    --set) case $2 in *" "*) echo "$0: --set '$2' holds a space" >&2; exit 2 ;; esac; sets="$sets --set $2" ;;
+    *) echo "$0: unknown option $1" >&2; usage ;;
+  esac
+  shift 2
+done
+[ -n "$env_id" ] && [ -n "$model" ] && [ -n "$steps_list" ] || usage
+
+mkdir -p "$run"
+log=$run/cell.log
+for steps in $steps_list; do
+  cell=$run/cell-$steps
+  if [ -e "$cell/done" ]; then
+    echo "$run: $steps env steps already done"
+    continue
+  fi
+  mkdir -p "$cell"
+  rm -f "$cell/failed"
+  step() {  # step NAME COMMAND...: runs the command with its output in the log; records a failure
+    name=$1
+    shift
+    echo "== $(date -u +%Y-%m-%dT%H:%M:%SZ) $name: $*" >> "$log"
+    if "$@" >> "$log" 2>&1; then return 0; else code=$?; fi
+    printf '%s exited with %s: %s (see %s)\n' "$name" "$code" "$(tail -n 1 "$log" | cut -c1-240)" "$log" > "$cell/failed"
+    echo "$run: FAILED at $steps env steps: $name exited with $code (see $log)" >&2
+    exit 1
+  }
+  # shellcheck disable=SC2086  # $sets splits into --set key=value words by design
+  step train "$denoise" train --env "$env_id" --model "$model" --learner "$learner" --preset "$preset" \
+    --steps "$steps" --seed "$seed" --threads "$threads" --out "$run" $sets
+  # Measure the checkpoint of this target (the run may have been extended past it since).
+  at=$run
+  [ -d "$run/ckpt/$steps" ] && at=$run/ckpt/$steps
+  # Output of a measuring step goes to a file; its diagnostics to the log.
+  measure() {  # measure NAME FILE COMMAND...
+    name=$1 file=$2
+    shift 2
+    echo "== $(date -u +%Y-%m-%dT%H:%M:%SZ) $name: $*" >> "$log"
+    if "$@" > "$file.tmp" 2>> "$log"; then mv "$file.tmp" "$file"; return 0; else code=$?; fi
+    printf '%s exited with %s: %s (see %s)\n' "$name" "$code" "$(tail -n 1 "$log" | cut -c1-240)" "$log" > "$cell/failed"
+    echo "$run: FAILED at $steps env steps: $name exited with $code (see $log)" >&2
+    exit 1
+  }
+  measure eval "$cell/eval.json" "$denoise" eval --run "$at" --episodes "$eval_episodes" --seed 1 --json \
+    --threads "$threads"
+  measure probe "$cell/probe.json" "$denoise" probe --run "$at" --episodes "$probe_episodes" --seed 2718 --json
+  step visualize "$denoise" visualize --run "$at" --episodes 1 --seed 5 --scale 2 --strip-rows 4 \
+    --out "$cell/visualize"
+  cp "$run/config.toml" "$cell/config.toml"
+  date -u +%Y-%m-%dT%H:%M:%SZ > "$cell/done"
+  echo "$run: $steps env steps done"
+done
