@@ -21,7 +21,9 @@ struct EnvConfig {
   int max_control_steps = 1000;  // episode length in control steps
   int width = 64;
   int height = 64;
-  int supersample = 4;           // rendered at (width, height) x supersample, then box-filtered
+  // Rendered at (width, height) x supersample, then box-filtered: 2 gives the 4 samples per pixel of
+  // MuJoCo's offsamples 4 (envs.md §7) at half the cost per step of the 16 that 4 gave before 0.6.
+  int supersample = 2;
   // 0: render at the observation size. Otherwise the scene is rendered at render_width x render_height
   // (x supersample, box-filtered) and Task::finish_frame maps it to width x height (the desk: 180x180,
   // cropped and resized to 96x96).

@@ -12,10 +12,10 @@ namespace dn::render {
 // thread at a time; several Renderers (in one thread or in several) do not disturb each other.
 class Renderer {
  public:
-  // Renders internally at (width*supersample) x (height*supersample) and box-filters down, which
-  // imitates MuJoCo's 4x MSAA. Throws dn::Error(DN_EINVAL) for bad sizes and
+  // Renders internally at (width*supersample) x (height*supersample) and box-filters down; 2 (4 samples
+  // per pixel) imitates MuJoCo's 4x MSAA. Throws dn::Error(DN_EINVAL) for bad sizes and
   // dn::Error(DN_EUNSUPPORTED) if OSMesa cannot create or bind a context.
-  Renderer(int width, int height, int supersample = 4);
+  Renderer(int width, int height, int supersample = 2);
   ~Renderer();
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;

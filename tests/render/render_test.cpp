@@ -270,7 +270,7 @@ TEST_CASE("bad arguments throw dn::Error with DN_EINVAL") {
   CHECK_NOTHROW(renderer.render(busy_scene(), kBusyCamera, image.data()));
 }
 
-TEST_CASE("a 64x64 frame (256x256 supersampled) renders at interactive speed") {
+TEST_CASE("a 64x64 frame (128x128 supersampled) renders at interactive speed") {
   Renderer renderer(64, 64);
   const Scene scene = busy_scene();
   std::vector<uint8_t> image(64 * 64 * 3);
