@@ -529,9 +529,51 @@ def worst_parameter_diff(learner, tensors):
     return worst, where
 
 
+class NoiseLevelGradients:
+    """Marks the parameter elements whose gradient at some Adam step was at float-noise level (0 < |g| <= 1e-5 of
+    its tensor's largest). Adam's first step moves an element by lr g / (|g| + eps): for such elements a
+    rounding difference between two correct float32 implementations can decide the direction (up to 2 lr
+    apart). TIA's distractor branch sums gradients of the 20000-weighted adversarial term that largely
+    cancel; there (quick case, small elements) ours differ from a float64 run of this reference by up to
+    ~5e-6 of the tensor's largest gradient (this reference in float32: ~3e-8), enough to flip a few of the
+    smallest elements' steps. Denoised MDP's decoder input layer has such elements too once the encoder's
+    convolutions sum in another order than torch's (oneDNN's direct convolutions)."""
+
+    def __init__(self, optimizers):
+        self.masks = {}
+        for opt in optimizers:
+            step = opt.step
+
+            def recorded(*a, _step=step, _opt=opt, **k):
+                for group in _opt.param_groups:
+                    for p in group['params']:
+                        if p.grad is not None:
+                            g = p.grad.abs()
+                            noise = (g > 0) & (g <= 1e-5 * g.max())  # exact zeros are zero on both sides
+                            self.masks[p] = self.masks[p] | noise if p in self.masks else noise
+                return _step(*a, **k)
+            opt.step = recorded
+
+    def worst_parameter_diff(self, learner, tensors):
+        """worst_parameter_diff over the other elements; and how many elements were left out of how many."""
+        worst, where, left_out, total = 0.0, '', 0, 0
+        for name, p in learner.named_parameters():
+            d = (p.detach() - tensors['after.' + name]).abs()
+            total += d.numel()
+            mask = self.masks.get(p)
+            if mask is not None:
+                left_out += int(mask.sum().item())
+                d = d.masked_fill(mask, 0.0)
+            m = d.max().item()
+            if m > worst:
+                worst, where = m, name
+        return worst, where, left_out, total
+
+
 def check(args):
     torch.set_num_threads(args.threads)
     learner, tensors, meta = load_case(args.case)
+    noise_level = NoiseLevelGradients([learner.model_opt, learner.actor_opt, learner.value_opt])
     rng = Rng(int(meta['noise_seed']))
     images, actions, rewards = tensors['batch.images'], tensors['batch.actions'], tensors['batch.rewards']
     model_terms, xf = learner.model_update(images, actions, rewards, rng)
@@ -554,9 +596,12 @@ def check(args):
     for key in ('actor_loss', 'value_loss', 'actor_grad_norm', 'value_grad_norm', 'imagined_reward', 'entropy'):
         if key in policy_terms:
             compare('policy.' + key, float(meta['policy.' + key]), policy_terms[key], args.rtol)
-    # Parameters after both updates: backward, clipping and the three Adam steps.
-    worst, where = worst_parameter_diff(learner, tensors)
+    # Parameters after both updates: backward, clipping and the three Adam steps; but for the elements whose
+    # gradient was at float-noise level at one of their Adam steps (at most 1% of all elements may be).
+    worst, where, left_out, total = noise_level.worst_parameter_diff(learner, tensors)
     compare(f'after-update params (max abs diff, {where})', 0.0, worst, 0.0, atol=args.atol_params)
+    compare(f'noise-level gradient elements ({left_out} of {total}, left out above)', 0.0, left_out / total, 0.0,
+            atol=1e-2)
     if failures:
         print(f'denoise_torch check: {len(failures)} mismatches: {", ".join(failures)}')
         return 1

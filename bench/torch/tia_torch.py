@@ -215,50 +215,10 @@ def load_case(path, with_after=True):
     return learner, tensors, meta
 
 
-class NoiseLevelGradients:
-    """Marks the parameter elements whose gradient at some Adam step was at float-noise level (0 < |g| <= 1e-5 of
-    its tensor's largest). Adam's first step moves an element by lr g / (|g| + eps): for such elements a
-    rounding difference between two correct float32 implementations can decide the direction (up to 2 lr
-    apart). TIA's distractor branch sums gradients of the 20000-weighted adversarial term that largely
-    cancel; there (quick case, small elements) ours differ from a float64 run of this reference by up to
-    ~5e-6 of the tensor's largest gradient (this reference in float32: ~3e-8), enough to flip a few of the
-    smallest elements' steps."""
-
-    def __init__(self, optimizers):
-        self.masks = {}
-        for opt in optimizers:
-            step = opt.step
-
-            def recorded(*a, _step=step, _opt=opt, **k):
-                for group in _opt.param_groups:
-                    for p in group['params']:
-                        if p.grad is not None:
-                            g = p.grad.abs()
-                            noise = (g > 0) & (g <= 1e-5 * g.max())  # exact zeros are zero on both sides
-                            self.masks[p] = self.masks[p] | noise if p in self.masks else noise
-                return _step(*a, **k)
-            opt.step = recorded
-
-    def worst_parameter_diff(self, learner, tensors):
-        """dt.worst_parameter_diff over the other elements; and how many elements were left out of how many."""
-        worst, where, left_out, total = 0.0, '', 0, 0
-        for name, p in learner.named_parameters():
-            d = (p.detach() - tensors['after.' + name]).abs()
-            total += d.numel()
-            mask = self.masks.get(p)
-            if mask is not None:
-                left_out += int(mask.sum().item())
-                d = d.masked_fill(mask, 0.0)
-            m = d.max().item()
-            if m > worst:
-                worst, where = m, name
-        return worst, where, left_out, total
-
-
 def check(args):
     torch.set_num_threads(args.threads)
     learner, tensors, meta = load_case(args.case)
-    noise_level = NoiseLevelGradients(learner.group_opts + [learner.adversary_opt, learner.actor_opt, learner.value_opt])
+    noise_level = dt.NoiseLevelGradients(learner.group_opts + [learner.adversary_opt, learner.actor_opt, learner.value_opt])
     rng = dt.Rng(int(meta['noise_seed']))
     images, actions, rewards = tensors['batch.images'], tensors['batch.actions'], tensors['batch.rewards']
     model_terms, ft = learner.model_update(images, actions, rewards, rng)

@@ -141,6 +141,61 @@ TEST_CASE("conv2d gradients with stride, bias and fused ReLU") {
   check_gradients({x.get(), w4.get()}, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w4), Var{}, 3); });
 }
 
+// Output sizes on both sides of the cut where conv2d moves from im2col to oneDNN's direct convolutions
+// (16 positions, when oneDNN is built in; otherwise both run im2col): values, every gradient, the fused
+// ReLU, gradients added into a buffer that already holds some, frozen weights, and channel counts that
+// are not multiples of oneDNN's blocks.
+TEST_CASE("conv2d on both lowerings: values, gradients, accumulation and frozen weights") {
+  Rng rng(31);
+  for (const int size : {12, 9}) {  // 5 x 5 output positions (oneDNN), then 3 x 3 (im2col)
+    CAPTURE(size);
+    const Tensor xv = random_tensor(Shape{3, 5, size, size}, rng), wv = random_tensor(Shape{6, 5, 4, 4}, rng);
+    const Tensor bv = random_tensor(Shape{6}, rng);
+    Tape t;
+    const Var y = conv2d(t.constant(xv), t.constant(wv), t.constant(bv), 2);
+    const auto ref = direct_conv(xv, wv, bv, 2);
+    double err = 0.0;
+    for (size_t i = 0; i < ref.size(); ++i) err = std::max(err, std::abs(ref[i] - y.data()[i]));
+    CHECK(err < 1e-5);
+
+    auto x = random_param(Shape{2, 5, size, size}, rng, -1, 1, "x");
+    auto w = random_param(Shape{6, 5, 4, 4}, rng, -0.5, 0.5, "w");
+    auto b = random_param(Shape{6}, rng, -0.5, 0.5, "b");
+    const std::vector<Parameter*> all{x.get(), w.get(), b.get()};
+    check_gradients(all, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), t.param(*b), 2); });
+    check_gradients({x.get(), w.get()}, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), Var{}, 2); });
+    check_fused_relu_matches(all, [&](Tape& t, Activation act) { return conv2d(t.param(*x), t.param(*w), t.param(*b), 2, act); });
+    // An intermediate input (a fresh gradient buffer) read by two convolutions: the second adds to the first.
+    const auto twice = [&](Tape& t, bool fused_relu) {
+      const Var h = tanh(t.param(*x));
+      const Var second = fused_relu ? conv2d(h, t.param(*w), Var{}, 2, Activation::relu) : relu(conv2d(h, t.param(*w), Var{}, 2));
+      return conv2d(h, t.param(*w), t.param(*b), 2) + second;
+    };
+    check_gradients(all, [&](Tape& t) {
+      const Var h = tanh(t.param(*x));
+      return conv2d(h, t.param(*w), t.param(*b), 2) + conv2d(h, t.param(*w), Var{}, 2);
+    });
+    const auto fused = gradients(all, [&](Tape& t) { return twice(t, true); });
+    const auto split = gradients(all, [&](Tape& t) { return twice(t, false); });
+    for (size_t i = 0; i < fused.size(); ++i) CHECK(fused[i] == doctest::Approx(split[i]).epsilon(1e-5));
+    // Frozen weights: the bias and the input still get their gradients, the weights none.
+    const auto free = gradients(all, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), t.param(*b), 2); });
+    std::vector<float> frozen;
+    {
+      const std::vector<Parameter*> weights{w.get()};
+      FreezeGuard guard(weights);
+      frozen = gradients(all, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), t.param(*b), 2); });
+    }
+    const size_t nx = x->value.span().size(), nw = w->value.span().size();
+    for (size_t i = 0; i < free.size(); ++i) {
+      if (i >= nx && i < nx + nw)
+        CHECK(frozen[i] == 0.0f);
+      else
+        CHECK(frozen[i] == doctest::Approx(free[i]).epsilon(1e-6));
+    }
+  }
+}
+
 TEST_CASE("conv_transpose2d gradients with stride, bias and fused ReLU") {
   Rng rng(4);
   auto x = random_param(Shape{2, 3, 3, 3}, rng, -1, 1, "x");
