@@ -16,11 +16,12 @@ namespace dn::nn {
 inline constexpr int64_t kActivationBlock = int64_t{1} << 14;
 
 // Applies `kernel` to `v` in fixed blocks (threaded for long arrays; the split does not change any value).
+// Every kernel here evaluates exp or tanh per element, hence the costly loops' grain.
 template <class Kernel>
 void for_blocks(float* v, int64_t count, Kernel kernel) {
   constexpr int64_t kBlock = kActivationBlock;
   const int64_t blocks = (count + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
+#pragma omp parallel for schedule(static) if (count >= kParallelGrainCostly)
   for (int64_t b = 0; b < blocks; ++b) {
     Eigen::Map<Eigen::ArrayXf> x(v + b * kBlock, std::min(kBlock, count - b * kBlock));
     kernel(x);
@@ -42,6 +43,12 @@ inline void tanh_inplace(float* v, int64_t count) {
 }
 inline void sigmoid_inplace(float* v, int64_t count) {
   for_blocks(v, count, [](Eigen::Map<Eigen::ArrayXf>& x) { x = 1.0f / (1.0f + (-x).exp()); });
+}
+
+// softplus in place, log(1 + e^x) (x itself above 20, as torch's threshold), with Eigen's vectorised exp and
+// log1p: libm's scalar log1pf was the largest single entry of the quick policy update outside the GEMMs.
+inline void softplus_inplace(float* v, int64_t count) {
+  for_blocks(v, count, [](Eigen::Map<Eigen::ArrayXf>& x) { x = (x > 20.0f).select(x, x.exp().log1p()); });
 }
 
 }  // namespace dn::nn

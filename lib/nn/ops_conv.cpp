@@ -19,6 +19,7 @@
 #include "nn/flops.h"
 #include "nn/gemm.h"
 #include "nn/ops.h"
+#include "nn/threads.h"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -202,7 +203,7 @@ struct Context {
   dnnl::engine engine{dnnl::engine::kind::cpu, 0};
   dnnl::stream stream{engine};
   std::map<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, bool, bool>, std::unique_ptr<Plan>> plans;
-  std::vector<float> buffers[6];  // grown once, reused: blocked copies of the call's tensors
+  std::vector<float> buffers[7];  // grown once, reused: blocked copies of a chunk's tensors, its ReLU mask
 };
 
 // Primitives are built once per shape (oneDNN JIT-compiles them) and per thread (eval workers encode
@@ -288,7 +289,8 @@ void store(memory from, const memory::desc& plain, float* out, bool add, int slo
   }
 }
 
-void forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu, float* y) {
+void forward_chunk(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
+                   float* y) {
   const Plan& p = plan(g, out_ch, b != nullptr, relu);
   Context& c = context();
   add_gemm_flops(out_ch, g.frames * g.patches(), g.rows());
@@ -303,8 +305,8 @@ void forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, 
 }
 
 // gres: the output gradient through the activation, plain [N, O, OH, OW].
-void backward(const Geometry& g, int64_t out_ch, const float* gres, const float* x, const float* w, float* gx,
-              bool gx_fresh, float* gw, float* gb) {
+void backward_chunk(const Geometry& g, int64_t out_ch, const float* gres, const float* x, const float* w, float* gx,
+                    bool gx_fresh, float* gw, float* gb) {
   const Plan& p = plan(g, out_ch, gb != nullptr, false);
   Context& c = context();
   if (gw) {
@@ -352,6 +354,50 @@ void backward(const Geometry& g, int64_t out_ch, const float* gres, const float*
   c.stream.wait();
 }
 
+// Frames per oneDNN call: the blocked copies of one call's tensors stay a few MiB (whole-batch copies added
+// 100 MiB to the peak RSS of a quick model update, more at 50 x 50), and a chunk's data stays in cache.
+// Chunks run one after another (oneDNN threads each), their weight gradients added in order.
+constexpr int64_t kOneDnnChunkFrames = 64;
+
+template <class Fn>
+void for_chunks(const Geometry& g, Fn fn) {
+  for (int64_t f0 = 0; f0 < g.frames; f0 += kOneDnnChunkFrames) {
+    Geometry chunk = g;
+    chunk.frames = std::min(kOneDnnChunkFrames, g.frames - f0);
+    fn(chunk, f0);
+  }
+}
+
+void forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu, float* y) {
+  for_chunks(g, [&](const Geometry& c, int64_t f0) {
+    forward_chunk(c, out_ch, x + f0 * g.image_size(), w, b, relu, y + f0 * out_ch * g.patches());
+  });
+}
+
+// gy: the output gradient; with relu, masked by the stored output y chunk by chunk (a whole-batch mask held
+// 470 MiB at 50 x 50 with the paper's nets): in place when the tape recycles gradients (gy_own: the node's
+// own buffer, which nothing reads after this step), else in a chunk-sized buffer.
+void backward(const Geometry& g, int64_t out_ch, const float* gy, float* gy_own, const float* y, bool relu,
+              const float* x, const float* w, float* gx, bool gx_fresh, float* gw, float* gb) {
+  for_chunks(g, [&](const Geometry& c, int64_t f0) {
+    const int64_t at = f0 * out_ch * g.patches(), count = c.frames * out_ch * g.patches();
+    const float* gres = gy + at;
+    if (relu) {
+      float* masked = gy_own ? gy_own + at : nullptr;
+      if (!masked) {
+        auto& b = context().buffers[6];
+        if (static_cast<int64_t>(b.size()) < count) b.resize(static_cast<size_t>(count));
+        masked = b.data();
+      }
+#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
+      for (int64_t i = 0; i < count; ++i) masked[i] = y[at + i] > 0.0f ? gy[at + i] : 0.0f;
+      gres = masked;
+    }
+    backward_chunk(c, out_ch, gres, x + f0 * g.image_size(), w, gx ? gx + f0 * g.image_size() : nullptr, gx_fresh,
+                   gw, gb);
+  });
+}
+
 }  // namespace onednn
 
 bool conv_on_onednn(const Geometry& g) { return g.patches() >= kOneDnnMinPatches; }
@@ -391,17 +437,9 @@ void conv2d_backward(Tape& t, int32_t id) {
   const Geometry g = conv_geometry(t.node(t.input(n, 0)).shape, t.node(t.input(n, 1)).shape, n.ints[0]);
   const int64_t O = n.shape[1], P = g.patches(), K = g.rows();
 #ifdef DENOISE_HAVE_ONEDNN
-  if (conv_on_onednn(g)) {
-    const int64_t count = g.frames * O * P;
-    const float* gres = c.gy;
-    if (c.relu) {
-      float* masked = t.scratch(count);
-#pragma omp parallel for schedule(static)
-      for (int64_t i = 0; i < count; ++i) masked[i] = c.y[i] > 0.0f ? c.gy[i] : 0.0f;
-      gres = masked;
-    }
-    return onednn::backward(g, O, gres, c.x, c.w, c.gx, c.gx_fresh, c.gw, c.gb);
-  }
+  if (conv_on_onednn(g))
+    return onednn::backward(g, O, c.gy, t.release_grads() ? n.grad : nullptr, c.y, c.relu, c.x, c.w, c.gx,
+                            c.gx_fresh, c.gw, c.gb);
 #endif
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk;
   const int threads = max_threads();

@@ -108,11 +108,11 @@ TEST_CASE("encoder and decoder shape rules") {
 TEST_CASE("conv2d and conv_transpose2d values match direct loops") {
   Rng rng(2);
   // Many frames, so the chunked/threaded path runs with several chunks.
-  const Tensor x = random_tensor(Shape{40, 3, 9, 9}, rng), w = random_tensor(Shape{4, 3, 3, 3}, rng);
+  const Tensor x = random_tensor(Shape{70, 3, 9, 9}, rng), w = random_tensor(Shape{4, 3, 3, 3}, rng);
   const Tensor b = random_tensor(Shape{4}, rng);
   Tape t;
   const Var y = conv2d(t.constant(x), t.constant(w), t.constant(b), 2);
-  CHECK(y.shape() == Shape{40, 4, 4, 4});
+  CHECK(y.shape() == Shape{70, 4, 4, 4});
   const auto ref = direct_conv(x, w, b, 2);
   double err = 0.0;
   for (size_t i = 0; i < ref.size(); ++i) err = std::max(err, std::abs(ref[i] - y.data()[i]));
@@ -194,6 +194,36 @@ TEST_CASE("conv2d on both lowerings: values, gradients, accumulation and frozen 
         CHECK(frozen[i] == doctest::Approx(free[i]).epsilon(1e-6));
     }
   }
+}
+
+// A batch of more frames than one oneDNN call takes (64) gets the gradients of its two halves together.
+TEST_CASE("conv2d gradients of a long batch equal the sums over its parts") {
+  Rng rng(32);
+  auto x = random_param(Shape{70, 5, 12, 12}, rng, -1, 1, "x");
+  auto w = random_param(Shape{6, 5, 4, 4}, rng, -0.5, 0.5, "w");
+  auto b = random_param(Shape{6}, rng, -0.5, 0.5, "b");
+  const Tensor weights = random_tensor(Shape{70, 6, 5, 5}, rng);
+  const auto grads = [&](int64_t f0, int64_t frames) {
+    w->grad.fill(0.0f);
+    b->grad.fill(0.0f);
+    x->grad.fill(0.0f);
+    Tape t;
+    const Var xs = slice(t.param(*x), 0, f0, frames);
+    const Var y = conv2d(xs, t.param(*w), t.param(*b), 2, Activation::relu);
+    t.backward(sum(y * slice(t.constant(weights), 0, f0, frames)));
+    std::vector<float> out(w->grad.span().begin(), w->grad.span().end());
+    out.insert(out.end(), b->grad.span().begin(), b->grad.span().end());
+    out.insert(out.end(), x->grad.span().begin(), x->grad.span().end());
+    return out;
+  };
+  const auto whole = grads(0, 70), first = grads(0, 35), second = grads(35, 35);
+  double worst = 0.0, scale = 0.0;
+  for (size_t i = 0; i < whole.size(); ++i) {
+    worst = std::max(worst, std::abs(double(whole[i]) - first[i] - second[i]));
+    scale = std::max(scale, std::abs(double(whole[i])));
+  }
+  CHECK(scale > 0.1);
+  CHECK(worst < 1e-5 * scale);
 }
 
 TEST_CASE("conv_transpose2d gradients with stride, bias and fused ReLU") {
