@@ -45,10 +45,14 @@ inline void sigmoid_inplace(float* v, int64_t count) {
   for_blocks(v, count, [](Eigen::Map<Eigen::ArrayXf>& x) { x = 1.0f / (1.0f + (-x).exp()); });
 }
 
-// softplus in place, log(1 + e^x) (x itself above 20, as torch's threshold), with Eigen's vectorised exp and
-// log1p: libm's scalar log1pf was the largest single entry of the quick policy update outside the GEMMs.
+// softplus in place, log(1 + e^x) (x itself above 20, as torch's threshold), as max(x, 0) + log(1 + e^-|x|)
+// with Eigen's vectorised exp and log (its log1p calls libm's scalar log1pf, which was the largest single
+// entry of the quick policy update outside the GEMMs). Absolute error below 1e-7: where e^-|x| vanishes
+// against 1 the term it drops is under 6e-8.
 inline void softplus_inplace(float* v, int64_t count) {
-  for_blocks(v, count, [](Eigen::Map<Eigen::ArrayXf>& x) { x = (x > 20.0f).select(x, x.exp().log1p()); });
+  for_blocks(v, count, [](Eigen::Map<Eigen::ArrayXf>& x) {
+    x = (x > 20.0f).select(x, x.max(0.0f) + (1.0f + (-x.abs()).exp()).log());
+  });
 }
 
 }  // namespace dn::nn

@@ -29,6 +29,16 @@ TEST_CASE("unary ops match their definitions") {
   const float* sp = softplus(x).data();
   CHECK(sp[1] == doctest::Approx(std::log1p(std::exp(-0.5))));
   CHECK(sp[4] == 25.0f);  // linear above the threshold 20, as PyTorch
+  // The vectorised form max(x, 0) + log(1 + e^-|x|) against log1p(e^x) in double, from far below 0 to the
+  // threshold, within 1e-7 absolute and 1e-6 relative.
+  std::vector<float> grid;
+  for (int i = 0; i <= 4000; ++i) grid.push_back(-30.0f + 0.0125f * static_cast<float>(i));
+  const Var xs = t.constant(Shape{static_cast<int64_t>(grid.size())}, grid);
+  const float* spg = softplus(xs).data();
+  for (size_t i = 0; i < grid.size(); ++i) {
+    const double want = grid[i] > 20.0f ? grid[i] : std::log1p(std::exp(static_cast<double>(grid[i])));
+    CHECK(std::abs(spg[i] - want) <= 1e-7 + 1e-6 * want);
+  }
   const float* r = relu(x).data();
   CHECK(r[0] == 0.0f);
   CHECK(r[3] == 0.5f);
