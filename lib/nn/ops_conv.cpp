@@ -2,30 +2,17 @@
 // processed in chunks, one chunk per OpenMP thread at a time, so each GEMM is single-threaded, cache
 // sized and wide (chunk frames x spatial columns). Weight gradients are summed per thread and then
 // combined in thread order, which keeps results bitwise reproducible for a fixed thread count.
-// Where oneDNN is built in, conv2d layers with at least kOneDnnMinPatches output positions run on its
-// direct convolutions instead (blocked layouts, reordered from and to NCHW around each call): they skip
-// the column matrix, which im2col expands 4x (4x4 kernels at stride 2). The transposed convolutions stay
-// on im2col/col2im, which measured faster than oneDNN's (README, Performance: "Convolutions on oneDNN").
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstring>
-#include <map>
-#include <memory>
-#include <tuple>
-#include <unordered_map>
 #include <vector>
 
 #include "core/error.h"
-#include "nn/flops.h"
 #include "nn/gemm.h"
 #include "nn/ops.h"
-#include "nn/threads.h"
 
 #ifdef _OPENMP
 #include <omp.h>
-#endif
-#ifdef DENOISE_HAVE_ONEDNN
-#include <oneapi/dnnl/dnnl.hpp>
 #endif
 
 namespace dn::nn {
@@ -177,232 +164,6 @@ void reduce_partials(const float* partials, int threads, int64_t count, float* d
     for (int64_t i = 0; i < count; ++i) dst[i] += partials[t * count + i];
 }
 
-#ifdef DENOISE_HAVE_ONEDNN
-// ---- conv2d on oneDNN: one cached plan per shape and thread ----
-// Output positions per frame from which a conv2d runs on oneDNN. Measured (1 and 2 threads, 512 and 2500
-// frames, the quick video nets' encoder): oneDNN 1.4-3.3x faster at 961, 196 and 36 positions, 1.2x slower
-// at 4 (the last 6x6 -> 2x2 layer, where the column matrix is small).
-constexpr int64_t kOneDnnMinPatches = 16;
-
-namespace onednn {
-
-using dnnl::memory;
-using Tag = memory::format_tag;
-
-struct Plan {
-  memory::desc plain_src, plain_w, plain_dst, plain_bias;
-  dnnl::convolution_forward::primitive_desc fwd_pd;
-  dnnl::convolution_backward_data::primitive_desc data_pd;
-  dnnl::convolution_backward_weights::primitive_desc weights_pd;
-  dnnl::convolution_forward fwd;
-  dnnl::convolution_backward_data data;
-  dnnl::convolution_backward_weights weights;
-};
-
-struct Context {
-  dnnl::engine engine{dnnl::engine::kind::cpu, 0};
-  dnnl::stream stream{engine};
-  std::map<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, bool, bool>, std::unique_ptr<Plan>> plans;
-  std::vector<float> buffers[7];  // grown once, reused: blocked copies of a chunk's tensors, its ReLU mask
-};
-
-// Primitives are built once per shape (oneDNN JIT-compiles them) and per thread (eval workers encode
-// frames in their own threads; a Plan is only ever used by the thread that made it).
-Context& context() {
-  thread_local Context c;
-  return c;
-}
-
-const Plan& plan(const Geometry& g, int64_t out_ch, bool bias, bool relu) {
-  Context& c = context();
-  auto& slot = c.plans[{g.frames, g.channels, g.ih, g.iw, out_ch, g.kh * 1000 + g.kw, g.stride, bias, relu}];
-  if (slot) return *slot;
-  auto p = std::make_unique<Plan>();
-  const memory::dims src{g.frames, g.channels, g.ih, g.iw}, w{out_ch, g.channels, g.kh, g.kw},
-      dst{g.frames, out_ch, g.ph, g.pw}, strides{g.stride, g.stride}, pad{0, 0};
-  const auto f32 = memory::data_type::f32;
-  p->plain_src = memory::desc(src, f32, Tag::nchw);
-  p->plain_w = memory::desc(w, f32, Tag::oihw);
-  p->plain_dst = memory::desc(dst, f32, Tag::nchw);
-  p->plain_bias = memory::desc({out_ch}, f32, Tag::x);
-  const memory::desc any_src(src, f32, Tag::any), any_w(w, f32, Tag::any), any_dst(dst, f32, Tag::any);
-  dnnl::primitive_attr attr;
-  if (relu) {
-    dnnl::post_ops ops;
-    ops.append_eltwise(1.0f, dnnl::algorithm::eltwise_relu, 0.0f, 0.0f);
-    attr.set_post_ops(ops);
-  }
-  const auto direct = dnnl::algorithm::convolution_direct;
-  const auto training = dnnl::prop_kind::forward_training;
-  p->fwd_pd = bias ? dnnl::convolution_forward::primitive_desc(
-                         {training, direct, any_src, any_w, p->plain_bias, any_dst, strides, pad, pad}, attr, c.engine)
-                   : dnnl::convolution_forward::primitive_desc(
-                         {training, direct, any_src, any_w, any_dst, strides, pad, pad}, attr, c.engine);
-  p->data_pd = dnnl::convolution_backward_data::primitive_desc({direct, any_src, any_w, any_dst, strides, pad, pad},
-                                                               c.engine, p->fwd_pd);
-  p->weights_pd = bias ? dnnl::convolution_backward_weights::primitive_desc(
-                             {direct, any_src, any_w, p->plain_bias, any_dst, strides, pad, pad}, c.engine, p->fwd_pd)
-                       : dnnl::convolution_backward_weights::primitive_desc(
-                             {direct, any_src, any_w, any_dst, strides, pad, pad}, c.engine, p->fwd_pd);
-  p->fwd = dnnl::convolution_forward(p->fwd_pd);
-  p->data = dnnl::convolution_backward_data(p->data_pd);
-  p->weights = dnnl::convolution_backward_weights(p->weights_pd);
-  slot = std::move(p);
-  return *slot;
-}
-
-// `data` as a memory of layout `want`: itself when `want` is its plain layout, else a blocked copy in
-// buffers[slot] (with `copy`, the values reordered into it).
-memory view(const memory::desc& plain, const memory::desc& want, const float* data, int slot, bool copy) {
-  Context& c = context();
-  memory m(plain, c.engine, const_cast<float*>(data));
-  if (want == plain) return m;
-  auto& b = c.buffers[slot];
-  if (b.size() < want.get_size() / sizeof(float)) b.resize(want.get_size() / sizeof(float));
-  memory blocked(want, c.engine, b.data());
-  if (copy) dnnl::reorder(m, blocked).execute(c.stream, m, blocked);
-  return blocked;
-}
-
-// Writes `from` (a primitive's output, in its layout) into plain `out`: copied, or added to what `out`
-// holds (through buffers[slot] when `from` is blocked).
-void store(memory from, const memory::desc& plain, float* out, bool add, int slot) {
-  Context& c = context();
-  const int64_t count = static_cast<int64_t>(plain.get_size() / sizeof(float));
-  const float* values = static_cast<const float*>(from.get_data_handle());
-  if (!(from.get_desc() == plain)) {
-    float* target = out;
-    if (add) {
-      auto& b = c.buffers[slot];
-      if (static_cast<int64_t>(b.size()) < count) b.resize(static_cast<size_t>(count));
-      target = b.data();
-    }
-    memory m(plain, c.engine, target);
-    dnnl::reorder(from, m).execute(c.stream, from, m);
-    values = target;
-  } else if (!add && values != out) {
-    std::memcpy(out, values, static_cast<size_t>(count) * sizeof(float));
-  }
-  if (add) {
-#pragma omp parallel for schedule(static) if (count > (1 << 16))
-    for (int64_t i = 0; i < count; ++i) out[i] += values[i];
-  }
-}
-
-void forward_chunk(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
-                   float* y) {
-  const Plan& p = plan(g, out_ch, b != nullptr, relu);
-  Context& c = context();
-  add_gemm_flops(out_ch, g.frames * g.patches(), g.rows());
-  const memory src = view(p.plain_src, p.fwd_pd.src_desc(), x, 0, true);
-  const memory wm = view(p.plain_w, p.fwd_pd.weights_desc(), w, 1, true);
-  const memory dst = view(p.plain_dst, p.fwd_pd.dst_desc(), y, 2, false);
-  std::unordered_map<int, memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, wm}, {DNNL_ARG_DST, dst}};
-  if (b) args.emplace(DNNL_ARG_BIAS, memory(p.plain_bias, c.engine, const_cast<float*>(b)));
-  p.fwd.execute(c.stream, args);
-  store(dst, p.plain_dst, y, false, 3);
-  c.stream.wait();
-}
-
-// gres: the output gradient through the activation, plain [N, O, OH, OW].
-void backward_chunk(const Geometry& g, int64_t out_ch, const float* gres, const float* x, const float* w, float* gx,
-                    bool gx_fresh, float* gw, float* gb) {
-  const Plan& p = plan(g, out_ch, gb != nullptr, false);
-  Context& c = context();
-  if (gw) {
-    add_gemm_flops(out_ch, g.rows(), g.frames * g.patches());
-    const memory src = view(p.plain_src, p.weights_pd.src_desc(), x, 0, true);
-    const memory gdst = view(p.plain_dst, p.weights_pd.diff_dst_desc(), gres, 2, true);
-    const memory::desc& gw_desc = p.weights_pd.diff_weights_desc();
-    auto& gw_buffer = c.buffers[1];
-    if (gw_buffer.size() < gw_desc.get_size() / sizeof(float)) gw_buffer.resize(gw_desc.get_size() / sizeof(float));
-    const memory gwm(gw_desc, c.engine, gw_buffer.data());
-    std::vector<float> gb_now(gb ? static_cast<size_t>(out_ch) : 0);
-    std::unordered_map<int, memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_DIFF_DST, gdst}, {DNNL_ARG_DIFF_WEIGHTS, gwm}};
-    if (gb) args.emplace(DNNL_ARG_DIFF_BIAS, memory(p.plain_bias, c.engine, gb_now.data()));
-    p.weights.execute(c.stream, args);
-    store(gwm, p.plain_w, gw, true, 3);
-    for (int64_t o = 0; o < static_cast<int64_t>(gb_now.size()); ++o) gb[o] += gb_now[static_cast<size_t>(o)];
-  } else if (gb) {
-    // The bias gradient alone (frozen weights): sums over frames and positions, in a fixed order.
-    const int64_t P = g.patches();
-    for (int64_t f = 0; f < g.frames; ++f)
-      for (int64_t o = 0; o < out_ch; ++o) {
-        const float* row = gres + (f * out_ch + o) * P;
-        float sum = 0.0f;
-        for (int64_t i = 0; i < P; ++i) sum += row[i];
-        gb[o] += sum;
-      }
-  }
-  if (gx) {
-    add_gemm_flops(g.rows(), g.frames * g.patches(), out_ch);
-    // The weights pass's blocked output gradient (buffers[2]) is reused when both passes want one layout.
-    const bool reuse = gw && p.data_pd.diff_dst_desc() == p.weights_pd.diff_dst_desc();
-    const memory gdst = view(p.plain_dst, p.data_pd.diff_dst_desc(), gres, 2, !reuse);
-    const memory wm = view(p.plain_w, p.data_pd.weights_desc(), w, 1, true);
-    const memory gsrc = view(p.plain_src, p.data_pd.diff_src_desc(), gx_fresh ? gx : nullptr, 0, false);
-    // A plain diff_src written in place needs gx's own memory (gx_fresh) or a scratch buffer to add from.
-    memory out = gsrc;
-    if (gsrc.get_data_handle() == nullptr) {
-      auto& b = c.buffers[4];
-      if (b.size() < p.plain_src.get_size() / sizeof(float)) b.resize(p.plain_src.get_size() / sizeof(float));
-      out = memory(p.plain_src, c.engine, b.data());
-    }
-    p.data.execute(c.stream, {{DNNL_ARG_DIFF_DST, gdst}, {DNNL_ARG_WEIGHTS, wm}, {DNNL_ARG_DIFF_SRC, out}});
-    store(out, p.plain_src, gx, !gx_fresh, 5);
-  }
-  c.stream.wait();
-}
-
-// Frames per oneDNN call: the blocked copies of one call's tensors stay a few MiB (whole-batch copies added
-// 100 MiB to the peak RSS of a quick model update, more at 50 x 50), and a chunk's data stays in cache.
-// Chunks run one after another (oneDNN threads each), their weight gradients added in order.
-constexpr int64_t kOneDnnChunkFrames = 64;
-
-template <class Fn>
-void for_chunks(const Geometry& g, Fn fn) {
-  for (int64_t f0 = 0; f0 < g.frames; f0 += kOneDnnChunkFrames) {
-    Geometry chunk = g;
-    chunk.frames = std::min(kOneDnnChunkFrames, g.frames - f0);
-    fn(chunk, f0);
-  }
-}
-
-void forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu, float* y) {
-  for_chunks(g, [&](const Geometry& c, int64_t f0) {
-    forward_chunk(c, out_ch, x + f0 * g.image_size(), w, b, relu, y + f0 * out_ch * g.patches());
-  });
-}
-
-// gy: the output gradient; with relu, masked by the stored output y chunk by chunk (a whole-batch mask held
-// 470 MiB at 50 x 50 with the paper's nets): in place when the tape recycles gradients (gy_own: the node's
-// own buffer, which nothing reads after this step), else in a chunk-sized buffer.
-void backward(const Geometry& g, int64_t out_ch, const float* gy, float* gy_own, const float* y, bool relu,
-              const float* x, const float* w, float* gx, bool gx_fresh, float* gw, float* gb) {
-  for_chunks(g, [&](const Geometry& c, int64_t f0) {
-    const int64_t at = f0 * out_ch * g.patches(), count = c.frames * out_ch * g.patches();
-    const float* gres = gy + at;
-    if (relu) {
-      float* masked = gy_own ? gy_own + at : nullptr;
-      if (!masked) {
-        auto& b = context().buffers[6];
-        if (static_cast<int64_t>(b.size()) < count) b.resize(static_cast<size_t>(count));
-        masked = b.data();
-      }
-#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
-      for (int64_t i = 0; i < count; ++i) masked[i] = y[at + i] > 0.0f ? gy[at + i] : 0.0f;
-      gres = masked;
-    }
-    backward_chunk(c, out_ch, gres, x + f0 * g.image_size(), w, gx ? gx + f0 * g.image_size() : nullptr, gx_fresh,
-                   gw, gb);
-  });
-}
-
-}  // namespace onednn
-
-bool conv_on_onednn(const Geometry& g) { return g.patches() >= kOneDnnMinPatches; }
-#endif
-
 // ---- conv2d: image = input x [C, H, W]; columns [C*k*k, OH*OW]; weights [O, C*k*k] ----
 Geometry conv_geometry(const Shape& x, const Shape& w, int64_t stride) {
   return Geometry{x[0], x[1], x[2], x[3], w[2], w[3], stride, (x[2] - w[2]) / stride + 1, (x[3] - w[3]) / stride + 1};
@@ -410,9 +171,6 @@ Geometry conv_geometry(const Shape& x, const Shape& w, int64_t stride) {
 
 void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
                     float* y) {
-#ifdef DENOISE_HAVE_ONEDNN
-  if (conv_on_onednn(g)) return onednn::forward(g, out_ch, x, w, b, relu, y);
-#endif
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
 #pragma omp parallel for schedule(static)
   for (int64_t c = 0; c < chunks; ++c) {
@@ -436,11 +194,6 @@ void conv2d_backward(Tape& t, int32_t id) {
   const ConvNode c = unpack(t, id);
   const Geometry g = conv_geometry(t.node(t.input(n, 0)).shape, t.node(t.input(n, 1)).shape, n.ints[0]);
   const int64_t O = n.shape[1], P = g.patches(), K = g.rows();
-#ifdef DENOISE_HAVE_ONEDNN
-  if (conv_on_onednn(g))
-    return onednn::backward(g, O, c.gy, t.release_grads() ? n.grad : nullptr, c.y, c.relu, c.x, c.w, c.gx,
-                            c.gx_fresh, c.gw, c.gb);
-#endif
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk;
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * O * K) : nullptr;

@@ -141,13 +141,15 @@ TEST_CASE("conv2d gradients with stride, bias and fused ReLU") {
   check_gradients({x.get(), w4.get()}, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w4), Var{}, 3); });
 }
 
-// Output sizes on both sides of the cut where conv2d moves from im2col to oneDNN's direct convolutions
-// (16 positions, when oneDNN is built in; otherwise both run im2col): values, every gradient, the fused
-// ReLU, gradients added into a buffer that already holds some, frozen weights, and channel counts that
-// are not multiples of oneDNN's blocks.
+// Values, every gradient, the fused ReLU, gradients added into a buffer that already holds some, frozen
+// weights, on 1 and 2 threads and at two output sizes (25 and 9 positions; a oneDNN lowering tried in
+// session 18 split there).
 TEST_CASE("conv2d on both lowerings: values, gradients, accumulation and frozen weights") {
   Rng rng(31);
-  for (const int size : {12, 9}) {  // 5 x 5 output positions (oneDNN), then 3 x 3 (im2col)
+  for (const int threads : {1, 2})
+  for (const int size : {12, 9}) {  // 5 x 5 output positions, then 3 x 3
+    set_num_threads(threads);
+    CAPTURE(threads);
     CAPTURE(size);
     const Tensor xv = random_tensor(Shape{3, 5, size, size}, rng), wv = random_tensor(Shape{6, 5, 4, 4}, rng);
     const Tensor bv = random_tensor(Shape{6}, rng);
@@ -196,8 +198,9 @@ TEST_CASE("conv2d on both lowerings: values, gradients, accumulation and frozen 
   }
 }
 
-// A batch of more frames than one oneDNN call takes (64) gets the gradients of its two halves together.
+// A batch of several frame chunks gets the gradients of its two halves together.
 TEST_CASE("conv2d gradients of a long batch equal the sums over its parts") {
+  set_num_threads(1);
   Rng rng(32);
   auto x = random_param(Shape{70, 5, 12, 12}, rng, -1, 1, "x");
   auto w = random_param(Shape{6, 5, 4, 4}, rng, -0.5, 0.5, "w");
@@ -242,7 +245,8 @@ TEST_CASE("conv_transpose2d gradients with stride, bias and fused ReLU") {
 }
 
 TEST_CASE("conv, deconv, linear and GRU forward+backward are bitwise reproducible") {
-  set_num_threads(2);
+  for (const int threads : {1, 2}) {
+  set_num_threads(threads);
   Rng rng(5);
   const Conv2d conv(3, 8, 4, 2, rng);
   const ConvTranspose2d deconv(8, 3, 4, 2, rng);
@@ -271,6 +275,7 @@ TEST_CASE("conv, deconv, linear and GRU forward+backward are bitwise reproducibl
   double norm = 0.0;
   for (float v : a) norm += v * v;
   CHECK(norm > 0.0);
+  }
 }
 
 TEST_CASE("GemmThreads serialises only small products, only in its scope") {
