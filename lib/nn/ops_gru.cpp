@@ -31,8 +31,6 @@ void gru_backward(Tape& t, int32_t id) {
   float* dgh = t.scratch(rows * 3 * H, false);
   bool gh_fresh = false;
   float* gh_prev = t.grad_of(ih, &gh_fresh);
-  // Rows are independent: the split over threads changes no value.
-#pragma omp parallel for schedule(static) if (rows * H >= kParallelGrainCostly)
   for (int64_t r = 0; r < rows; ++r) {
     const float* s = n.saved + r * 4 * H;
     const float* g = n.grad + r * H;
@@ -86,21 +84,19 @@ Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh) {
   n.saved = t.alloc(rows * 4 * H);
   float* gi = t.alloc(rows * 3 * H);
   float* gh = t.alloc(rows * 3 * H);
+  Map Gi(gi, rows, 3 * H), Gh(gh, rows, 3 * H);
   const GemmThreads threads(rows, 3 * H, std::max(in, H));
   gemm(false, true, rows, 3 * H, in, 1.0f, x.data(), in, w_ih.data(), in, 0.0f, gi, 3 * H);
+  Gi.rowwise() += CVec(b_ih.data(), 3 * H);
   gemm(false, true, rows, 3 * H, H, 1.0f, h.data(), H, w_hh.data(), H, 0.0f, gh, 3 * H);
+  Gh.rowwise() += CVec(b_hh.data(), 3 * H);
   // The gates on whole rows with Eigen's vectorised exp and tanh (libm's scalar tanhf cost ~5% of a run).
   using Arr = Eigen::Map<Eigen::ArrayXf>;
   using CArr = Eigen::Map<const Eigen::ArrayXf>;
   const float* hv = h.data();
-  const CArr bi(b_ih.data(), 3 * H), bh(b_hh.data(), 3 * H);
-  // Rows are independent: the split over threads changes no value.
-#pragma omp parallel for schedule(static) if (rows * H >= kParallelGrainCostly)
   for (int64_t r = 0; r < rows; ++r) {
-    float* a = gi + r * 3 * H;
-    float* b = gh + r * 3 * H;
-    Arr(a, 3 * H) += bi;  // the biases, as Gi.rowwise() += b_ih did
-    Arr(b, 3 * H) += bh;
+    const float* a = gi + r * 3 * H;
+    const float* b = gh + r * 3 * H;
     float* s = n.saved + r * 4 * H;
     Arr rg(s, H), zg(s + H, H), ng(s + 2 * H, H), hn(s + 3 * H, H);
     rg = 1.0f / (1.0f + (-(CArr(a, H) + CArr(b, H))).exp());
