@@ -43,6 +43,29 @@ done
 
 mkdir -p "$run"
 log=$run/cell.log
+# The steps of one target; $cell and $steps are the target's (set in the loop below).
+started() {  # started NAME COMMAND...: the log's header line of a step
+  name=$1
+  shift
+  echo "== $(date -u +%Y-%m-%dT%H:%M:%SZ) $name: $*" >> "$log"
+}
+failed() {  # failed NAME CODE: records the failure in the cell and stops
+  printf '%s exited with %s: %s (see %s)\n' "$1" "$2" "$(tail -n 1 "$log" | cut -c1-240)" "$log" > "$cell/failed"
+  echo "$run: FAILED at $steps env steps: $1 exited with $2 (see $log)" >&2
+  exit 1
+}
+step() {  # step NAME COMMAND...: runs the command with its output in the log
+  started "$@"
+  shift
+  "$@" >> "$log" 2>&1 || failed "$name" $?
+}
+measure() {  # measure NAME FILE COMMAND...: the command's output to FILE (written whole), diagnostics to the log
+  file=$2
+  label=$1
+  shift 2
+  started "$label" "$@"
+  if "$@" > "$file.tmp" 2>> "$log"; then mv "$file.tmp" "$file"; else failed "$name" $?; fi
+}
 for steps in $steps_list; do
   cell=$run/cell-$steps
   if [ -e "$cell/done" ]; then
@@ -51,31 +74,12 @@ for steps in $steps_list; do
   fi
   mkdir -p "$cell"
   rm -f "$cell/failed"
-  step() {  # step NAME COMMAND...: runs the command with its output in the log; records a failure
-    name=$1
-    shift
-    echo "== $(date -u +%Y-%m-%dT%H:%M:%SZ) $name: $*" >> "$log"
-    if "$@" >> "$log" 2>&1; then return 0; else code=$?; fi
-    printf '%s exited with %s: %s (see %s)\n' "$name" "$code" "$(tail -n 1 "$log" | cut -c1-240)" "$log" > "$cell/failed"
-    echo "$run: FAILED at $steps env steps: $name exited with $code (see $log)" >&2
-    exit 1
-  }
   # shellcheck disable=SC2086  # $sets splits into --set key=value words by design
   step train "$denoise" train --env "$env_id" --model "$model" --learner "$learner" --preset "$preset" \
     --steps "$steps" --seed "$seed" --threads "$threads" --out "$run" $sets
   # Measure the checkpoint of this target (the run may have been extended past it since).
   at=$run
   [ -d "$run/ckpt/$steps" ] && at=$run/ckpt/$steps
-  # Output of a measuring step goes to a file; its diagnostics to the log.
-  measure() {  # measure NAME FILE COMMAND...
-    name=$1 file=$2
-    shift 2
-    echo "== $(date -u +%Y-%m-%dT%H:%M:%SZ) $name: $*" >> "$log"
-    if "$@" > "$file.tmp" 2>> "$log"; then mv "$file.tmp" "$file"; return 0; else code=$?; fi
-    printf '%s exited with %s: %s (see %s)\n' "$name" "$code" "$(tail -n 1 "$log" | cut -c1-240)" "$log" > "$cell/failed"
-    echo "$run: FAILED at $steps env steps: $name exited with $code (see $log)" >&2
-    exit 1
-  }
   measure eval "$cell/eval.json" "$denoise" eval --run "$at" --episodes "$eval_episodes" --seed 1 --json \
     --threads "$threads"
   measure probe "$cell/probe.json" "$denoise" probe --run "$at" --episodes "$probe_episodes" --seed 2718 --json

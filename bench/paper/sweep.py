@@ -165,6 +165,8 @@ def load_grid(path, root=None, only=(), include_disabled=False):
                                             f"different '{attr}' values; give one of them a tag")
                     old.steps = sorted(set(old.steps) | set(steps))
                     old.blocks.append(name)
+    if not runs:
+        raise GridError(f"{path}: no run selected (every block is disabled; --all or --block NAME selects them)")
     return root, list(runs.values())
 
 

@@ -16,12 +16,11 @@ namespace dn::nn {
 inline constexpr int64_t kActivationBlock = int64_t{1} << 14;
 
 // Applies `kernel` to `v` in fixed blocks (threaded for long arrays; the split does not change any value).
-// Every kernel here evaluates exp or tanh per element, hence the costly loops' grain.
 template <class Kernel>
 void for_blocks(float* v, int64_t count, Kernel kernel) {
   constexpr int64_t kBlock = kActivationBlock;
   const int64_t blocks = (count + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) if (count >= kParallelGrainCostly)
+#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t b = 0; b < blocks; ++b) {
     Eigen::Map<Eigen::ArrayXf> x(v + b * kBlock, std::min(kBlock, count - b * kBlock));
     kernel(x);

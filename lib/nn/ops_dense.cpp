@@ -31,9 +31,7 @@ void matmul_backward(Tape& t, int32_t id) {
 // kParallelGrain elements and more, as the elementwise ops. (Also threading the loops of every layer whose
 // product is threaded made the quick latent SAC update at 50 x 50, outputs of 245k elements, 1.36x
 // slower on 2 threads of a loaded machine: more forks, each waiting for a busy core.)
-bool thread_layer_loops(int64_t rows, int64_t out, Activation act) {
-  return rows * out >= (act == Activation::elu ? kParallelGrainCostly : kParallelGrain);
-}
+bool thread_layer_loops(int64_t rows, int64_t out) { return rows * out >= kParallelGrain; }
 
 // The gradient at the pre-activation of one row's columns [c0, c1), from the stored output y (relu:
 // y > 0 ? g : 0; elu: y > 0 ? g : g (y + 1), the elu op's derivative y + alpha below 0).
@@ -111,7 +109,7 @@ void linear_backward(Tape& t, int32_t id) {
   const auto act = static_cast<Activation>(n.ints[3]);
   const int32_t ix = t.input(n, 0), iw = t.input(n, 1);
   float* gb = n.input_count == 3 ? t.grad_of(t.input(n, 2)) : nullptr;
-  const float* gy = linear_output_grad(n.grad, n.value, rows, out, act, gb, thread_layer_loops(rows, out, act));
+  const float* gy = linear_output_grad(n.grad, n.value, rows, out, act, gb, thread_layer_loops(rows, out));
   const float *x = t.node(ix).value, *w = t.node(iw).value;
   const GemmThreads threads(rows, in, out);
   bool fresh = false;
@@ -165,7 +163,7 @@ Var linear(Var x, Var w, Var b, Activation act) {
     constexpr int64_t kBlock = kActivationBlock;
     const int64_t blocks = (count + kBlock - 1) / kBlock;
     const bool relu = act == Activation::relu;
-#pragma omp parallel for schedule(static) if (thread_layer_loops(rows, out, act))
+#pragma omp parallel for schedule(static) if (thread_layer_loops(rows, out))
     for (int64_t k = 0; k < blocks; ++k) {
       const int64_t e0 = k * kBlock, e1 = std::min(count, e0 + kBlock);
       if (bias || relu)

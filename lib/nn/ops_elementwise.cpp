@@ -28,16 +28,13 @@ struct Sigmoid {  // forward: sigmoid_inplace
   static float d(float, float y, float, float) { return y * (1.0f - y); }
 };
 struct Softplus {  // forward: softplus_inplace
-  static constexpr bool kCostly = true;
   static float d(float x, float, float, float) { return x > 20.0f ? 1.0f : 1.0f / (1.0f + std::exp(-x)); }
 };
 struct Exp {
-  static constexpr bool kCostly = true;
   static float f(float x, float, float) { return std::exp(x); }
   static float d(float, float y, float, float) { return y; }
 };
 struct Log {
-  static constexpr bool kCostly = true;
   static float f(float x, float, float) { return std::log(x); }
   static float d(float x, float, float, float) { return 1.0f / x; }
 };
@@ -50,7 +47,6 @@ struct Sqrt {
   static float d(float, float y, float, float) { return 0.5f / y; }
 };
 struct Atanh {
-  static constexpr bool kCostly = true;
   static float f(float x, float, float) { return std::atanh(x); }
   static float d(float x, float, float, float) { return 1.0f / (1.0f - x * x); }
 };
@@ -67,13 +63,6 @@ struct MulScalar {
   static float d(float, float, float c, float) { return c; }
 };
 
-// Elements from which an op's loop runs on the threads: fewer for ops with exp, log or tanh (F::kCostly).
-template <class F>
-constexpr int64_t grain() {
-  if constexpr (requires { F::kCostly; }) return kParallelGrainCostly;
-  return kParallelGrain;
-}
-
 template <class F>
 void unary_backward(Tape& t, int32_t id) {
   const Node& n = t.node(id);
@@ -85,7 +74,7 @@ void unary_backward(Tape& t, int32_t id) {
   const float* g = n.grad;
   const float a = n.floats[0], b = n.floats[1];
   const int64_t count = n.shape.numel();
-#pragma omp parallel for schedule(static) if (count >= grain<F>())
+#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t i = 0; i < count; ++i) gx[i] = (fresh ? 0.0f : gx[i]) + g[i] * F::d(x[i], y[i], a, b);
 }
 
@@ -99,7 +88,7 @@ Var unary(Var x, float a = 0.0f, float b = 0.0f) {
   const float* xv = x.data();
   float* yv = n.value;
   const int64_t count = n.shape.numel();
-#pragma omp parallel for schedule(static) if (count >= grain<F>())
+#pragma omp parallel for schedule(static) if (count >= kParallelGrain)
   for (int64_t i = 0; i < count; ++i) yv[i] = F::f(xv[i], a, b);
   return y;
 }
@@ -243,7 +232,7 @@ Var elu(Var x, float alpha) {
 }
 Var tanh(Var x) { return unary_vectorised<Tanh>(x, &tanh_inplace); }
 Var sigmoid(Var x) { return unary_vectorised<Sigmoid>(x, &sigmoid_inplace); }
-Var softplus(Var x) { return unary_vectorised<Softplus>(x, softplus_inplace); }
+Var softplus(Var x) { return unary_vectorised<Softplus>(x, &softplus_inplace); }
 Var exp(Var x) { return unary<Exp>(x); }
 Var log(Var x) { return unary<Log>(x); }
 Var square(Var x) { return unary<Square>(x); }

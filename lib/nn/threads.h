@@ -12,11 +12,6 @@ int num_threads();
 // Elementwise loops shorter than this run on one thread: the fork costs more than it saves (and on a
 // loaded machine a fork waits for every worker to be scheduled, which can take milliseconds).
 inline constexpr int64_t kParallelGrain = int64_t{1} << 18;
-// The same for loops that evaluate exp, log or tanh per element (ELU, softplus, the activation kernels):
-// 10-20x the work per element, so shorter loops pay for the fork. Measured neutral at the quick and paper
-// sizes; the GRU's gate loops, threaded this way, made the quick policy update faster and the paper one
-// 7% slower, so they stay serial (README, Performance, "Threads for costly loops").
-inline constexpr int64_t kParallelGrainCostly = int64_t{1} << 15;
 
 // Matrix products with fewer multiply-adds than this run on one thread (Eigen's own cut-off, 50k per
 // thread, forks for products of microseconds, whose threads then spin on each other's packed blocks).

@@ -144,7 +144,7 @@ TEST_CASE("conv2d gradients with stride, bias and fused ReLU") {
 // Values, every gradient, the fused ReLU, gradients added into a buffer that already holds some, frozen
 // weights, on 1 and 2 threads and at two output sizes (25 and 9 positions; a oneDNN lowering tried in
 // session 18 split there).
-TEST_CASE("conv2d on both lowerings: values, gradients, accumulation and frozen weights") {
+TEST_CASE("conv2d on 1 and 2 threads at two output sizes: values, gradients, accumulation and frozen weights") {
   Rng rng(31);
   for (const int threads : {1, 2})
   for (const int size : {12, 9}) {  // 5 x 5 output positions, then 3 x 3
@@ -198,14 +198,17 @@ TEST_CASE("conv2d on both lowerings: values, gradients, accumulation and frozen 
   }
 }
 
-// A batch of several frame chunks gets the gradients of its two halves together.
+// A batch of several frame chunks (36x36 inputs: 11 frames per im2col chunk, 7 chunks) gets the gradients
+// of its two halves together, on 1 and 2 threads (per-thread weight-gradient partials summed in order).
 TEST_CASE("conv2d gradients of a long batch equal the sums over its parts") {
-  set_num_threads(1);
+  for (const int threads : {1, 2}) {
+  set_num_threads(threads);
+  CAPTURE(threads);
   Rng rng(32);
-  auto x = random_param(Shape{70, 5, 12, 12}, rng, -1, 1, "x");
+  auto x = random_param(Shape{70, 5, 36, 36}, rng, -1, 1, "x");
   auto w = random_param(Shape{6, 5, 4, 4}, rng, -0.5, 0.5, "w");
   auto b = random_param(Shape{6}, rng, -0.5, 0.5, "b");
-  const Tensor weights = random_tensor(Shape{70, 6, 5, 5}, rng);
+  const Tensor weights = random_tensor(Shape{70, 6, 17, 17}, rng);
   const auto grads = [&](int64_t f0, int64_t frames) {
     w->grad.fill(0.0f);
     b->grad.fill(0.0f);
@@ -227,6 +230,7 @@ TEST_CASE("conv2d gradients of a long batch equal the sums over its parts") {
   }
   CHECK(scale > 0.1);
   CHECK(worst < 1e-5 * scale);
+  }
 }
 
 TEST_CASE("conv_transpose2d gradients with stride, bias and fused ReLU") {
