@@ -7,6 +7,7 @@
 
 #include "agent/acting.h"
 #include "bindings_c/guard.h"
+#include "bindings_c/struct_abi.h"
 #include "bindings_c/agent_handle.h"
 #include "train/episode_runner.h"
 #include "train/loaded_agent.h"
@@ -20,7 +21,6 @@ struct dn_agent_state {
 };
 
 using dn::capi::check_buffer;
-using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
 
@@ -81,8 +81,7 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
   return guard(__func__, [&] {
     require(agent, "agent");
     require(out, "out");
-    const bool full =
-        dn::capi::check_struct_size_since(out->struct_size, offsetof(dn_agent_info, state_dim), sizeof(dn_agent_info), "dn_agent_info");
+    dn::capi::struct_bytes<dn_agent_info>(out->struct_size);
     const auto& i = agent->impl->env_info;
     const auto& nets = *agent->impl->nets;
     const std::vector<dn::model::FeatureGroup> none;
@@ -103,9 +102,7 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
                              : DN_ACT_MODE,
                          i.action_repeat,
                          nets.acts_on_state() ? i.state_dim : 0};
-    const uint32_t size = out->struct_size;
-    std::memcpy(out, &info, full ? sizeof info : offsetof(dn_agent_info, state_dim));
-    out->struct_size = size;
+    dn::capi::write_struct(out, info);  // 0.1-0.3's struct ends before state_dim
   });
 }
 
@@ -183,8 +180,8 @@ DN_API dn_status dn_agent_state_features(const dn_agent_state* state, int32_t pa
   });
 }
 
-DN_API void dn_eval_params_init(dn_eval_params* p) {
-  if (p) *p = dn_eval_params DN_EVAL_PARAMS_INIT;
+DN_API dn_status dn_eval_params_init_size(dn_eval_params* p, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, p, struct_size, dn_eval_params DN_EVAL_PARAMS_INIT);
 }
 
 DN_API dn_status dn_agent_evaluate(const dn_agent* agent, const dn_eval_params* params, double* returns, size_t n,
@@ -195,8 +192,7 @@ DN_API dn_status dn_agent_evaluate(const dn_agent* agent, const dn_eval_params* 
     dn_eval_params p;
     dn_eval_params_init(&p);
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_eval_params), "dn_eval_params");
-      p = *params;
+      p = dn::capi::read_struct(params, p);
     }
     if (p.episodes < 1) dn::fail(DN_EINVAL, "episodes must be >= 1");
     check_buffer(n, static_cast<size_t>(p.episodes), "returns");

@@ -10,9 +10,9 @@
 #include "analysis/probe.h"
 #include "bindings_c/agent_handle.h"
 #include "bindings_c/guard.h"
+#include "bindings_c/struct_abi.h"
 
 using dn::capi::check_buffer;
-using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
 
@@ -62,8 +62,8 @@ std::vector<float> feature_rows(const dn_agent* agent, const dn::model::WorldMod
 
 extern "C" {
 
-DN_API void dn_encode_params_init(dn_encode_params* p) {
-  if (p) *p = dn_encode_params{sizeof(dn_encode_params), 0, 0};
+DN_API dn_status dn_encode_params_init_size(dn_encode_params* p, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, p, struct_size, dn_encode_params{sizeof(dn_encode_params), 0, 0});
 }
 
 DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* obs, size_t obs_size, const float* actions,
@@ -77,8 +77,7 @@ DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* 
     dn_encode_params p;
     dn_encode_params_init(&p);
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_encode_params), "dn_encode_params");
-      p = *params;
+      p = dn::capi::read_struct(params, p);
     }
     if (steps == 0) dn::fail(DN_EINVAL, "steps is 0");
     const auto& a = *agent->impl;
@@ -154,8 +153,8 @@ DN_API dn_status dn_agent_decode_view(const dn_agent* agent, int32_t view, const
   });
 }
 
-DN_API void dn_probe_params_init(dn_probe_params* p) {
-  if (p) *p = dn_probe_params{sizeof(dn_probe_params), nullptr, nullptr, 0};
+DN_API dn_status dn_probe_params_init_size(dn_probe_params* p, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, p, struct_size, dn_probe_params{sizeof(dn_probe_params), nullptr, nullptr, 0});
 }
 
 DN_API dn_status dn_probe_ridge(const float* features, size_t rows, size_t feature_dim, const double* targets,
@@ -165,12 +164,11 @@ DN_API dn_status dn_probe_ridge(const float* features, size_t rows, size_t featu
     require(features, "features");
     require(targets, "targets");
     require(out, "out");
-    check_struct_size(out->struct_size, sizeof(dn_probe_result), "dn_probe_result");
+    dn::capi::struct_bytes<dn_probe_result>(out->struct_size);
     dn_probe_params p;
     dn_probe_params_init(&p);
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_probe_params), "dn_probe_params");
-      p = *params;
+      p = dn::capi::read_struct(params, p);
     }
     if (r2) check_buffer(r2_n, target_dim, "r2 (doubles)");
     if (p.lambda_count && !p.lambdas) dn::fail(DN_EINVAL, "lambdas is NULL with lambda_count > 0");
@@ -178,14 +176,14 @@ DN_API dn_status dn_probe_ridge(const float* features, size_t rows, size_t featu
         features, static_cast<int64_t>(rows), static_cast<int64_t>(feature_dim), targets, static_cast<int64_t>(target_dim),
         p.split ? std::span<const int32_t>(p.split, rows) : std::span<const int32_t>{},
         std::span<const double>(p.lambdas, p.lambdas ? p.lambda_count : 0));
-    *out = dn_probe_result{sizeof(dn_probe_result), r.r2_mean, r.lambda, r.train_rows, r.val_rows, r.test_rows,
-                           static_cast<int32_t>(r.dims_used)};
+    dn::capi::write_struct(out, dn_probe_result{sizeof(dn_probe_result), r.r2_mean, r.lambda, r.train_rows,
+                                                r.val_rows, r.test_rows, static_cast<int32_t>(r.dims_used)});
     if (r2) std::copy(r.r2.begin(), r.r2.end(), r2);
   });
 }
 
-DN_API void dn_plot_params_init(dn_plot_params* p) {
-  if (p) *p = dn_plot_params{sizeof(dn_plot_params), 1200, 800, nullptr};
+DN_API dn_status dn_plot_params_init_size(dn_plot_params* p, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, p, struct_size, dn_plot_params{sizeof(dn_plot_params), 1200, 800, nullptr});
 }
 
 DN_API dn_status dn_plot_runs(const char* const* run_dirs, size_t run_count, const char* out_png,
@@ -197,8 +195,7 @@ DN_API dn_status dn_plot_runs(const char* const* run_dirs, size_t run_count, con
     dn_plot_params p;
     dn_plot_params_init(&p);
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_plot_params), "dn_plot_params");
-      p = *params;
+      p = dn::capi::read_struct(params, p);
     }
     std::vector<dn::analysis::RunCurves> runs;
     for (size_t i = 0; i < run_count; ++i) {
@@ -218,14 +215,23 @@ DN_API dn_status dn_plot_curves(const dn_plot_curve* curves, size_t curve_count,
     if (curve_count == 0) dn::fail(DN_EINVAL, "curve_count is 0");
     int width = 900, height = 600;
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_plot_params), "dn_plot_params");
-      width = params->width;
-      height = params->height;
+      dn_plot_params p;
+      dn_plot_params_init(&p);
+      p = dn::capi::read_struct(params, p);
+      width = p.width;
+      height = p.height;
     }
     std::vector<dn::analysis::Curve> list;
+    // The array's stride is the caller's struct size (an older or newer caller's elements are not ours).
+    const uint32_t stride = curves[0].struct_size;
+    const auto* bytes = reinterpret_cast<const unsigned char*>(curves);
+    const dn_plot_curve defaults{sizeof(dn_plot_curve), nullptr, nullptr, nullptr, 0};
     for (size_t i = 0; i < curve_count; ++i) {
-      const dn_plot_curve& c = curves[i];
-      check_struct_size(c.struct_size, sizeof(dn_plot_curve), "dn_plot_curve");
+      const auto* element = reinterpret_cast<const dn_plot_curve*>(bytes + i * stride);
+      if (element->struct_size != stride)
+        dn::fail(DN_EINVAL, "curves[" + std::to_string(i) + "].struct_size is " + std::to_string(element->struct_size) +
+                                ", curves[0]'s is " + std::to_string(stride) + ": the elements of one array share a size");
+      const dn_plot_curve c = dn::capi::read_struct(element, defaults);
       if (c.count > 0 && (!c.x || !c.y))
         dn::fail(DN_EINVAL, "curves[" + std::to_string(i) + "] has " + std::to_string(c.count) + " points and NULL x or y");
       dn::analysis::Curve curve;

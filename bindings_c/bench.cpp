@@ -7,17 +7,17 @@
 
 #include "bench/train_bench.h"
 #include "bindings_c/guard.h"
+#include "bindings_c/struct_abi.h"
 #include "nn/bench.h"
 
-using dn::capi::check_struct_size;
-using dn::capi::check_struct_size_since;
 using dn::capi::guard;
 using dn::capi::require;
 
 extern "C" {
 
-DN_API void dn_bench_nn_params_init(dn_bench_nn_params* params) {
-  if (params) *params = dn_bench_nn_params{sizeof(dn_bench_nn_params), 2, 5, DN_BENCH_NN_ALL, nullptr, 0, 50, 50};
+DN_API dn_status dn_bench_nn_params_init_size(dn_bench_nn_params* params, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, params, struct_size,
+                             dn_bench_nn_params{sizeof(dn_bench_nn_params), 2, 5, DN_BENCH_NN_ALL, nullptr, 0, 50, 50});
 }
 
 DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_fn on_row, void* user_data) {
@@ -26,8 +26,7 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
     dn_bench_nn_params p;
     dn_bench_nn_params_init(&p);
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_bench_nn_params), "dn_bench_nn_params");
-      p = *params;
+      p = dn::capi::read_struct(params, p);
     }
     if (p.threads < 1 || p.repeats < 1) dn::fail(DN_EINVAL, "dn_bench_nn_params: threads and repeats must be >= 1");
     if (p.sequence_batch < 1 || p.sequence_length < 1)
@@ -58,10 +57,10 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
   });
 }
 
-DN_API void dn_bench_train_params_init(dn_bench_train_params* params) {
-  if (params)
-    *params = dn_bench_train_params{sizeof(dn_bench_train_params), nullptr, nullptr, 0, 0, 6, 2, 3,
-                                    DN_BENCH_TRAIN_ALL, 0, 1, nullptr, 0, 17};
+DN_API dn_status dn_bench_train_params_init_size(dn_bench_train_params* params, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, params, struct_size,
+                             dn_bench_train_params{sizeof(dn_bench_train_params), nullptr, nullptr, 0, 0, 6, 2, 3,
+                                                   DN_BENCH_TRAIN_ALL, 0, 1, nullptr, 0, 17});
 }
 
 namespace {
@@ -70,12 +69,7 @@ namespace {
 dn::bench::TrainBenchOptions train_options(const dn_bench_train_params* params) {
   dn_bench_train_params p;
   dn_bench_train_params_init(&p);
-  if (params) {
-    // 0.3's struct ends before state_dim: copy what it has, the rest keeps its default.
-    const bool full = check_struct_size_since(params->struct_size, offsetof(dn_bench_train_params, state_dim),
-                                              sizeof(dn_bench_train_params), "dn_bench_train_params", "0.3");
-    std::memcpy(&p, params, full ? sizeof p : offsetof(dn_bench_train_params, state_dim));
-  }
+  if (params) p = dn::capi::read_struct(params, p);  // 0.1-0.3's struct ends before state_dim: its default
   dn::bench::TrainBenchOptions o;
   if (p.preset) o.preset = p.preset;
   if (p.model) o.model = p.model;

@@ -4,14 +4,13 @@
 #include <cstddef>
 
 #include "bindings_c/guard.h"
+#include "bindings_c/struct_abi.h"
 #include "envs/registry.h"
 
 struct dn_env {
   std::unique_ptr<dn::envs::Environment> impl;
 };
 
-using dn::capi::check_struct_size;
-using dn::capi::check_struct_size_since;
 using dn::capi::guard;
 using dn::capi::require;
 
@@ -32,8 +31,8 @@ DN_API const char* dn_env_id(size_t i) {
   return id;
 }
 
-DN_API void dn_env_params_init(dn_env_params* params) {
-  if (params) *params = dn_env_params{sizeof(dn_env_params), nullptr, 1000, 0, 0};
+DN_API dn_status dn_env_params_init_size(dn_env_params* params, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, params, struct_size, dn_env_params{sizeof(dn_env_params), nullptr, 1000, 0, 0});
 }
 
 DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uint64_t seed,
@@ -44,14 +43,14 @@ DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uin
     require(env_id, "env_id");
     dn::envs::EnvParams p;
     if (params) {
-      // 0.1.0's dn_env_params ended before action_repeat.
-      const bool current = check_struct_size_since(params->struct_size, offsetof(dn_env_params, action_repeat),
-                                                   sizeof(dn_env_params), "dn_env_params");
-      if (params->video_dir) p.video_dir = params->video_dir;
-      if (params->video_frames < 1) dn::fail(DN_EINVAL, "dn_env_params.video_frames must be >= 1");
-      p.video_frames = params->video_frames;
-      p.video_restart_each_episode = params->video_restart_each_episode != 0;
-      if (current) p.action_repeat = params->action_repeat;  // make_env checks it
+      dn_env_params given;
+      dn_env_params_init(&given);
+      given = dn::capi::read_struct(params, given);  // 0.1's struct has no action_repeat: 0, the env's own
+      if (given.video_dir) p.video_dir = given.video_dir;
+      if (given.video_frames < 1) dn::fail(DN_EINVAL, "dn_env_params.video_frames must be >= 1");
+      p.video_frames = given.video_frames;
+      p.video_restart_each_episode = given.video_restart_each_episode != 0;
+      p.action_repeat = given.action_repeat;  // make_env checks it
     }
     auto env = std::make_unique<dn_env>();
     env->impl = dn::envs::make_env(env_id, seed, p);
@@ -71,11 +70,10 @@ DN_API dn_status dn_env_get_info(const dn_env* env, dn_env_info* out) {
   return guard(__func__, [&] {
     require(env, "env");
     require(out, "out");
-    check_struct_size(out->struct_size, sizeof(dn_env_info), "dn_env_info");
     const auto i = env->impl->info();
-    *out = dn_env_info{sizeof(dn_env_info), i.action_dim,       i.obs_height,    i.obs_width,
-                       i.obs_channels,      i.state_dim,        i.noise_state_dim, i.max_episode_steps,
-                       i.action_repeat,     i.control_timestep, i.physics_timestep};
+    dn::capi::write_struct(out, dn_env_info{sizeof(dn_env_info), i.action_dim, i.obs_height, i.obs_width,
+                                            i.obs_channels, i.state_dim, i.noise_state_dim, i.max_episode_steps,
+                                            i.action_repeat, i.control_timestep, i.physics_timestep});
   });
 }
 
@@ -91,10 +89,10 @@ DN_API dn_status dn_env_step(dn_env* env, const float* action, size_t action_dim
   return guard(__func__, [&] {
     require(env, "env");
     require(out, "out");
-    check_struct_size(out->struct_size, sizeof(dn_step_result), "dn_step_result");
+    dn::capi::struct_bytes<dn_step_result>(out->struct_size);  // refused before the env moves
     const auto r = env->impl->step(action, action_dim, obs, obs_size);
-    *out = dn_step_result{sizeof(dn_step_result), static_cast<float>(r.reward), r.terminated ? 1 : 0,
-                          r.truncated ? 1 : 0, r.episode_step};
+    dn::capi::write_struct(out, dn_step_result{sizeof(dn_step_result), static_cast<float>(r.reward),
+                                               r.terminated ? 1 : 0, r.truncated ? 1 : 0, r.episode_step});
   });
 }
 

@@ -43,25 +43,6 @@ inline void require(const void* pointer, const char* name) {
   if (!pointer) fail(DN_EINVAL, std::string(name) + " is NULL");
 }
 
-// Check a caller-set struct_size against the one size this library's struct has.
-inline void check_struct_size(uint32_t given, size_t known, const char* type) {
-  if (given != known)
-    fail(DN_EVERSION, std::string(type) + ".struct_size is " + std::to_string(given) + ", this library knows " +
-                          std::to_string(known) + " (set it to sizeof(" + type + "))");
-}
-
-// The same for a struct with fields appended since version `oldest_version` (0.1 unless told): `oldest` is
-// that version's size (offsetof the first appended field). Those two sizes are accepted; false means the
-// caller's struct is the older one and the appended fields take their defaults.
-inline bool check_struct_size_since(uint32_t given, size_t oldest, size_t known, const char* type,
-                                    const char* oldest_version = "0.1") {
-  if (given == known) return true;
-  if (given == oldest) return false;
-  fail(DN_EVERSION, std::string(type) + ".struct_size is " + std::to_string(given) + ", this library knows " +
-                        std::to_string(oldest) + " (version " + oldest_version + ") and " + std::to_string(known) +
-                        " (set it to sizeof(" + type + "))");
-}
-
 // A caller-owned buffer of `given` elements must hold `needed`: DN_EBUFSIZE naming it otherwise.
 inline void check_buffer(size_t given, size_t needed, const char* name) {
   if (given < needed)

@@ -5,10 +5,10 @@
 #include <string>
 
 #include "bindings_c/guard.h"
+#include "bindings_c/struct_abi.h"
 #include "regress/regress.h"
 
 using dn::capi::check_buffer;
-using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
 
@@ -18,8 +18,7 @@ dn_regress_params read_params(const dn_regress_params* params) {
   dn_regress_params p;
   dn_regress_params_init(&p);
   if (params) {
-    check_struct_size(params->struct_size, sizeof(dn_regress_params), "dn_regress_params");
-    p = *params;
+    p = dn::capi::read_struct(params, p);
   }
   return p;
 }
@@ -57,9 +56,11 @@ size_t curve_points(const dn_regress_params& p) {
 
 extern "C" {
 
-DN_API void dn_regress_params_init(dn_regress_params* p) {
-  if (!p) return;
-  *p = dn_regress_params{};
+namespace {
+
+dn_regress_params regress_defaults() {
+  dn_regress_params d{};
+  dn_regress_params* p = &d;
   p->struct_size = sizeof(dn_regress_params);
   p->env_id = nullptr;
   p->encoder_run = nullptr;
@@ -79,6 +80,13 @@ DN_API void dn_regress_params_init(dn_regress_params* p) {
   p->use_agent_policy = 1;
   p->seed = 0;
   p->threads = 1;
+  return d;
+}
+
+}  // namespace
+
+DN_API dn_status dn_regress_params_init_size(dn_regress_params* p, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, p, struct_size, regress_defaults());
 }
 
 DN_API dn_status dn_regress_curve_points(const dn_regress_params* params, size_t* points) {
@@ -94,7 +102,7 @@ DN_API dn_status dn_regress_run(const dn_regress_params* params, dn_regress_prog
                                 size_t curve_n, double* test_mse_per_dim, size_t per_dim_n) {
   return guard(__func__, [&] {
     require(out, "out");
-    check_struct_size(out->struct_size, sizeof(dn_regress_result), "dn_regress_result");
+    dn::capi::struct_bytes<dn_regress_result>(out->struct_size);
     const dn_regress_params p = read_params(params);
     const size_t points = curve_points(p);
     if (steps) check_buffer(curve_n, points, "steps (entries)");
@@ -133,7 +141,7 @@ DN_API dn_status dn_regress_run(const dn_regress_params* params, dn_regress_prog
       if (train_mse) train_mse[i] = r.curve[i].train_mse;
     }
     if (test_mse_per_dim) std::copy(r.final_test_mse_per_dim.begin(), r.final_test_mse_per_dim.end(), test_mse_per_dim);
-    *out = res;
+    dn::capi::write_struct(out, res);
   });
 }
 

@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "bindings_c/guard.h"
+#include "bindings_c/struct_abi.h"
 #include "bindings_c/metrics.h"
 #include "train/trainer.h"
 
@@ -15,7 +16,6 @@ struct dn_trainer {
   dn_metrics last;
 };
 
-using dn::capi::check_struct_size;
 using dn::capi::guard;
 using dn::capi::require;
 
@@ -38,8 +38,10 @@ DN_API double dn_metrics_find(const dn_metrics* m, const char* name, double fall
   return fallback;
 }
 
-DN_API void dn_trainer_params_init(dn_trainer_params* p) {
-  if (p) *p = dn_trainer_params{sizeof(dn_trainer_params), "quick", nullptr, nullptr, nullptr, 0, nullptr, -1, nullptr, 1};
+DN_API dn_status dn_trainer_params_init_size(dn_trainer_params* p, uint32_t struct_size) {
+  return dn::capi::init_size(
+      __func__, p, struct_size,
+      dn_trainer_params{sizeof(dn_trainer_params), "quick", nullptr, nullptr, nullptr, 0, nullptr, -1, nullptr, 1});
 }
 
 DN_API dn_status dn_trainer_create(dn_trainer** out, const dn_trainer_params* params) {
@@ -49,8 +51,7 @@ DN_API dn_status dn_trainer_create(dn_trainer** out, const dn_trainer_params* pa
     dn_trainer_params p;
     dn_trainer_params_init(&p);
     if (params) {
-      check_struct_size(params->struct_size, sizeof(dn_trainer_params), "dn_trainer_params");
-      p = *params;
+      p = dn::capi::read_struct(params, p);
     }
     if (p.settings_count > 0) require(p.settings, "settings");
     if (p.threads < 1) dn::fail(DN_EINVAL, "dn_trainer_params.threads must be >= 1");

@@ -17,6 +17,7 @@ packages=(
   opencv-doc          # examples/data/*.avi: the built-in natural videos for distractors
   python3             # the ctypes example and the sweep driver (bench/paper/sweep.py)
   parallel            # GNU parallel: the sweep driver's local runs
+  abigail-tools       # abidw/abidiff: the ABI check against tests/abi/libdenoise.abi
 )
 
 missing=()

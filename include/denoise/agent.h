@@ -102,7 +102,11 @@ typedef struct dn_eval_params {
 } dn_eval_params;
 
 #define DN_EVAL_PARAMS_INIT {sizeof(dn_eval_params), 10, 1841, -1, 1, 0, NULL, NULL, NULL}
-DN_API void dn_eval_params_init(dn_eval_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_eval_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_eval_params_init_size(dn_eval_params* params, uint32_t struct_size);
+#define dn_eval_params_init(params) ((void)dn_eval_params_init_size((params), (uint32_t)sizeof(dn_eval_params)))
 
 /* Added in 0.4.0. Play test episodes with the agent, the protocol every evaluation of denoise uses (dn_trainer_evaluate,
  * the trainer's test rounds, `denoise eval`): episode e runs in a fresh env seeded from (seed, e) for the

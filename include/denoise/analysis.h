@@ -36,8 +36,11 @@ typedef struct dn_encode_params {
                              mean (less noisy for probes; the filter still continues from the sample) */
 } dn_encode_params;
 
-/* Defaults (struct_size set). */
-DN_API void dn_encode_params_init(dn_encode_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_encode_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_encode_params_init_size(dn_encode_params* params, uint32_t struct_size);
+#define dn_encode_params_init(params) ((void)dn_encode_params_init_size((params), (uint32_t)sizeof(dn_encode_params)))
 
 /* Filter `steps` observations (obs: steps frames of obs_height*obs_width*obs_channels bytes, uint8 HWC,
  * obs_size bytes in all) from the zero state, as dn_agent_act does, and write the posterior features
@@ -102,7 +105,11 @@ typedef struct dn_probe_params {
   size_t lambda_count;
 } dn_probe_params;
 
-DN_API void dn_probe_params_init(dn_probe_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_probe_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_probe_params_init_size(dn_probe_params* params, uint32_t struct_size);
+#define dn_probe_params_init(params) ((void)dn_probe_params_init_size((params), (uint32_t)sizeof(dn_probe_params)))
 
 typedef struct dn_probe_result {
   uint32_t struct_size;  /* sizeof(dn_probe_result), set by the caller */
@@ -132,7 +139,11 @@ typedef struct dn_plot_params {
   const char* const* labels;  /* legend entries, run_count of them, or NULL: the run paths */
 } dn_plot_params;
 
-DN_API void dn_plot_params_init(dn_plot_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_plot_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_plot_params_init_size(dn_plot_params* params, uint32_t struct_size);
+#define dn_plot_params_init(params) ((void)dn_plot_params_init_size((params), (uint32_t)sizeof(dn_plot_params)))
 
 /* Draw the learning curves of run_count run directories (their metrics.jsonl) into one PNG at out_png:
  * eval return mean with the min-max band of the test episodes, train/loss/obs, train/loss/reward,

@@ -79,8 +79,11 @@ typedef struct dn_bench_nn_params {
   int32_t sequence_length;    /* GRU/MLP stack length; default 50 */
 } dn_bench_nn_params;
 
-/* Set params to the defaults (struct_size included). */
-DN_API void dn_bench_nn_params_init(dn_bench_nn_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_bench_nn_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_bench_nn_params_init_size(dn_bench_nn_params* params, uint32_t struct_size);
+#define dn_bench_nn_params_init(params) ((void)dn_bench_nn_params_init_size((params), (uint32_t)sizeof(dn_bench_nn_params)))
 
 /* Forward + backward of the 64x64 conv encoder and decoder (algorithm.md §1.5-1.6) on each frame count,
  * the GRU/MLP stack, and a plain matmul; one row each through on_row (not NULL). The GEMM peak of the
@@ -126,8 +129,11 @@ typedef struct dn_bench_train_params {
   int32_t state_dim;      /* DN_BENCH_TRAIN_STATE_SAC: length of the synthetic env states; default 17 (cheetah) */
 } dn_bench_train_params;
 
-/* Set params to the defaults (struct_size included). */
-DN_API void dn_bench_train_params_init(dn_bench_train_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_bench_train_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_bench_train_params_init_size(dn_bench_train_params* params, uint32_t struct_size);
+#define dn_bench_train_params_init(params) ((void)dn_bench_train_params_init_size((params), (uint32_t)sizeof(dn_bench_train_params)))
 
 /* One world-model update and one policy update on synthetic uint8 batches of batch x chunk frames (64x64),
  * and the SAC updates rows selects, timed as in training; one row each through on_row (not NULL), in the

@@ -82,8 +82,11 @@ typedef struct dn_env_params {
   int32_t action_repeat;
 } dn_env_params;
 
-/* Set params to the defaults (struct_size included). */
-DN_API void dn_env_params_init(dn_env_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_env_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_env_params_init_size(dn_env_params* params, uint32_t struct_size);
+#define dn_env_params_init(params) ((void)dn_env_params_init_size((params), (uint32_t)sizeof(dn_env_params)))
 
 /* Number of registered environment ids (including aliases). Thread-safe. */
 DN_API size_t dn_env_count(void);

@@ -74,8 +74,11 @@ typedef struct dn_regress_params {
   int32_t threads;           /* worker threads; default 1 */
 } dn_regress_params;
 
-/* Set params to the defaults (struct_size included). */
-DN_API void dn_regress_params_init(dn_regress_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_regress_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_regress_params_init_size(dn_regress_params* params, uint32_t struct_size);
+#define dn_regress_params_init(params) ((void)dn_regress_params_init_size((params), (uint32_t)sizeof(dn_regress_params)))
 
 /* What dn_regress_run reports. Set struct_size (DN_REGRESS_RESULT_INIT); the call fills the rest. */
 typedef struct dn_regress_result {

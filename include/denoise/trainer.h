@@ -51,7 +51,11 @@ typedef struct dn_trainer_params {
 } dn_trainer_params;
 
 /* Defaults: preset "quick" (the CLI's default; "paper" before 0.3), everything else NULL/0, seed -1, threads 1. */
-DN_API void dn_trainer_params_init(dn_trainer_params* params);
+/* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
+ * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
+ * no release had). dn_trainer_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
+DN_API dn_status dn_trainer_params_init_size(dn_trainer_params* params, uint32_t struct_size);
+#define dn_trainer_params_init(params) ((void)dn_trainer_params_init_size((params), (uint32_t)sizeof(dn_trainer_params)))
 
 /* Build the configuration (preset <- model <- config_file <- settings), the env and the networks, and
  * resume from run_dir's latest checkpoint if there is one. Errors: DN_EINVAL (bad preset, unknown key,

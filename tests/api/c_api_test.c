@@ -54,7 +54,7 @@ int main(void) {
   EXPECT(fabs(info.control_timestep - 0.02) < 1e-12 && fabs(info.physics_timestep - 0.02) < 1e-12);
   {
     dn_env_info bad = DN_ENV_INFO_INIT;
-    bad.struct_size += 4;
+    bad.struct_size -= 4; /* a size no release had */
     EXPECT(dn_env_get_info(env, &bad) == DN_EVERSION);
     EXPECT(contains(dn_last_error(), "struct_size"));
     EXPECT(dn_env_get_info(NULL, &info) == DN_EINVAL);
