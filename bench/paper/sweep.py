@@ -7,7 +7,12 @@ visualize), so a re-run skips what is done and continues what was stopped.
     sweep.py list   GRID [--root DIR] [--block NAME ...] [--all]
     sweep.py run    GRID [-j JOBS] [--threads T] [--denoise PATH] [--dry-run] ...
     sweep.py slurm  GRID --out FILE [--time H:M:S] [--partition P] [--max-parallel N] ...
+    sweep.py archive GRID --to DIR ...
     sweep.py report GRID [--out DIR] [--denoise PATH] ...
+
+`archive` copies the small files of every done cell (config, metrics, eval, probe, the visualize strip; no
+checkpoints or replay) into a tree of the same layout, so the results outlive the run directories (the
+project commits bench/paper/runs) and `report --root DIR` reads them as it reads the runs themselves.
 
 Only the Python standard library (3.11: tomllib) and the denoise CLI are used; `run` needs GNU parallel
 (Debian package `parallel`).
@@ -267,6 +272,46 @@ def cmd_slurm(args):
     return 0
 
 
+# The files of a run and of a done cell that the report reads: everything else (ckpt/, replay/, the mp4) stays.
+ARCHIVED_RUN_FILES = ["config.toml", "metrics.jsonl"]
+ARCHIVED_CELL_FILES = ["done", "eval.json", "probe.json", "config.toml", "visualize/episode-000.png"]
+
+
+def cmd_archive(args):
+    root, runs = load_grid(args.grid, args.root, args.block, args.all)
+    to = Path(args.to).resolve()
+    if to == root:
+        raise GridError(f"--to {args.to} is the runs' own root")
+    copied = 0
+    for r in runs:
+        dest = to / r.path.relative_to(root)
+        # A failure is archived too (its `failed` file), so the report from the archive names it.
+        for s in r.steps:
+            if r.status(s).startswith("failed"):
+                (dest / f"cell-{s}").mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(r.cell_dir(s) / "failed", dest / f"cell-{s}" / "failed")
+        cells = [s for s in r.steps if r.status(s) == "done"]
+        if not cells:
+            continue
+        # A run's files are copied whole and together, so an archive's metrics always cover its cells.
+        for name in ARCHIVED_RUN_FILES:
+            if (r.path / name).exists():
+                dest.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(r.path / name, dest / name)
+        for s in cells:
+            (dest / f"cell-{s}" / "failed").unlink(missing_ok=True)
+            for name in ARCHIVED_CELL_FILES:
+                src = r.cell_dir(s) / name
+                if not src.exists():
+                    raise GridError(f"{r.cell_dir(s)} is done but has no {name}")
+                (dest / src.relative_to(r.path)).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src, dest / src.relative_to(r.path))
+            copied += 1
+            print(f"archived {r.path.relative_to(root)} at {s} env steps")
+    print(f"{copied} done cell(s) archived to {to}")
+    return 0
+
+
 # ---- the report ----
 
 def mean_se(values):
@@ -459,6 +504,8 @@ def main(argv=None):
     sp.add_argument("--partition", help="Slurm partition")
     sp.add_argument("--max-parallel", type=int, help="tasks running at once (the array's %%N throttle)")
     sp.add_argument("--job-name", default="denoise-grid")
+    sp = common(sub.add_parser("archive", help="copy the done cells' small files (no checkpoints) to a tree"))
+    sp.add_argument("--to", required=True, help="the archive's root (the project's: bench/paper/runs)")
     sp = common(sub.add_parser("report", help="write RESULTS.md and its PNGs from the run directories"))
     sp.add_argument("--out", default=str(HERE), help="directory of RESULTS.md (default: bench/paper)")
     sp.add_argument("--denoise", help="the denoise CLI (for denoise plot)")
@@ -466,7 +513,8 @@ def main(argv=None):
     if getattr(args, "jobs", 1) < 1 or (getattr(args, "threads", None) or 1) < 1:
         p.error("-j and --threads must be at least 1")
     try:
-        return {"list": cmd_list, "run": cmd_run, "slurm": cmd_slurm, "report": cmd_report}[args.command](args)
+        return {"list": cmd_list, "run": cmd_run, "slurm": cmd_slurm, "archive": cmd_archive,
+                "report": cmd_report}[args.command](args)
     except GridError as e:
         print(f"sweep.py: {e}", file=sys.stderr)
         return 2

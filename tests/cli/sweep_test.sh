@@ -90,6 +90,20 @@ for f in curves-reacher_easy_video_background.png visualize-video_background-den
   [ -s "$work/report/results/$f" ] || fail "the report has no $f"
 done
 
+# The archive holds the done cells' small files and no checkpoint or replay; the report made from it equals
+# the report made from the runs (but for the line that names the root).
+python3 "$sweep" archive "$work/grid.toml" --to "$work/archive" | tee "$work/archive.out"
+grep -q "^3 done cell(s) archived" "$work/archive.out" || fail "the archive should hold the 3 done cells"
+arun=$work/archive/reacher_easy_video_background/denoised/seed3
+cmp "$run/cell-2000/eval.json" "$arun/cell-2000/eval.json" || fail "the archived eval.json differs"
+cmp "$run/metrics.jsonl" "$arun/metrics.jsonl" || fail "the archived metrics.jsonl differs"
+[ ! -e "$arun/ckpt" ] && [ ! -e "$arun/replay" ] || fail "the archive holds checkpoints or replay"
+[ -e "$work/archive/reacher_easy/dreamer-broken/seed1/cell-2000/failed" ] || fail "the failure was not archived"
+[ ! -e "$work/archive/reacher_easy/dreamer-broken/seed1/metrics.jsonl" ] || fail "the failed run's files were archived"
+python3 "$sweep" report "$work/grid.toml" --root "$work/archive" --out "$work/report2" --denoise "$denoise"
+diff <(sed 1,3d "$md") <(sed 1,3d "$work/report2/RESULTS.md") || fail "the report from the archive differs"
+[ -s "$work/report2/results/curves-reacher_easy_video_background.png" ] || fail "no curves from the archive"
+
 # Slurm: one array task per run; a task's body resumes its run (here: everything is done, so it skips).
 python3 "$sweep" slurm "$work/grid.toml" --out "$work/grid.sbatch" --denoise "$denoise" --max-parallel 2
 grep -q "^#SBATCH --array=0-2%2$" "$work/grid.sbatch" || fail "the array is not 0-2%2"
