@@ -4,7 +4,10 @@
 // combined in thread order, which keeps results bitwise reproducible for a fixed thread count.
 #include <Eigen/Core>
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
+#include <memory>
+#include <new>
 #include <vector>
 
 #include "core/error.h"
@@ -72,11 +75,27 @@ struct Phases {
 };
 
 // Per-thread scratch that grows once and is reused by every later call: no allocation on the hot path.
+// 64-byte aligned like the arena: Eigen's vectorised sums (the bias gradients' rowwise().sum()) start
+// their packets at the first aligned element, so a buffer whose address modulo 64 depended on the
+// process's allocation history gave last-bit differences between a resumed run and an uninterrupted one
+// (found by tests/reliability/kill_resume_test.sh).
 float* thread_scratch(int slot, int64_t count) {
-  thread_local std::vector<float> buffers[4];
-  auto& b = buffers[slot];
-  if (static_cast<int64_t>(b.size()) < count) b.resize(static_cast<size_t>(count));
-  return b.data();
+  struct Free {
+    void operator()(float* p) const { std::free(p); }
+  };
+  struct Buffer {
+    std::unique_ptr<float, Free> data;
+    int64_t size = 0;
+  };
+  thread_local Buffer buffers[4];
+  Buffer& b = buffers[slot];
+  if (b.size < count) {
+    const int64_t padded = (count + 15) / 16 * 16;  // aligned_alloc wants a multiple of the alignment
+    b.data.reset(static_cast<float*>(std::aligned_alloc(64, static_cast<size_t>(padded) * sizeof(float))));
+    if (!b.data) throw std::bad_alloc();
+    b.size = padded;
+  }
+  return b.data.get();
 }
 
 // Writes frame columns into cols[:, 0:patches] of a matrix with leading dimension ld.

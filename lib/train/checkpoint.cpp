@@ -141,7 +141,8 @@ void write_checkpoint(const std::string& run_dir, const Networks& nets, const Co
                 {"last_train", s.last_train},
                 {"last_test", s.last_test},
                 {"rng", words_to_json(s.rng_words)},
-                {"env_random_state", words_to_json(s.env_random_state)}};
+                {"env_random_state", words_to_json(s.env_random_state)},
+                {"metrics_lines", s.metrics_lines}};
   std::ofstream(tmp / "state.json") << state.dump(2) << "\n";
   std::ofstream(tmp / "config.toml") << config.to_toml();
   for (const char* f : {"model.safetensors", "optim.safetensors", "state.json", "config.toml"}) fsync_path((tmp / f).string(), false);
@@ -196,6 +197,7 @@ CheckpointState read_checkpoint(const std::string& dir, Networks& nets) {
     s.last_test = state.at("last_test").get<int64_t>();
     s.rng_words = words_from_json(state.at("rng"), "rng");
     s.env_random_state = words_from_json(state.at("env_random_state"), "env_random_state");
+    s.metrics_lines = state.value("metrics_lines", int64_t{-1});
   } catch (const json::exception& e) {
     fail(DN_EFORMAT, "checkpoint " + dir + ": state.json: " + e.what());
   } catch (const std::logic_error& e) {

@@ -26,6 +26,9 @@ struct CheckpointState {
   int64_t env_steps = 0, updates = 0, episodes = 0, test_rounds = 0, last_train = -1, last_test = -1;
   std::vector<uint64_t> rng_words;         // the trainer's streams, in a fixed order
   std::vector<uint64_t> env_random_state;  // the collection env between episodes
+  // Lines of RUN/metrics.jsonl logged by training so far (the time-split records of run calls not
+  // counted): a resumed run drops the later ones, which it logs again. -1: not recorded (before 0.7).
+  int64_t metrics_lines = -1;
 };
 
 // Write `content` to `path` through a temporary file, fsync and rename. Throws DN_EIO.

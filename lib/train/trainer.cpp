@@ -240,12 +240,37 @@ void Trainer::agent_step() {
   collect_seconds_ += seconds_since(start);
 }
 
+namespace {
+// A run call's closing time-split record (finish_run): not a training line.
+bool is_time_split(const std::string& line) { return line.find("\"time/wall_s\"") != std::string::npos; }
+}  // namespace
+
 void Trainer::log(const Metrics& metrics) {
   last_metrics_ = metrics;
   if (run_dir_.empty()) return;
+  const std::string line = metrics_to_json(metrics);
   std::ofstream out(fs::path(run_dir_) / "metrics.jsonl", std::ios::app);
-  out << metrics_to_json(metrics) << "\n";
+  out << line << "\n";
   if (!out) fail(DN_EIO, "cannot append to " + (fs::path(run_dir_) / "metrics.jsonl").string());
+  if (!is_time_split(line)) ++metrics_lines_;
+}
+
+void Trainer::trim_metrics(int64_t keep_lines) {
+  const std::string path = (fs::path(run_dir_) / "metrics.jsonl").string();
+  std::ifstream in(path);
+  if (!in) return;
+  std::string kept, line;
+  int64_t training = 0;
+  bool dropped = false;
+  while (std::getline(in, line)) {
+    if (is_time_split(line) || training < keep_lines) {
+      if (!is_time_split(line)) ++training;
+      kept += line + "\n";
+    } else {
+      dropped = true;
+    }
+  }
+  if (dropped) write_file_atomic(path, kept);
 }
 
 bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std::atomic<bool>* stop) {
@@ -338,6 +363,7 @@ void Trainer::save_checkpoint() {
   explore_rng_.save(s.rng_words);
   noise_rng_.save(s.rng_words);
   s.env_random_state = env_->save_random_state();
+  s.metrics_lines = metrics_lines_;
   write_checkpoint(run_dir_, *nets_, config_, s);
   last_checkpoint_ = env_steps_;
   time_.checkpoint += seconds_since(start);
@@ -360,6 +386,10 @@ void Trainer::load_checkpoint(const std::string& dir) {
   last_train_ = s.last_train;
   last_test_ = s.last_test;
   last_checkpoint_ = s.env_steps;
+  if (s.metrics_lines >= 0) {
+    trim_metrics(s.metrics_lines);
+    metrics_lines_ = s.metrics_lines;
+  }
   if (s.rng_words.size() != 3 * Rng::kSavedWords) fail(DN_EFORMAT, "checkpoint " + dir + ": bad RNG state");
   const uint64_t* in = s.rng_words.data();
   replay_rng_.load(in);

@@ -83,6 +83,9 @@ class Trainer {
   void test_round(Metrics& metrics);
   void agent_step();
   void log(const Metrics& metrics);
+  // On resume: RUN/metrics.jsonl without the training lines logged after the checkpoint (a killed run's),
+  // which the resumed run logs again; the time-split records of earlier run calls stay.
+  void trim_metrics(int64_t keep_lines);
   void load_checkpoint(const std::string& dir);
   // Logs (and passes to `progress`) the time split of this run call; returns `finished`.
   bool finish_run(bool finished, double wall_seconds, const ProgressFn& progress);
@@ -105,6 +108,7 @@ class Trainer {
   model::SequenceBatch batch_;
   ReplayBatch replay_batch_;
   int64_t env_steps_ = 0, updates_ = 0, episodes_ = 0, test_rounds_ = 0;
+  int64_t metrics_lines_ = 0;  // training lines in RUN/metrics.jsonl (CheckpointState::metrics_lines)
   int64_t last_train_ = -1, last_test_ = -1, last_checkpoint_ = 0;
   double episode_return_ = 0;
   Metrics last_metrics_;
