@@ -51,7 +51,9 @@ const std::vector<KeySpec>& schema() {
       {"model.kl.beta_x", 1.0, "weight of KL_x", 0.0, 1.0},
       {"model.kl.beta_y", 0.25, "weight of KL_y, the paper's beta (-1: the paper's choice for the env, its Table 11)", -1.0, 1.0},
       {"model.kl.beta_z", 0.25, "weight of KL_z (-1: as beta_y)", -1.0, 1.0},
-      {"model.kl.free_nats_x", 3.0, "free nats of KL_x, per (t, b)", 0.0, kInf},
+      {"model.kl.free_nats_x", 3.0,
+       "free nats of KL_x, per (t, b) (-1: per env: quick gives Denoised MDP 1 with a video background, else 3)",
+       -1.0, kInf},
       {"model.kl.free_nats_y", 0.0, "free nats of KL_y", 0.0, kInf},
       {"model.kl.free_nats_z", 0.0, "free nats of KL_z", 0.0, kInf},
       {"model.kl.beta_free_nats_x", -1.0,
@@ -266,6 +268,11 @@ Config Config::preset(const std::string& name) {
     c.values_["model.cnn_depth"] = int64_t{-1};
     c.values_["model.cnn_activation"] = std::string("auto");
     c.values_["model.cnn_norm"] = std::string("auto");
+    // x's free nats per env: 1 for Denoised MDP with a video background, where 3 free nats let x hold the
+    // background's brightness before the arm and the seed decided which latent took the agent (README,
+    // "Noisy observations": seeds 1 and 2 with 1 free nat put the agent in x and the video in y); the
+    // official 3 otherwise, and for Dreamer always (its own baseline setting).
+    c.values_["model.kl.free_nats_x"] = -1.0;
     c.values_["model.embedding_size"] = int64_t{256};
     c.values_["model.decoder_hidden"] = int64_t{256};
     c.values_["model.reward_hidden"] = int64_t{200};
@@ -550,6 +557,8 @@ void Config::resolve_network_defaults() {
   if (get_int("model.cnn_depth") == -1) values_["model.cnn_depth"] = int64_t{video ? 16 : 8};
   if (get_string("model.cnn_activation") == "auto") values_["model.cnn_activation"] = std::string(video ? "elu" : "relu");
   if (get_string("model.cnn_norm") == "auto") values_["model.cnn_norm"] = std::string(video ? "channel" : "none");
+  if (get_float("model.kl.free_nats_x") == -1.0)
+    values_["model.kl.free_nats_x"] = video && get_string("model.kind") == "denoised" ? 1.0 : 3.0;
   // TIA's loss weights (tia.md §10): the official DMC values; RoboDesk's as the Denoised MDP paper ran it.
   const bool desk = get_string("env.id").rfind("desk", 0) == 0;
   if (get_float("model.tia.adversarial_scale") == -1.0) values_["model.tia.adversarial_scale"] = desk ? 25000.0 : 20000.0;
@@ -562,17 +571,19 @@ bool Config::has_video_background(const std::string& env_id) {
 
 void Config::require_resolved() const {
   if (get_int("model.cnn_depth") < 1 || get_string("model.cnn_activation") == "auto" ||
-      get_string("model.cnn_norm") == "auto" ||
+      get_string("model.cnn_norm") == "auto" || get_float("model.kl.free_nats_x") < 0 ||
       (get_string("model.kind") == "tia" &&
        (get_float("model.tia.adversarial_scale") < 0 || get_float("model.tia.distractor_recon_scale") < 0)))
     fail(DN_EINVAL, "config keys model.cnn_depth (-1), model.cnn_activation or model.cnn_norm (auto), "
-                    "model.tia.adversarial_scale or model.tia.distractor_recon_scale (-1) are per-env "
+                    "model.kl.free_nats_x, model.tia.adversarial_scale or model.tia.distractor_recon_scale (-1) are per-env "
                     "values that were not resolved for env '" + get_string("env.id") + "' (Config::resolve_env_defaults)");
 }
 
 void Config::validate() const {
   if (get_int("model.cnn_depth") == 0)
     fail(DN_EINVAL, "config key 'model.cnn_depth' must be -1 (per env) or >= 1");
+  if (const double fn = get_float("model.kl.free_nats_x"); fn < 0 && fn != -1.0)
+    fail(DN_EINVAL, "config key 'model.kl.free_nats_x' must be -1 (per env) or >= 0");
   for (const char* key : {"model.kl.alpha", "model.kl.beta_y", "model.kl.beta_z"}) {
     const double v = get_float(key);
     if (v < 0 && v != -1.0) fail(DN_EINVAL, std::string("config key '") + key + "' must be -1 (the paper's choice for the env) or >= 0");

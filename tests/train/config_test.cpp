@@ -123,6 +123,34 @@ TEST_CASE("config: quick's conv nets resolve per env: ELU, channel norm and dept
   Config zero = Config::preset("quick");
   zero.set("model.cnn_depth=0");
   CHECK(message_of([&] { zero.validate(); }).find("model.cnn_depth") != std::string::npos);
+
+  // x's free nats: 1 for Denoised MDP with a video background under quick; 3 (the official value) on
+  // noiseless envs, for Dreamer and TIA's own key, and in the paper preset; an explicit value stays.
+  auto free_nats = [](const std::string& env, const char* model, const char* preset = "quick") {
+    Config q = Config::preset(preset);
+    q.set("env.id", env);
+    if (model) q.apply_model_variant(model, preset);
+    q.resolve_env_defaults();
+    q.validate();
+    q.require_resolved();
+    return q.get_float("model.kl.free_nats_x");
+  };
+  CHECK(free_nats("reacher_easy_video_background", nullptr) == 1.0);
+  CHECK(free_nats("cheetah_run_video_background_camera_jitter", "denoised") == 1.0);
+  CHECK(free_nats("reacher_easy", nullptr) == 3.0);
+  CHECK(free_nats("desk_tv_green_hue_noisy", nullptr) == 3.0);
+  CHECK(free_nats("reacher_easy_video_background", "dreamer") == 3.0);
+  CHECK(free_nats("reacher_easy_video_background", nullptr, "paper") == 3.0);
+  Config set = Config::preset("quick");
+  set.set("env.id", "reacher_easy_video_background");
+  set.set("model.kl.free_nats_x=2");
+  set.resolve_env_defaults();
+  CHECK(set.get_float("model.kl.free_nats_x") == 2.0);
+  Config negative = Config::preset("quick");
+  CHECK(message_of([&] {
+          negative.set("model.kl.free_nats_x=-0.5");
+          negative.validate();
+        }).find("model.kl.free_nats_x") != std::string::npos);
 }
 
 TEST_CASE("config: dreamer variant") {
