@@ -1,5 +1,6 @@
 #include "nn/safetensors.h"
 
+#include <cerrno>
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -395,11 +396,12 @@ SafetensorsContent decode_safetensors(std::string_view bytes) {
 
 void save_safetensors(const std::string& path, const TensorRefs& tensors, const Metadata& metadata) {
   const std::string bytes = encode_safetensors(tensors, metadata);
+  errno = 0;
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) fail(DN_EIO, "cannot open " + path + " for writing");
+  if (!f) fail(DN_EIO, "cannot open " + path + " for writing: " + std::strerror(errno ? errno : EIO));
   f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   f.close();
-  if (!f) fail(DN_EIO, "writing " + path + " failed");
+  if (!f) fail(DN_EIO, "writing " + path + " failed: " + std::strerror(errno ? errno : EIO));
 }
 
 SafetensorsContent load_safetensors(const std::string& path) {

@@ -81,14 +81,20 @@ RunDirLock::~RunDirLock() {
   if (fd_ >= 0) ::close(fd_);
 }
 
+// The whole of `content` into `path` (created or truncated), or DN_EIO naming the file and the reason
+// (a full disk, a read-only directory): a short write never passes for a complete file.
+void write_file(const std::string& path, const std::string& content) {
+  errno = 0;
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) fail(DN_EIO, "cannot create " + path + ": " + std::strerror(errno ? errno : EIO));
+  out.write(content.data(), static_cast<std::streamsize>(content.size()));
+  out.close();
+  if (!out) fail(DN_EIO, "cannot write " + path + ": " + std::strerror(errno ? errno : EIO));
+}
+
 void write_file_atomic(const std::string& path, const std::string& content) {
   const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out.write(content.data(), static_cast<std::streamsize>(content.size()));
-    out.flush();
-    if (!out) fail(DN_EIO, "cannot write " + tmp);
-  }
+  write_file(tmp, content);
   fsync_path(tmp, false);
   std::error_code ec;
   fs::rename(tmp, path, ec);
@@ -143,8 +149,8 @@ void write_checkpoint(const std::string& run_dir, const Networks& nets, const Co
                 {"rng", words_to_json(s.rng_words)},
                 {"env_random_state", words_to_json(s.env_random_state)},
                 {"metrics_lines", s.metrics_lines}};
-  std::ofstream(tmp / "state.json") << state.dump(2) << "\n";
-  std::ofstream(tmp / "config.toml") << config.to_toml();
+  write_file((tmp / "state.json").string(), state.dump(2) + "\n");
+  write_file((tmp / "config.toml").string(), config.to_toml());
   for (const char* f : {"model.safetensors", "optim.safetensors", "state.json", "config.toml"}) fsync_path((tmp / f).string(), false);
   fs::remove_all(dir, ec);
   fs::rename(tmp, dir, ec);
