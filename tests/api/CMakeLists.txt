@@ -25,3 +25,11 @@ target_link_libraries(c_struct_sizes_test PRIVATE denoise)
 set_target_properties(c_struct_sizes_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 target_compile_options(c_struct_sizes_test PRIVATE -Wall -Wextra -pedantic -Werror -O2)
 add_test(NAME c_struct_sizes_test COMMAND c_struct_sizes_test)
+
+# Bad input through every exported call (issue 25, item 5), on the example run's agent.
+add_executable(c_bad_input_test c_bad_input_test.c)
+target_link_libraries(c_bad_input_test PRIVATE denoise m)
+set_target_properties(c_bad_input_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(c_bad_input_test PRIVATE -Wall -Wextra -pedantic -Werror -O2)
+add_test(NAME c_bad_input_test COMMAND c_bad_input_test ${PROJECT_BINARY_DIR}/examples/example_debug_run)
+set_tests_properties(c_bad_input_test PROPERTIES FIXTURES_REQUIRED example_run)
