@@ -5,6 +5,7 @@
 #include <functional>
 #include <limits>
 #include <sstream>
+#include <cstring>
 #include <toml++/toml.h>
 
 #include "agent/actor_critic.h"
@@ -444,7 +445,56 @@ void Config::merge_toml_file(const std::string& path) {
   merge_toml(text.str(), path);
 }
 
+namespace {
+
+// Debian's toml++ (3.x) reaches __builtin_unreachable() (undefined behaviour) when it meets some non-ASCII
+// characters outside strings, e.g. U+0356 in a bare key (found by tests/fuzz/config_fuzz.cpp). TOML allows
+// non-ASCII only inside strings and comments, so such text is refused here, before toml++ sees it.
+void refuse_non_ascii_outside_strings(const std::string& text, const std::string& source_name) {
+  int64_t line = 1, column = 0;
+  enum { plain, comment, basic, literal, multi_basic, multi_literal } state = plain;
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    const auto next_is = [&](const char* s) { return text.compare(i, std::strlen(s), s) == 0; };
+    ++column;
+    if (c == '\n') {
+      ++line, column = 0;
+      if (state == comment || state == basic || state == literal) state = plain;  // single-line forms end
+      continue;
+    }
+    switch (state) {
+      case plain:
+        if (static_cast<unsigned char>(c) >= 0x80)
+          fail(DN_EFORMAT, "TOML syntax error: " + source_name + ":" + std::to_string(line) + ":" +
+                               std::to_string(column) + ": a non-ASCII character outside a string or comment");
+        if (c == '#') state = comment;
+        else if (next_is("\"\"\"")) state = multi_basic, i += 2, column += 2;
+        else if (next_is("'''")) state = multi_literal, i += 2, column += 2;
+        else if (c == '"') state = basic;
+        else if (c == '\'') state = literal;
+        break;
+      case comment:
+        break;
+      case basic:
+      case multi_basic:
+        if (c == '\\') ++i, ++column;  // an escape: the next character cannot end the string
+        else if (state == basic && c == '"') state = plain;
+        else if (state == multi_basic && next_is("\"\"\"")) state = plain, i += 2, column += 2;
+        break;
+      case literal:
+        if (c == '\'') state = plain;
+        break;
+      case multi_literal:
+        if (next_is("'''")) state = plain, i += 2, column += 2;
+        break;
+    }
+  }
+}
+
+}  // namespace
+
 void Config::merge_toml(const std::string& text, const std::string& source_name) {
+  refuse_non_ascii_outside_strings(text, source_name);
   toml::table table;
   try {
     table = toml::parse(text, source_name);

@@ -263,3 +263,23 @@ TEST_CASE("config: to_toml round-trips exactly, and differences name the keys") 
   REQUIRE(diffs.size() == 1);
   CHECK(diffs[0].find("train.batch_size") == 0);
 }
+
+TEST_CASE("config: TOML with non-ASCII outside strings is refused before toml++ parses it (fuzz regression)") {
+  // tests/fuzz/regressions/config-unreachable.toml: U+0356 in a bare key drove Debian's toml++ to
+  // __builtin_unreachable() (UBSan: "execution reached an unreachable program point").
+  const std::string crash = "mod_el.kl.beta_y=0.5\ntrain.batch_size=8\nenv\xcd\x96" "d=cheetah_run_video_background\n"
+                            "model.kind=ti\xba" "a\n";
+  Config c = Config::preset("debug");
+  CHECK(status_of([&] { c.merge_toml(crash, "crash.toml"); }) == DN_EFORMAT);
+  CHECK(message_of([&] { c.merge_toml(crash, "crash.toml"); }).find("crash.toml:3:4: a non-ASCII character") !=
+        std::string::npos);
+  // Non-ASCII inside strings (all four kinds) and comments is TOML and stays accepted.
+  Config ok = Config::preset("debug");
+  ok.merge_toml("# caf\xc3\xa9\nmodel.kind = \"denoised\" # \xe2\x82\xac\n[env]\nid = 'reacher_easy'\n"
+                "# \"\"\" '''\n[test]\npolicy = \"mean\"\n",
+                "ok.toml");
+  CHECK(ok.get_string("model.kind") == "denoised");
+  CHECK(ok.get_string("env.id") == "reacher_easy");
+  CHECK(status_of([&] { ok.merge_toml("model.kind = \"d\xc3\xa9noised\"\n", "s.toml"); }) == DN_EINVAL);  // a bad value, not a parse error
+  CHECK(status_of([&] { ok.merge_toml("x = \"\"\"a \\\"\"\" \xc3\xa9\"\"\"\n", "m.toml"); }) != DN_EFORMAT);
+}
