@@ -7,20 +7,11 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "../api/expect.h" /* its <denoise/denoise.h> is the 0.2.0 one too: the include path puts it first */
+
 #if DN_VERSION_MINOR != 2
 #error "this test must be compiled against the 0.2.0 headers"
 #endif
-
-static int passed = 0, failed = 0;
-#define EXPECT(cond)                                                                            \
-  do {                                                                                          \
-    if (cond) {                                                                                 \
-      ++passed;                                                                                 \
-    } else {                                                                                    \
-      ++failed;                                                                                 \
-      fprintf(stderr, "%s:%d: FAILED: %s (last error: %s)\n", __FILE__, __LINE__, #cond, dn_last_error()); \
-    }                                                                                           \
-  } while (0)
 
 enum { FILL = 0xAB, CANARY = 32 };
 static int intact(const unsigned char* canary) {
