@@ -29,7 +29,7 @@ struct StructSizes;  // static constexpr const char* name; static constexpr uint
   }
 
 // Sizes at the releases that had the struct (x86-64 and every LP64 target); a struct absent from a release
-// had none. Release history: tests/abi/struct_sizes.txt.
+// had none. Release history: tests/abi/struct_sizes.txt (tests/abi/struct_sizes.sh measures it from git).
 DN_STRUCT_SIZES(dn_env_params, 24, 32);           // 0.1; 0.2 appended action_repeat
 DN_STRUCT_SIZES(dn_env_info, 56);                 // 0.1
 DN_STRUCT_SIZES(dn_step_result, 20);              // 0.1
@@ -53,11 +53,6 @@ static_assert(offsetof(dn_env_params, action_repeat) == 24);
 static_assert(offsetof(dn_agent_info, state_dim) == 48);
 static_assert(offsetof(dn_bench_row, flops) == 72);
 static_assert(offsetof(dn_bench_train_params, state_dim) == 80);
-
-template <typename T>
-constexpr uint32_t oldest_size() {
-  return StructSizes<T>::sizes[0];
-}
 
 namespace detail {
 std::string known_sizes(const char* type, const uint32_t* sizes, size_t count);
@@ -92,25 +87,20 @@ T read_struct(const T* given, const T& defaults) {
   return out;
 }
 
-// An output struct: as many bytes of `value` as the caller's struct holds; past this library's struct the
-// caller's bytes are zeroed. out->struct_size keeps the caller's value.
+// `value` into a caller's struct of `size` bytes: as many bytes as it holds, zeros past this library's
+// struct, struct_size = size. Nothing is written for a size no release had (DN_EVERSION).
 template <typename T>
-void write_struct(T* out, const T& value) {
-  const uint32_t size = out->struct_size;
+void write_struct(T* out, uint32_t size, const T& value) {
   const size_t n = struct_bytes<T>(size);
   std::memcpy(out, &value, n);
   if (size > sizeof(T)) std::memset(reinterpret_cast<unsigned char*>(out) + sizeof(T), 0, size - sizeof(T));
   out->struct_size = size;
 }
 
-// The defaults of a struct for a caller that has `size` bytes of it (the _init_size functions): only those
-// bytes are written, struct_size = size.
+// An output struct, sized by the caller's out->struct_size.
 template <typename T>
-void init_struct(T* out, uint32_t size, const T& defaults) {
-  const size_t n = struct_bytes<T>(size);
-  std::memcpy(out, &defaults, n);
-  if (size > sizeof(T)) std::memset(reinterpret_cast<unsigned char*>(out) + sizeof(T), 0, size - sizeof(T));
-  out->struct_size = size;
+void write_struct(T* out, const T& value) {
+  write_struct(out, out->struct_size, value);
 }
 
 // The body of every dn_*_init_size function.
@@ -118,7 +108,7 @@ template <typename T>
 dn_status init_size(const char* function, T* params, uint32_t size, const T& defaults) {
   return guard(function, [&] {
     require(params, "params");
-    init_struct(params, size, defaults);
+    write_struct(params, size, defaults);
   });
 }
 

@@ -1,11 +1,11 @@
 #include "train/config.h"
 
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <functional>
 #include <limits>
 #include <sstream>
-#include <cstring>
 #include <toml++/toml.h>
 
 #include "agent/actor_critic.h"
