@@ -32,31 +32,36 @@ std::map<std::string, CacheEntry>& cache() {
   return entries;
 }
 
-std::shared_ptr<DecodedVideo> decode_prefix(const std::string& path, int width, int height, bool grayscale,
-                                            int max_frames, bool nearest, bool& complete) {
-  // FFmpeg only: the other backends (GStreamer, image sequences) print noise and guess at bad files.
-  cv::VideoCapture capture(path, cv::CAP_FFMPEG);
-  if (!capture.isOpened()) fail(DN_EIO, "cannot open video file " + path);
+}  // namespace
+
+std::shared_ptr<DecodedVideo> read_video_frames(const std::string& path, int width, int height, bool grayscale,
+                                                int max_frames, bool nearest, bool* complete_out) {
   auto video = std::make_shared<DecodedVideo>();
   video->width = width;
   video->height = height;
   video->channels = grayscale ? 1 : 3;
-  cv::Mat frame, converted, resized;
-  complete = false;
-  while (static_cast<int>(video->frames.size()) < max_frames) {
-    if (!capture.read(frame) || frame.empty()) {
-      complete = true;
-      break;
+  bool complete = false;
+  try {
+    // FFmpeg only: the other backends (GStreamer, image sequences) print noise and guess at bad files.
+    cv::VideoCapture capture(path, cv::CAP_FFMPEG);
+    if (!capture.isOpened()) fail(DN_EIO, "cannot open video file " + path);
+    cv::Mat frame, converted, resized;
+    while (static_cast<int>(video->frames.size()) < max_frames) {
+      if (!capture.read(frame) || frame.empty()) {
+        complete = true;
+        break;
+      }
+      cv::cvtColor(frame, converted, grayscale ? cv::COLOR_BGR2GRAY : cv::COLOR_BGR2RGB);
+      cv::resize(converted, resized, cv::Size(width, height), 0, 0, nearest ? cv::INTER_NEAREST : cv::INTER_LINEAR);
+      video->frames.emplace_back(resized.data, resized.data + resized.total() * resized.elemSize());
     }
-    cv::cvtColor(frame, converted, grayscale ? cv::COLOR_BGR2GRAY : cv::COLOR_BGR2RGB);
-    cv::resize(converted, resized, cv::Size(width, height), 0, 0, nearest ? cv::INTER_NEAREST : cv::INTER_LINEAR);
-    video->frames.emplace_back(resized.data, resized.data + resized.total() * resized.elemSize());
+  } catch (const cv::Exception& e) {  // a damaged file can yield frames OpenCV itself refuses to convert
+    fail(DN_EIO, "video file " + path + " cannot be decoded: " + e.msg);
   }
   if (video->frames.empty()) fail(DN_EIO, "video file " + path + " has no readable frame");
+  if (complete_out) *complete_out = complete;
   return video;
 }
-
-}  // namespace
 
 std::string resolve_video_directory(const std::string& directory) {
   if (!directory.empty()) return directory;
@@ -87,7 +92,7 @@ std::shared_ptr<const DecodedVideo> decode_video(const std::string& path, int wi
   CacheEntry& entry = cache()[key];
   if (!entry.video || (!entry.complete && static_cast<int>(entry.video->frames.size()) < max_frames)) {
     bool complete = false;
-    entry.video = decode_prefix(path, width, height, grayscale, max_frames, nearest, complete);
+    entry.video = read_video_frames(path, width, height, grayscale, max_frames, nearest, &complete);
     entry.complete = complete;
   }
   return entry.video;

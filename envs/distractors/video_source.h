@@ -38,6 +38,11 @@ struct DecodedVideo {
   std::vector<std::vector<uint8_t>> frames;
 };
 
+// The first `max_frames` frames of a file, decoded and resized as decode_video does, without the cache;
+// *complete (if given) says whether the file ended before max_frames. Throws DN_EIO.
+std::shared_ptr<DecodedVideo> read_video_frames(const std::string& path, int width, int height, bool grayscale,
+                                                int max_frames, bool nearest = false, bool* complete = nullptr);
+
 // The first `max_frames` frames of a file, decoded and resized (INTER_LINEAR, or INTER_NEAREST if
 // `nearest`); cached per process, thread-safe. Throws DN_EIO if the file cannot be opened or yields no frame.
 std::shared_ptr<const DecodedVideo> decode_video(const std::string& path, int width, int height, bool grayscale,

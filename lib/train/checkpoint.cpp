@@ -47,12 +47,41 @@ json words_to_json(const std::vector<uint64_t>& words) {
 
 std::vector<uint64_t> words_from_json(const json& a, const std::string& what) {
   if (!a.is_array()) fail(DN_EFORMAT, "state.json: " + what + " is not an array");
+  if (a.size() > 4096) fail(DN_EFORMAT, "state.json: " + what + " holds " + std::to_string(a.size()) + " words");
   std::vector<uint64_t> words;
   for (const auto& w : a) {
     if (!w.is_string()) fail(DN_EFORMAT, "state.json: " + what + " holds a non-string");
-    words.push_back(std::stoull(w.get<std::string>()));
+    const std::string& text = w.get_ref<const std::string&>();
+    // Decimal digits only: std::stoull alone takes "-1" (wrapping it) and "12abc" (dropping the tail).
+    const bool digits = !text.empty() && text.size() <= 20 &&
+                        text.find_first_not_of("0123456789") == std::string::npos;
+    errno = 0;
+    const unsigned long long value = digits ? std::strtoull(text.c_str(), nullptr, 10) : 0;
+    if (!digits || errno == ERANGE) fail(DN_EFORMAT, "state.json: " + what + " holds '" + text.substr(0, 40) + "', not a 64-bit word");
+    words.push_back(value);
   }
   return words;
+}
+
+// Text for an error message: bytes outside printable ASCII as \xNN.
+std::string printable(const std::string& text) {
+  std::string out;
+  for (unsigned char c : text) {
+    if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+    } else {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", c);
+      out += hex;
+    }
+  }
+  return out;
+}
+
+// A checkpoint directory's name: its env-step count in decimal (write_checkpoint), nothing else, so a
+// damaged `latest` cannot point outside ckpt/.
+bool is_checkpoint_name(const std::string& name) {
+  return !name.empty() && name.size() <= 19 && name.find_first_not_of("0123456789") == std::string::npos;
 }
 
 }  // namespace
@@ -108,8 +137,11 @@ std::string latest_checkpoint(const std::string& run_dir) {
   if (!fs::exists(latest, ec)) return "";
   std::string name = read_text(latest.string());
   while (!name.empty() && (name.back() == '\n' || name.back() == ' ')) name.pop_back();
+  if (!is_checkpoint_name(name))
+    fail(DN_EFORMAT, latest.string() + " is damaged: it holds '" + printable(name.substr(0, 40)) +
+                         "', not the name of a checkpoint (its env-step count)");
   const fs::path dir = fs::path(run_dir) / "ckpt" / name;
-  if (name.empty() || !fs::is_directory(dir, ec))
+  if (!fs::is_directory(dir, ec))
     fail(DN_EFORMAT, latest.string() + " names checkpoint '" + name + "', which does not exist");
   return dir.string();
 }
@@ -182,33 +214,48 @@ json read_state_json(const std::string& dir) {
 }
 }  // namespace
 
-int64_t read_checkpoint_env_steps(const std::string& dir) {
-  try {
-    return read_state_json(dir).at("env_steps").get<int64_t>();
-  } catch (const json::exception& e) {
-    fail(DN_EFORMAT, "checkpoint " + dir + ": state.json: " + e.what());
+CheckpointState read_checkpoint_state(const std::string& dir) {
+  const json state = read_state_json(dir);
+  const std::string where = "checkpoint " + dir + ": ";
+  if (!state.is_object()) fail(DN_EFORMAT, where + "state.json is not a JSON object");
+  if (state.value("format", json()) != "denoise-state-1") fail(DN_EVERSION, where + "unknown state format");
+  // A counter a trainer writes: an integer >= `least` (the "last" ones and metrics_lines are -1 for "never").
+  auto count = [&](const char* key, int64_t least, bool optional = false) -> int64_t {
+    const auto it = state.find(key);
+    if (it == state.end()) {
+      if (optional) return least;
+      fail(DN_EFORMAT, where + "state.json has no " + key);
+    }
+    if (!it->is_number_integer() || (it->is_number_unsigned() && it->get<uint64_t>() > uint64_t{INT64_MAX}))
+      fail(DN_EFORMAT, where + "state.json: " + key + " is not a 64-bit integer");
+    const int64_t value = it->get<int64_t>();
+    if (value < least) fail(DN_EFORMAT, where + "state.json: " + key + " is negative");
+    return value;
+  };
+  CheckpointState s;
+  s.env_steps = count("env_steps", 0);
+  s.updates = count("updates", 0);
+  s.episodes = count("episodes", 0);
+  s.test_rounds = count("test_rounds", 0);
+  s.last_train = count("last_train", -1);
+  s.last_test = count("last_test", -1);
+  s.metrics_lines = count("metrics_lines", -1, true);  // absent before 0.7
+  for (const auto& [key, words] : {std::pair{"rng", &s.rng_words}, std::pair{"env_random_state", &s.env_random_state}}) {
+    const auto it = state.find(key);
+    if (it == state.end()) fail(DN_EFORMAT, where + "state.json has no " + key);
+    try {
+      *words = words_from_json(*it, key);
+    } catch (const Error& e) {
+      fail(DN_EFORMAT, where + e.what());
+    }
   }
+  return s;
 }
 
+int64_t read_checkpoint_env_steps(const std::string& dir) { return read_checkpoint_state(dir).env_steps; }
+
 CheckpointState read_checkpoint(const std::string& dir, Networks& nets) {
-  const json state = read_state_json(dir);
-  CheckpointState s;
-  try {
-    if (state.at("format") != "denoise-state-1") fail(DN_EVERSION, "checkpoint " + dir + ": unknown state format");
-    s.env_steps = state.at("env_steps").get<int64_t>();
-    s.updates = state.at("updates").get<int64_t>();
-    s.episodes = state.at("episodes").get<int64_t>();
-    s.test_rounds = state.at("test_rounds").get<int64_t>();
-    s.last_train = state.at("last_train").get<int64_t>();
-    s.last_test = state.at("last_test").get<int64_t>();
-    s.rng_words = words_from_json(state.at("rng"), "rng");
-    s.env_random_state = words_from_json(state.at("env_random_state"), "env_random_state");
-    s.metrics_lines = state.value("metrics_lines", int64_t{-1});
-  } catch (const json::exception& e) {
-    fail(DN_EFORMAT, "checkpoint " + dir + ": state.json: " + e.what());
-  } catch (const std::logic_error& e) {
-    fail(DN_EFORMAT, "checkpoint " + dir + ": state.json holds a bad number");
-  }
+  const CheckpointState s = read_checkpoint_state(dir);
   // Weights and moments are checked completely before anything is copied.
   const auto weights = nn::load_safetensors((fs::path(dir) / "model.safetensors").string());
   const auto moments = nn::load_safetensors((fs::path(dir) / "optim.safetensors").string());
@@ -241,6 +288,15 @@ void save_episode(const std::string& path, const ReplayBuffer::Episode& e, const
   write_file_atomic(path, bytes);
 }
 
+namespace {
+// Actions and rewards of a stored episode are finite (the trainer never records anything else); a NaN
+// in a damaged file would poison every model update that samples it.
+void check_finite(const std::string& path, const char* what, const nn::Tensor& t) {
+  for (int64_t i = 0; i < t.numel(); ++i)
+    if (!std::isfinite(t.data()[i])) fail(DN_EFORMAT, path + ": " + what + " value " + std::to_string(i) + " is not finite");
+}
+}  // namespace
+
 ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo& info, bool states) {
   const nn::SafetensorsContent c = nn::load_safetensors(path);
   auto tensor = [&](const char* name) -> const nn::Tensor& {
@@ -255,6 +311,9 @@ ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo&
     const int64_t n = rewards.numel();
     if (!(s.shape() == nn::Shape{n, info.state_dim}) || !(actions.shape() == nn::Shape{n, info.action_dim}))
       fail(DN_EFORMAT, path + ": state, action and reward shapes do not match the env");
+    check_finite(path, "state", s);
+    check_finite(path, "action", actions);
+    check_finite(path, "reward", rewards);
     ReplayBuffer::Episode e;
     e.frames.resize(static_cast<size_t>(s.numel()) * sizeof(float));
     std::memcpy(e.frames.data(), s.data(), e.frames.size());
@@ -270,6 +329,8 @@ ReplayBuffer::Episode load_episode(const std::string& path, const envs::EnvInfo&
   if (!(frames->second.shape == nn::Shape{n, info.obs_height, info.obs_width, info.obs_channels}) ||
       !(actions.shape() == nn::Shape{n, info.action_dim}))
     fail(DN_EFORMAT, path + ": frame, action and reward shapes do not match the env");
+  check_finite(path, "action", actions);
+  check_finite(path, "reward", rewards);
   ReplayBuffer::Episode e;
   e.frames = frames->second.data;
   e.actions.assign(actions.data(), actions.data() + actions.numel());

@@ -55,6 +55,8 @@ void write_checkpoint(const std::string& run_dir, const Networks& nets, const Co
 // The config a checkpoint was made with (its config.toml merged over the paper preset, per-env values
 // of keys newer than the run resolved).
 Config read_checkpoint_config(const std::string& checkpoint_dir);
+// The counters and RNG states of a checkpoint's state.json, checked (DN_EFORMAT names what is wrong).
+CheckpointState read_checkpoint_state(const std::string& checkpoint_dir);
 // Load weights and optimiser states into nets (after checking every tensor), and return the state.
 CheckpointState read_checkpoint(const std::string& checkpoint_dir, Networks& nets);
 // Weights only, and the env-step count, for agents.

@@ -10,6 +10,7 @@
 #include "core/rng.h"
 #include "envs/distractors/camera_jitter.h"
 #include "envs/distractors/video_background.h"
+#include "envs/distractors/video_source.h"
 #include "envs/reacher/reacher.h"
 #include "envs/registry.h"
 
@@ -325,4 +326,46 @@ TEST_CASE("video source: short videos are cycled in reshuffled order up to the f
   }
   CHECK(runs_a >= 2);
   CHECK(runs_b >= 2);
+}
+
+TEST_CASE("video source: a damaged file decodes what it can or fails with DN_EIO, never anything else") {
+  TempDir dir("damaged");
+  const fs::path whole = dir.path / "whole.avi";
+  std::vector<int> values(120);  // enough frames that most cuts fall among them, not in the header
+  for (size_t i = 0; i < values.size(); ++i) values[i] = static_cast<int>(i * 2);
+  write_constant_video(whole, values);
+  std::string bytes;
+  {
+    std::ifstream in(whole, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  REQUIRE(bytes.size() > 512);
+  const auto decoded = dn::envs::read_video_frames(whole.string(), 16, 16, true, 200);
+  CHECK(decoded->frames.size() == 120);
+  // Cut at every 1/16 of the file, and with header bytes overwritten: frames of the promised size or DN_EIO.
+  int failures = 0, partial = 0;
+  for (int variant = 0; variant < 32; ++variant) {
+    std::string damaged = bytes;
+    if (variant < 16) {
+      damaged.resize(bytes.size() * static_cast<size_t>(variant) / 16);
+    } else {
+      for (size_t i = 8 + static_cast<size_t>(variant - 16) * 4; i < std::min<size_t>(damaged.size(), 400); i += 16)
+        damaged[i] = static_cast<char>(0xff);
+    }
+    const fs::path file = dir.path / ("damaged-" + std::to_string(variant) + ".avi");
+    std::ofstream(file, std::ios::binary) << damaged;
+    try {
+      const auto video = dn::envs::read_video_frames(file.string(), 16, 16, variant % 2 == 0, 200);
+      CHECK(!video->frames.empty());
+      CHECK(video->frames.size() <= 120);
+      for (const auto& f : video->frames) CHECK(f.size() == size_t{16} * 16 * (variant % 2 == 0 ? 1 : 3));
+      partial += video->frames.size() < 120;
+    } catch (const dn::Error& e) {
+      CHECK(e.status() == DN_EIO);
+      CHECK(std::string(e.what()).find(file.string()) != std::string::npos);
+      ++failures;
+    }
+  }
+  CHECK(failures >= 1);  // the empty cut at least
+  CHECK(partial >= 1);   // a cut inside the frames keeps the ones before it
 }
