@@ -33,6 +33,9 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib/static)
 option(DENOISE_BUILD_TESTS "Build the tests" ON)
 option(DENOISE_BUILD_BENCH "Build the benchmark and fidelity programs in bench/" ON)
 option(DENOISE_NATIVE "Tune for the build machine (-march=native)" ON)
+# Set by the asan and tsan presets (CMakePresets.json): tests that load the library into another
+# runtime (Python) preload the sanitizer's runtime, or are left out where it cannot work.
+set(DENOISE_SANITIZER "" CACHE STRING "Sanitizer the build is instrumented with: asan, tsan or empty")
 
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   add_compile_options(-Wall -Wextra)

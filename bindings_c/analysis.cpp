@@ -2,6 +2,7 @@
 #include "denoise/analysis.h"
 
 #include <cmath>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -171,6 +172,14 @@ DN_API dn_status dn_probe_ridge(const float* features, size_t rows, size_t featu
       p = dn::capi::read_struct(params, p);
     }
     if (r2) check_buffer(r2_n, target_dim, "r2 (doubles)");
+    // Sizes no buffer can have (their byte counts overflow): an error, before any allocation sized by them.
+    constexpr size_t kMaxBytes = static_cast<size_t>(PTRDIFF_MAX);
+    if (feature_dim && rows > kMaxBytes / sizeof(float) / feature_dim)
+      dn::fail(DN_EINVAL, "rows x feature_dim (" + std::to_string(rows) + " x " + std::to_string(feature_dim) +
+                              " floats) exceeds the address space");
+    if (target_dim && rows > kMaxBytes / sizeof(double) / target_dim)
+      dn::fail(DN_EINVAL, "rows x target_dim (" + std::to_string(rows) + " x " + std::to_string(target_dim) +
+                              " doubles) exceeds the address space");
     if (p.lambda_count && !p.lambdas) dn::fail(DN_EINVAL, "lambdas is NULL with lambda_count > 0");
     const dn::analysis::ProbeResult r = dn::analysis::ridge_probe(
         features, static_cast<int64_t>(rows), static_cast<int64_t>(feature_dim), targets, static_cast<int64_t>(target_dim),

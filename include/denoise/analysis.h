@@ -126,8 +126,8 @@ typedef struct dn_probe_result {
  * the best validation error refitted on train + validation, R^2 = 1 - SSE/SST per target dim on the test
  * rows (SST around their mean; NaN for a dim constant there). r2 (r2_n >= target_dim doubles) receives
  * the per-dim values and may be NULL. Errors: DN_EINVAL (NULL, fewer than 2 train / 1 validation / 2 test
- * rows, NaN inputs, a bad split entry), DN_EBUFSIZE (r2_n), DN_EVERSION, DN_ENOMEM (rows x feature_dim
- * too large to hold). */
+ * rows, NaN inputs, a bad split entry, rows x feature_dim or rows x target_dim beyond the address space),
+ * DN_EBUFSIZE (r2_n), DN_EVERSION, DN_ENOMEM (the working copies do not fit in memory). */
 DN_API dn_status dn_probe_ridge(const float* features, size_t rows, size_t feature_dim, const double* targets,
                                 size_t target_dim, const dn_probe_params* params, dn_probe_result* out, double* r2,
                                 size_t r2_n);

@@ -388,7 +388,8 @@ SafetensorsContent decode_safetensors(std::string_view bytes) {
       continue;
     }
     Tensor t(e.shape);
-    std::memcpy(t.data(), buffer.data() + e.begin, static_cast<size_t>(e.end - e.begin));
+    // A tensor with a zero dimension has no storage (data() may be null, which memcpy may not take).
+    if (e.end > e.begin) std::memcpy(t.data(), buffer.data() + e.begin, static_cast<size_t>(e.end - e.begin));
     out.tensors.emplace(e.name, std::move(t));
   }
   return out;

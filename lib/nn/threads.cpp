@@ -1,6 +1,5 @@
 #include "nn/threads.h"
 
-#include <Eigen/Core>
 #include <string>
 
 #include "core/error.h"
@@ -13,9 +12,10 @@ namespace dn::nn {
 
 void set_num_threads(int threads) {
   if (threads < 1) fail(DN_EINVAL, "thread count must be at least 1, got " + std::to_string(threads));
-  // Eigen follows OpenMP's thread count of the calling thread (0 = no override), so GemmThreads can
-  // lower it for one product without touching other threads.
-  Eigen::setNbThreads(0);
+  // Eigen follows OpenMP's thread count of the calling thread as long as nobody calls
+  // Eigen::setNbThreads (its default), so GemmThreads can lower it for one product without touching
+  // other threads. setNbThreads itself writes a process-global: called from every eval worker, as it
+  // once was here, that was a data race (found by the tsan preset).
 #ifdef _OPENMP
   omp_set_num_threads(threads);
 #endif

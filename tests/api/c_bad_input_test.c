@@ -525,7 +525,7 @@ static const bad_call table[] = {
     ROW(probe_targets_null, DN_EINVAL, "targets"),
     ROW(probe_out_null, DN_EINVAL, "out"),
     ROW(probe_rows_zero, DN_EINVAL, "rows"),
-    ROW(probe_rows_huge, DN_ENOMEM, "out of memory"),
+    ROW(probe_rows_huge, DN_EINVAL, "exceeds the address space"),
     ROW(probe_features_nan, DN_EINVAL, "NaN"),
     ROW(probe_targets_inf, DN_EINVAL, "infinity"),
     ROW(probe_r2_small, DN_EBUFSIZE, "r2"),
