@@ -1,6 +1,8 @@
 #include "train/config.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <functional>
@@ -447,57 +449,120 @@ void Config::merge_toml_file(const std::string& path) {
 
 namespace {
 
-// Debian's toml++ (3.x) reaches __builtin_unreachable() (undefined behaviour) when it meets some non-ASCII
-// characters outside strings, e.g. U+0356 in a bare key (found by tests/fuzz/config_fuzz.cpp). TOML allows
-// non-ASCII only inside strings and comments, so such text is refused here, before toml++ sees it.
-void refuse_non_ascii_outside_strings(const std::string& text, const std::string& source_name) {
+// Debian's toml++ (3.x) reaches __builtin_unreachable() (undefined behaviour) in its whitespace test
+// (is_non_ascii_horizontal_whitespace) for code points U+00A1..U+0499, which it applies to bare text, to
+// the characters it records while parsing a value and after backslashes in multi-line strings (the
+// fuzzer found both: U+0356 in a bare key, then inside quotes it had tokenised differently). So toml++
+// only ever sees ASCII: non-ASCII inside basic strings becomes \uXXXX escapes (the same string after
+// parsing), inside comments it is dropped, and anywhere else (bare text, literal strings) it is refused.
+// Whatever a malformed input makes of the quoting, the text handed on holds no byte above 0x7F.
+std::string ascii_toml(const std::string& text, const std::string& source_name) {
   int64_t line = 1, column = 0;
+  const auto refuse = [&](const std::string& what) {
+    fail(DN_EFORMAT, "TOML syntax error: " + source_name + ":" + std::to_string(line) + ":" + std::to_string(column) +
+                         ": " + what);
+  };
+  // The code point starting at text[i] (UTF-8), its length in `length`.
+  const auto decode = [&](size_t i, size_t& length) -> char32_t {
+    const auto byte = [&](size_t k) { return static_cast<unsigned char>(text[k]); };
+    const unsigned char lead = byte(i);
+    length = lead >= 0xF0 ? 4 : lead >= 0xE0 ? 3 : lead >= 0xC0 ? 2 : 0;
+    if (length == 0 || lead >= 0xF8 || i + length > text.size()) refuse("the text is not valid UTF-8");
+    char32_t cp = lead & (0x7F >> length);
+    for (size_t k = 1; k < length; ++k) {
+      if ((byte(i + k) & 0xC0) != 0x80) refuse("the text is not valid UTF-8");
+      cp = (cp << 6) | (byte(i + k) & 0x3F);
+    }
+    static constexpr char32_t kLeast[5] = {0, 0, 0x80, 0x800, 0x10000};
+    if (cp < kLeast[length] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) refuse("the text is not valid UTF-8");
+    return cp;
+  };
   enum { plain, comment, basic, literal, multi_basic, multi_literal } state = plain;
+  std::string out;
+  out.reserve(text.size());
   for (size_t i = 0; i < text.size(); ++i) {
     const char c = text[i];
-    const auto next_is = [&](const char* s) { return text.compare(i, std::strlen(s), s) == 0; };
+    const auto run_of = [&](char q) {  // quotes starting at i
+      size_t n = 0;
+      while (i + n < text.size() && text[i + n] == q) ++n;
+      return n;
+    };
     ++column;
     if (c == '\n') {
       ++line, column = 0;
       if (state == comment || state == basic || state == literal) state = plain;  // single-line forms end
+      out += c;
+      continue;
+    }
+    if (static_cast<unsigned char>(c) >= 0x80) {
+      size_t length = 0;
+      const char32_t cp = decode(i, length);
+      if (state == plain) refuse("a non-ASCII character outside a string or comment");
+      if (state == literal || state == multi_literal)
+        refuse("a non-ASCII character in a literal ('...') string; write it in a basic (\"...\") string");
+      if (state == basic || state == multi_basic) {
+        char escape[16];
+        std::snprintf(escape, sizeof escape, cp > 0xFFFF ? "\\U%08X" : "\\u%04X", static_cast<unsigned>(cp));
+        out += escape;
+      }  // in a comment: dropped
+      i += length - 1;
       continue;
     }
     switch (state) {
       case plain:
-        if (static_cast<unsigned char>(c) >= 0x80)
-          fail(DN_EFORMAT, "TOML syntax error: " + source_name + ":" + std::to_string(line) + ":" +
-                               std::to_string(column) + ": a non-ASCII character outside a string or comment");
-        if (c == '#') state = comment;
-        else if (next_is("\"\"\"")) state = multi_basic, i += 2, column += 2;
-        else if (next_is("'''")) state = multi_literal, i += 2, column += 2;
-        else if (c == '"') state = basic;
-        else if (c == '\'') state = literal;
+        if (c == '#') {
+          state = comment;
+        } else if (c == '"' || c == '\'') {
+          const size_t n = run_of(c);
+          if (n >= 3) {
+            state = c == '"' ? multi_basic : multi_literal;
+            out.append(3, c), i += 2, column += 2;
+            continue;
+          }
+          state = c == '"' ? basic : literal;
+        }
         break;
       case comment:
         break;
       case basic:
       case multi_basic:
-        if (c == '\\') ++i, ++column;  // an escape: the next character cannot end the string
-        else if (state == basic && c == '"') state = plain;
-        else if (state == multi_basic && next_is("\"\"\"")) state = plain, i += 2, column += 2;
+        if (c == '\\' && i + 1 < text.size()) {  // an escape: the next character cannot end the string
+          if (static_cast<unsigned char>(text[i + 1]) >= 0x80) ++column, refuse("a backslash before a non-ASCII character");
+          out += c, out += text[i + 1], ++i, ++column;
+          continue;
+        }
+        if (state == basic && c == '"') state = plain;
+        if (state == multi_basic && c == '"' && run_of('"') >= 3) {  // up to 2 quotes before the closing 3 are content
+          const size_t n = std::min<size_t>(run_of('"'), 5);
+          out.append(n, '"'), i += n - 1, column += static_cast<int64_t>(n) - 1;
+          state = plain;
+          continue;
+        }
         break;
       case literal:
         if (c == '\'') state = plain;
         break;
       case multi_literal:
-        if (next_is("'''")) state = plain, i += 2, column += 2;
+        if (c == '\'' && run_of('\'') >= 3) {
+          const size_t n = std::min<size_t>(run_of('\''), 5);
+          out.append(n, '\''), i += n - 1, column += static_cast<int64_t>(n) - 1;
+          state = plain;
+          continue;
+        }
         break;
     }
+    out += c;
   }
+  return out;
 }
 
 }  // namespace
 
 void Config::merge_toml(const std::string& text, const std::string& source_name) {
-  refuse_non_ascii_outside_strings(text, source_name);
+  const std::string ascii = ascii_toml(text, source_name);
   toml::table table;
   try {
-    table = toml::parse(text, source_name);
+    table = toml::parse(ascii, source_name);
   } catch (const toml::parse_error& e) {
     std::ostringstream os;
     os << source_name << ":" << e.source().begin.line << ":" << e.source().begin.column << ": " << e.description();

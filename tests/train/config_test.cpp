@@ -282,4 +282,38 @@ TEST_CASE("config: TOML with non-ASCII outside strings is refused before toml++ 
   CHECK(ok.get_string("env.id") == "reacher_easy");
   CHECK(status_of([&] { ok.merge_toml("model.kind = \"d\xc3\xa9noised\"\n", "s.toml"); }) == DN_EINVAL);  // a bad value, not a parse error
   CHECK(status_of([&] { ok.merge_toml("x = \"\"\"a \\\"\"\" \xc3\xa9\"\"\"\n", "m.toml"); }) != DN_EFORMAT);
+  // In a basic string the character reaches the value unchanged (toml++ sees it as a \u escape).
+  CHECK(message_of([&] { ok.merge_toml("model.kind = \"d\xc3\xa9noised\"\n", "s.toml"); }).find("d\xc3\xa9noised") !=
+        std::string::npos);
+  CHECK(ok.get_string("model.kind") == "denoised");
+}
+
+TEST_CASE("config: toml++ is handed only ASCII, whatever the quoting (fuzz regression)") {
+  // tests/fuzz/regressions/config-unreachable-quotes.toml: a run of seven quotes, then U+0356, which the
+  // first check took to be inside a literal string while toml++ did not: UBSan's "unreachable program
+  // point" in toml++'s is_non_ascii_horizontal_whitespace again. Such text is now refused.
+  const std::string crash("modeL.kl.beta_y=0.'''''''mv\xcd\x96" "d=\0\0\0Ytah_ru\xcd.beta_y\n", 44);
+  Config c = Config::preset("debug");
+  CHECK(status_of([&] { c.merge_toml(crash, "crash.toml"); }) == DN_EFORMAT);
+  const std::pair<std::string, std::string> refused[] = {
+      {"a = 'caf\xc3\xa9'\n", "literal"},  // literal strings cannot hold an escape
+      {"a = '''caf\xc3\xa9'''\n", "literal"},
+      {"a = \"\\\xc3\xa9\"\n", "backslash before a non-ASCII"},
+      {"a = \"\xc3\"\n", "not valid UTF-8"},          // a lead byte without its continuation
+      {"a = \"\xed\xa0\x80\"\n", "not valid UTF-8"},  // a surrogate
+      {"a = \"\xc0\xaf\"\n", "not valid UTF-8"},      // an overlong '/'
+      {"\xc2\xa0" "a = 1\n", "outside a string"},     // U+00A0 as bare whitespace
+  };
+  for (const auto& [text, expected] : refused) {
+    INFO(text);
+    CHECK(status_of([&] { c.merge_toml(text, "t.toml"); }) == DN_EFORMAT);
+    CHECK(message_of([&] { c.merge_toml(text, "t.toml"); }).find(expected) != std::string::npos);
+  }
+  // Multi-line strings end at the last of up to five quotes (parsed: the value is refused, not the text);
+  // what follows is bare text again.
+  Config ok = Config::preset("debug");
+  ok.merge_toml("# \xe2\x82\xac\n[test]\npolicy = \"mean\" # \xf0\x9f\x98\x80\n", "ok.toml");
+  CHECK(ok.get_string("test.policy") == "mean");
+  CHECK(status_of([&] { ok.merge_toml("test.policy = \"\"\"m\xc3\xa9\"\"\"\"\"\n", "t.toml"); }) == DN_EINVAL);
+  CHECK(status_of([&] { ok.merge_toml("x = \"\"\"a\"\"\"\xc3\xa9\n", "t.toml"); }) == DN_EFORMAT);
 }
