@@ -19,7 +19,10 @@ lib=$src/build/lib/static
 command -v clang++ > /dev/null || { echo "clang++ is absent (Debian clang, libclang-rt-14-dev)"; exit 77; }
 [ -f "$lib/libdn_train.a" ] || { echo "build first: cmake --preset default && cmake --build build"; exit 2; }
 mkdir -p "$out"
-flags=(-std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -I"$src/lib" -I"$src/include"
+# -DNDEBUG as the product's Release build and Debian's toml++ library have it: header-only toml++ here
+# would otherwise stop at its debug assertions, which its release code follows with a parse error
+# (tests/fuzz/regressions/config-assert-brackets.toml: "[[[" is a clean DN_EFORMAT in the product).
+flags=(-std=c++20 -g -O1 -DNDEBUG -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -I"$src/lib" -I"$src/include"
        -I"$src/build/include" -I"$src" -I/usr/include/eigen3 -I/usr/include/opencv4)
 libs=(-Wl,--start-group "$lib/libdn_train.a" "$lib/libdn_model.a" "$lib/libdn_nn.a" "$lib/libdn_envs.a"
       "$lib/libdn_render.a" "$lib/libdn_analysis.a" -Wl,--end-group -fopenmp -lOSMesa -lode -ltomlplusplus -ldnnl

@@ -317,3 +317,12 @@ TEST_CASE("config: toml++ is handed only ASCII, whatever the quoting (fuzz regre
   CHECK(status_of([&] { ok.merge_toml("test.policy = \"\"\"m\xc3\xa9\"\"\"\"\"\n", "t.toml"); }) == DN_EINVAL);
   CHECK(status_of([&] { ok.merge_toml("x = \"\"\"a\"\"\"\xc3\xa9\n", "t.toml"); }) == DN_EFORMAT);
 }
+
+TEST_CASE("config: a table header of more than two brackets is a parse error (fuzz regression)") {
+  // tests/fuzz/regressions/config-assert-brackets.toml stopped the fuzz build at a toml++ debug
+  // assertion; the release library (as the product links it) reports the error.
+  Config c = Config::preset("debug");
+  const std::string text = "[[[[[[[[kground\nckgroun3d\nmodeca\n";
+  CHECK(status_of([&] { c.merge_toml(text, "b.toml"); }) == DN_EFORMAT);
+  CHECK(message_of([&] { c.merge_toml(text, "b.toml"); }).find("b.toml:1:3") != std::string::npos);
+}
