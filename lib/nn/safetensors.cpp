@@ -11,6 +11,7 @@
 #include <set>
 
 #include "core/error.h"
+#include "core/file_io.h"
 
 namespace dn::nn {
 
@@ -396,13 +397,7 @@ SafetensorsContent decode_safetensors(std::string_view bytes) {
 }
 
 void save_safetensors(const std::string& path, const TensorRefs& tensors, const Metadata& metadata) {
-  const std::string bytes = encode_safetensors(tensors, metadata);
-  errno = 0;
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) fail(DN_EIO, "cannot open " + path + " for writing: " + std::strerror(errno ? errno : EIO));
-  f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  f.close();
-  if (!f) fail(DN_EIO, "writing " + path + " failed: " + std::strerror(errno ? errno : EIO));
+  write_file(path, encode_safetensors(tensors, metadata));
 }
 
 SafetensorsContent load_safetensors(const std::string& path) {

@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "core/file_io.h"
 #include "nn/safetensors.h"
 #include "train/networks.h"
 
@@ -108,17 +109,6 @@ RunDirLock& RunDirLock::operator=(RunDirLock&& o) noexcept {
 
 RunDirLock::~RunDirLock() {
   if (fd_ >= 0) ::close(fd_);
-}
-
-// The whole of `content` into `path` (created or truncated), or DN_EIO naming the file and the reason
-// (a full disk, a read-only directory): a short write never passes for a complete file.
-void write_file(const std::string& path, const std::string& content) {
-  errno = 0;
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) fail(DN_EIO, "cannot create " + path + ": " + std::strerror(errno ? errno : EIO));
-  out.write(content.data(), static_cast<std::streamsize>(content.size()));
-  out.close();
-  if (!out) fail(DN_EIO, "cannot write " + path + ": " + std::strerror(errno ? errno : EIO));
 }
 
 void write_file_atomic(const std::string& path, const std::string& content) {

@@ -8,20 +8,15 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
 #include <string>
 #include <string_view>
 
 #include "core/error.h"
+#include "core/file_io.h"
 #include "train/checkpoint.h"
 
 namespace {
 namespace fs = std::filesystem;
-
-void write(const fs::path& path, std::string_view bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-}
 
 const fs::path& scratch_run() {  // one per process: libFuzzer's -fork/-jobs workers each get their own
   static const fs::path run = [] {
@@ -37,8 +32,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view input(reinterpret_cast<const char*>(data), size);
   const size_t nul = input.find('\0');
   const fs::path& run = scratch_run();
-  write(run / "ckpt" / "latest", nul == std::string_view::npos ? "1200\n" : input.substr(0, nul));
-  write(run / "ckpt" / "1200" / "state.json", nul == std::string_view::npos ? input : input.substr(nul + 1));
+  dn::write_file((run / "ckpt" / "latest").string(), nul == std::string_view::npos ? "1200\n" : input.substr(0, nul));
+  dn::write_file((run / "ckpt" / "1200" / "state.json").string(), nul == std::string_view::npos ? input : input.substr(nul + 1));
   try {
     const std::string dir = dn::train::latest_checkpoint(run.string());
     // latest may name only a directory inside ckpt/ (the fuzzer tries "../..", "/", "." and the like).

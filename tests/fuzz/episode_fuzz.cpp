@@ -8,10 +8,11 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
+#include <string_view>
 #include <string>
 
 #include "core/error.h"
+#include "core/file_io.h"
 #include "core/rng.h"
 #include "train/checkpoint.h"
 #include "train/replay.h"
@@ -38,10 +39,7 @@ void sample_from(const dn::train::ReplayBuffer::Episode& e, int height, int widt
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const std::string path =
       (fs::temp_directory_path() / ("denoise-fuzz-episode-" + std::to_string(::getpid()) + ".safetensors")).string();
-  {
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
-  }
+  dn::write_file(path, std::string_view(reinterpret_cast<const char*>(data), size));
   // reacher_easy: 2 actions, 6 state floats, 64x64 RGB frames.
   const dn::envs::EnvInfo info{2, 64, 64, 3, 6, 0, 1000, 1, 0.02, 0.01};
   try {

@@ -9,19 +9,17 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
+#include <string_view>
 #include <string>
 
 #include "core/error.h"
+#include "core/file_io.h"
 #include "envs/distractors/video_source.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const std::string path = (std::filesystem::temp_directory_path() /
                                    ("denoise-fuzz-video-" + std::to_string(::getpid()) + ".avi")).string();
-  {
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
-  }
+  dn::write_file(path, std::string_view(reinterpret_cast<const char*>(data), size));
   for (const bool gray : {true, false}) {
     try {
       const auto video = dn::envs::read_video_frames(path, 64, 64, gray, 8);
