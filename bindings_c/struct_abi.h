@@ -33,7 +33,7 @@ struct StructSizes;  // static constexpr const char* name; static constexpr uint
 DN_STRUCT_SIZES(dn_env_params, 24, 32);           // 0.1; 0.2 appended action_repeat
 DN_STRUCT_SIZES(dn_env_info, 56);                 // 0.1
 DN_STRUCT_SIZES(dn_step_result, 20);              // 0.1
-DN_STRUCT_SIZES(dn_trainer_params, 80);           // 0.1
+DN_STRUCT_SIZES(dn_trainer_params, 80, 88);       // 0.1; 0.8 appended distributed
 DN_STRUCT_SIZES(dn_agent_info, 48, 56);           // 0.1; 0.4 appended state_dim, then 4 bytes of padding
 DN_STRUCT_SIZES(dn_eval_params, 56);              // 0.4
 DN_STRUCT_SIZES(dn_encode_params, 24);            // 0.1
@@ -53,6 +53,7 @@ static_assert(offsetof(dn_env_params, action_repeat) == 24);
 static_assert(offsetof(dn_agent_info, state_dim) == 48);
 static_assert(offsetof(dn_bench_row, flops) == 72);
 static_assert(offsetof(dn_bench_train_params, state_dim) == 80);
+static_assert(offsetof(dn_trainer_params, distributed) == 80);
 
 namespace detail {
 std::string known_sizes(const char* type, const uint32_t* sizes, size_t count);

@@ -19,6 +19,20 @@ struct dn_trainer {
 using dn::capi::guard;
 using dn::capi::require;
 
+namespace {
+// A failed trainer call of a multi-process run may leave the other ranks in a collective: this process
+// then skips MPI's orderly shutdown at exit, so the launcher ends the job (dist::abandon_collectives).
+template <typename Body>
+auto collective(Body&& body) {
+  try {
+    return body();
+  } catch (...) {
+    dn::dist::abandon_collectives();
+    throw;
+  }
+}
+}  // namespace
+
 extern "C" {
 
 DN_API size_t dn_metrics_count(const dn_metrics* m) { return m ? m->entries.size() : 0; }
@@ -41,7 +55,7 @@ DN_API double dn_metrics_find(const dn_metrics* m, const char* name, double fall
 DN_API dn_status dn_trainer_params_init_size(dn_trainer_params* p, uint32_t struct_size) {
   return dn::capi::init_size(
       __func__, p, struct_size,
-      dn_trainer_params{sizeof(dn_trainer_params), "quick", nullptr, nullptr, nullptr, 0, nullptr, -1, nullptr, 1});
+      dn_trainer_params{sizeof(dn_trainer_params), "quick", nullptr, nullptr, nullptr, 0, nullptr, -1, nullptr, 1, nullptr});
 }
 
 DN_API dn_status dn_trainer_create(dn_trainer** out, const dn_trainer_params* params) {
@@ -65,7 +79,8 @@ DN_API dn_status dn_trainer_create(dn_trainer** out, const dn_trainer_params* pa
     if (p.env_id) config.set("env.id", p.env_id);
     if (p.seed >= 0) config.set("train.seed", std::to_string(p.seed));
     auto t = std::make_unique<dn_trainer>();
-    t->impl = std::make_unique<dn::train::Trainer>(config, p.run_dir ? p.run_dir : "", p.threads);
+    const dn::dist::Launch launch = dn::dist::parse_launch(p.distributed);
+    t->impl = collective([&] { return std::make_unique<dn::train::Trainer>(config, p.run_dir ? p.run_dir : "", p.threads, launch); });
     *out = t.release();
   });
 }
@@ -77,9 +92,11 @@ DN_API void dn_trainer_destroy(dn_trainer* t) {
 DN_API dn_status dn_trainer_run(dn_trainer* t, int64_t total_env_steps, dn_progress_fn progress, void* user_data) {
   return guard(__func__, [&]() -> dn_status {
     require(t, "trainer");
-    const bool finished = t->impl->run(total_env_steps, [&](const dn::train::Metrics& m) {
-      t->last.entries = m;
-      return !progress || progress(&t->last, user_data) == 0;
+    const bool finished = collective([&] {
+      return t->impl->run(total_env_steps, [&](const dn::train::Metrics& m) {
+        t->last.entries = m;
+        return !progress || progress(&t->last, user_data) == 0;
+      });
     });
     t->last.entries = t->impl->last_metrics();
     if (!finished) {
@@ -98,7 +115,7 @@ DN_API dn_status dn_trainer_evaluate(dn_trainer* t, int32_t episodes, uint64_t s
     if (episodes < 1) dn::fail(DN_EINVAL, "episodes must be >= 1");
     if (n < static_cast<size_t>(episodes))
       dn::fail(DN_EBUFSIZE, "returns holds " + std::to_string(n) + " values, " + std::to_string(episodes) + " needed");
-    const auto r = t->impl->evaluate(episodes, seed, t->impl->test_mode());
+    const auto r = collective([&] { return t->impl->evaluate(episodes, seed, t->impl->test_mode()); });
     std::copy(r.returns.begin(), r.returns.end(), returns);
   });
 }
@@ -106,12 +123,14 @@ DN_API dn_status dn_trainer_evaluate(dn_trainer* t, int32_t episodes, uint64_t s
 DN_API dn_status dn_trainer_save(dn_trainer* t) {
   return guard(__func__, [&] {
     require(t, "trainer");
-    t->impl->save_checkpoint();
+    collective([&] { t->impl->save_checkpoint(); });
   });
 }
 
 DN_API int64_t dn_trainer_env_steps(const dn_trainer* t) { return t ? t->impl->env_steps() : 0; }
 DN_API int32_t dn_trainer_resumed(const dn_trainer* t) { return t && t->impl->resumed() ? 1 : 0; }
+DN_API int32_t dn_trainer_rank(const dn_trainer* t) { return t ? t->impl->rank() : 0; }
+DN_API int32_t dn_trainer_processes(const dn_trainer* t) { return t ? t->impl->processes() : 0; }
 
 DN_API const dn_metrics* dn_trainer_last_metrics(const dn_trainer* t) { return t ? &t->last : nullptr; }
 

@@ -33,6 +33,7 @@ struct TrainOptions {
   std::string out;
   int64_t seed = -1;
   int threads = 2;
+  std::string distributed = "auto";
 };
 
 struct Progress {
@@ -135,13 +136,21 @@ void run_train(const TrainOptions& o) {
   params.seed = o.seed;
   params.run_dir = o.out.c_str();
   params.threads = o.threads;
+  params.distributed = o.distributed.c_str();
   dn_trainer* trainer = nullptr;
   check(dn_trainer_create(&trainer, &params));
   std::unique_ptr<dn_trainer, void (*)(dn_trainer*)> owner(trainer, dn_trainer_destroy);
+  // In a multi-process run rank 0 reports (progress is called there only); the others train quietly.
+  const bool reporter = dn_trainer_rank(trainer) == 0;
+  const int processes = dn_trainer_processes(trainer);
 
-  std::fprintf(stderr, "%s %s at %lld env steps (run directory %s, %d threads)\n",
-               dn_trainer_resumed(trainer) ? "resuming" : "training", o.env_id.empty() ? "" : o.env_id.c_str(),
-               static_cast<long long>(dn_trainer_env_steps(trainer)), o.out.c_str(), o.threads);
+  if (reporter) {
+    char procs[48] = "";
+    if (processes > 1) std::snprintf(procs, sizeof procs, "%d processes x ", processes);
+    std::fprintf(stderr, "%s %s at %lld env steps (run directory %s, %s%d threads)\n",
+                 dn_trainer_resumed(trainer) ? "resuming" : "training", o.env_id.empty() ? "" : o.env_id.c_str(),
+                 static_cast<long long>(dn_trainer_env_steps(trainer)), o.out.c_str(), procs, o.threads);
+  }
   Progress progress;
   progress.total = o.steps;
   progress.tty = ::isatty(STDERR_FILENO) != 0;
@@ -152,6 +161,10 @@ void run_train(const TrainOptions& o) {
   const dn_status status = dn_trainer_run(trainer, o.steps, on_progress, &progress);
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
+  if (!reporter) {
+    if (status != DN_EABORTED) check(status);
+    return;
+  }
   if (progress.tty) std::fprintf(stderr, "\n");
   if (!progress.time_split.empty()) std::fprintf(stderr, "%s\n", progress.time_split.c_str());
   if (status == DN_EABORTED) {
@@ -184,7 +197,12 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--steps", o->steps, "Total env steps of the run (after action repeat)")->required()->check(CLI::PositiveNumber);
   cmd->add_option("--out", o->out, "Run directory")->required();
   cmd->add_option("--seed", o->seed, "Root seed (default: the config's train.seed)")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--threads", o->threads, "Worker threads")->check(CLI::Range(1, 256))->capture_default_str();
+  cmd->add_option("--threads", o->threads, "Worker threads (per process under mpirun)")->check(CLI::Range(1, 256))->capture_default_str();
+  cmd->add_option("--distributed", o->distributed,
+                  "auto: one run over every process when started by mpirun or srun (train.batch_size / N rows "
+                  "each), one process otherwise; mpi: always MPI; none: never")
+      ->check(CLI::IsMember({"auto", "mpi", "none"}))
+      ->capture_default_str();
   cmd->callback([o] { run_train(*o); });
 }
 

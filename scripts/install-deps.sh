@@ -17,6 +17,8 @@ packages=(
   opencv-doc          # examples/data/*.avi: the built-in natural videos for distractors
   python3             # the ctypes example and the sweep driver (bench/paper/sweep.py)
   parallel            # GNU parallel: the sweep driver's local runs
+  libopenmpi-dev      # Open MPI: data-parallel training over processes (lib/dist; without it, one process)
+  openmpi-bin         # mpirun: the 2-process tests
   abigail-tools       # abidw/abidiff: the ABI check against tests/abi/libdenoise.abi
 )
 

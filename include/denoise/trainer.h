@@ -47,10 +47,22 @@ typedef struct dn_trainer_params {
   const char* env_id;               /* Nullable: overrides env.id */
   int64_t seed;                     /* >= 0 overrides train.seed; -1 keeps the config's */
   const char* run_dir;              /* Nullable: no files are written without one */
-  int32_t threads;                  /* worker threads, default 1 */
+  int32_t threads;                  /* worker threads, default 1 (per process in a distributed run) */
+  /* Since 0.8. Nullable: how the run finds its peer processes. NULL or "none": one process. "mpi":
+   * MPI_COMM_WORLD (the process must be started by mpirun or srun; one process without a launcher).
+   * "auto" (what `denoise train` passes): "mpi" when an MPI launcher started this process, else "none".
+   * With N processes every trainer call below is collective (all ranks make it, in the same order); the
+   * run is one run of train.batch_size rows per update (batch_size / N per process: it must divide), env
+   * steps count over all processes, rank 0 writes the run directory's config, metrics, plots and
+   * checkpoints (RUN must be on a filesystem every process shares) and progress is called on rank 0
+   * only. Same N and threads per process: same bytes. A build without MPI answers "mpi" with DN_EINVAL.
+   * After an error in a distributed run, end the process: the others wait in their next collective until
+   * the launcher ends the job (this process then skips MPI's orderly shutdown). */
+  const char* distributed;
 } dn_trainer_params;
 
-/* Defaults: preset "quick" (the CLI's default; "paper" before 0.3), everything else NULL/0, seed -1, threads 1. */
+/* Defaults: preset "quick" (the CLI's default; "paper" before 0.3), everything else NULL/0, seed -1, threads 1,
+ * distributed NULL (one process). */
 /* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a
  * size of an older release gets that release's fields. Errors: DN_EINVAL (NULL), DN_EVERSION (a size
  * no release had). dn_trainer_params_init(params) passes the caller's sizeof (since 0.7: denoise.h, "Struct sizes"). */
@@ -82,6 +94,11 @@ DN_API dn_status dn_trainer_save(dn_trainer* trainer);
 /* Env steps taken so far (after action repeat), and whether the trainer resumed a checkpoint. */
 DN_API int64_t dn_trainer_env_steps(const dn_trainer* trainer);
 DN_API int32_t dn_trainer_resumed(const dn_trainer* trainer);
+
+/* Since 0.8: this process's rank (0 .. processes - 1) and the run's process count (1 without MPI; 0 and 0 for
+ * NULL). Rank 0 is the one that writes and reports. */
+DN_API int32_t dn_trainer_rank(const dn_trainer* trainer);
+DN_API int32_t dn_trainer_processes(const dn_trainer* trainer);
 
 /* Metrics of the last logged step (empty before the first). Borrowed; see dn_metrics. */
 DN_API const dn_metrics* dn_trainer_last_metrics(const dn_trainer* trainer);

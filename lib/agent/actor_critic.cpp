@@ -128,7 +128,7 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const float* start_features
     const Var actor_loss = -nn::mean(weights * objective);
     actor_opt_->zero_grad();
     tape.backward(actor_loss);
-    terms.actor_grad_norm = nn::clip_grad_norm(actor_->parameters(), config_.grad_clip);
+    terms.actor_grad_norm = nn::clip_grad_norm(actor_->parameters(), config_.grad_clip, gradient_sync_);
     actor_opt_->step();
     terms.actor_loss = actor_loss.item();
     terms.imagined_reward = nn::mean(rewards).item();
@@ -147,7 +147,7 @@ PolicyTerms DynamicsBackprop::update(nn::Tape& tape, const float* start_features
   const Var value_loss = nn::mean(tape.constant(weight_copy) * nn::square(v - tape.constant(return_copy))) * 0.5f;
   value_opt_->zero_grad();
   tape.backward(value_loss);
-  terms.value_grad_norm = nn::clip_grad_norm(value_->parameters(), config_.grad_clip);
+  terms.value_grad_norm = nn::clip_grad_norm(value_->parameters(), config_.grad_clip, gradient_sync_);
   value_opt_->step();
   terms.value_loss = value_loss.item();
   return terms;

@@ -24,6 +24,10 @@ class LatentSac final : public PolicyLearner {
     return sac_.parameter_groups();
   }
   std::vector<std::pair<std::string, nn::Adam*>> optimizers() override { return sac_.optimizers(); }
+  void set_gradient_sync(nn::GradientSync* sync) override {
+    gradient_sync_ = sync;
+    sac_.set_gradient_sync(sync);
+  }
 
   const Sac& sac() const { return sac_; }
 

@@ -42,6 +42,13 @@ class PolicyLearner {
   virtual std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const = 0;
   virtual std::vector<std::pair<std::string, nn::Adam*>> optimizers() = 0;
   std::vector<std::pair<std::string, const nn::Adam*>> optimizers() const;
+
+  // Data-parallel training (lib/dist): every optimiser step first averages its gradients over the
+  // processes through `sync` (not owned; null, the default: one process).
+  virtual void set_gradient_sync(nn::GradientSync* sync) { gradient_sync_ = sync; }
+
+ protected:
+  nn::GradientSync* gradient_sync_ = nullptr;
 };
 
 struct PolicyConfig;

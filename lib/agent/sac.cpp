@@ -29,8 +29,8 @@ double mean_of(Var x) {
 }
 
 // clip_grad_norm with max_norm 0 would zero the gradients: 0 means "measure only" here.
-double clip_or_measure(std::span<nn::Parameter* const> params, double max_norm) {
-  return nn::clip_grad_norm(params, max_norm > 0 ? max_norm : std::numeric_limits<double>::infinity());
+double clip_or_measure(std::span<nn::Parameter* const> params, double max_norm, nn::GradientSync* sync) {
+  return nn::clip_grad_norm(params, max_norm > 0 ? max_norm : std::numeric_limits<double>::infinity(), sync);
 }
 
 // An MLP initialised as config.init asks. With orthogonal init the PyTorch-default draws would be thrown
@@ -244,7 +244,7 @@ SacTerms Sac::update(nn::Tape& tape, const Transitions& batch, Rng& rng) {
     q1_opt_->zero_grad();
     q2_opt_->zero_grad();
     tape.backward(q_loss);
-    terms.q_grad_norm = clip_or_measure(q_params_, c.q_grad_clip);
+    terms.q_grad_norm = clip_or_measure(q_params_, c.q_grad_clip, gradient_sync_);
     q1_opt_->step();
     q2_opt_->step();
     terms.q_loss = q_loss.item();
@@ -259,7 +259,7 @@ SacTerms Sac::update(nn::Tape& tape, const Transitions& batch, Rng& rng) {
       const Var actor_loss = nn::mean(log_pi * alpha - q_pi);
       actor_opt_->zero_grad();
       tape.backward(actor_loss);
-      terms.actor_grad_norm = clip_or_measure(actor_opt_->parameters(), c.actor_grad_clip);
+      terms.actor_grad_norm = clip_or_measure(actor_opt_->parameters(), c.actor_grad_clip, gradient_sync_);
       actor_opt_->step();
       terms.actor_loss = actor_loss.item();
     }
@@ -270,7 +270,7 @@ SacTerms Sac::update(nn::Tape& tape, const Transitions& batch, Rng& rng) {
                                                       : nn::mean(nn::exp(log_alpha) * -entropy_gap);
     alpha_opt_->zero_grad();
     tape.backward(alpha_loss);
-    clip_or_measure(alpha_opt_->parameters(), c.alpha_grad_clip);
+    clip_or_measure(alpha_opt_->parameters(), c.alpha_grad_clip, gradient_sync_);
     alpha_opt_->step();
     terms.alpha_loss = alpha_loss.item();
   }

@@ -148,6 +148,8 @@ class Sac {
   int64_t steps() const { return steps_; }
   const nn::Adam& q_optimizer() const { return *q1_opt_; }  // steps once per update
   void set_steps(int64_t steps) { steps_ = steps; }
+  // Data-parallel training: gradients averaged over the processes before every clip (not owned).
+  void set_gradient_sync(nn::GradientSync* sync) { gradient_sync_ = sync; }
 
   double alpha() const;             // exp(log alpha) now
   double target_entropy() const { return target_entropy_; }  // the resolved H (config NaN: -A)
@@ -168,6 +170,7 @@ class Sac {
   std::unique_ptr<nn::Adam> actor_opt_, q1_opt_, q2_opt_, alpha_opt_;
   std::vector<nn::Parameter*> q_params_;  // of both Q nets
   int64_t steps_ = 0;
+  nn::GradientSync* gradient_sync_ = nullptr;
 };
 
 // Fills a [rows, cols] weight as torch.nn.init.orthogonal_ (gain 1): rows x cols standard normals in

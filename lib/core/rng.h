@@ -110,11 +110,23 @@ class Rng {
   }
   static constexpr size_t kSavedWords = 6;
 
+  // Data-parallel training (lib/dist): this process holds rows [begin, begin + count) of every global
+  // batch of `rows` rows. A draw for a tensor made of whole local batches (nn::standard_normal: row r of
+  // its leading dimension is row r % count of local batch r / count) then draws the global batches and
+  // keeps this process's rows, so N processes together see the noise of one process's whole batch.
+  // rows = 0 (the default): no shard. Not part of the saved state: the trainer sets it.
+  struct BatchShard {
+    int64_t rows = 0, begin = 0, count = 0;
+  };
+  void set_batch_shard(const BatchShard& shard) { shard_ = shard; }
+  const BatchShard& batch_shard() const { return shard_; }
+
  private:
   static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
   std::array<uint64_t, 4> state_{};
   bool has_spare_normal_ = false;
   double spare_normal_ = 0.0;
+  BatchShard shard_{};
 };
 
 }  // namespace dn

@@ -101,7 +101,12 @@ class WorldModelFamily {
   virtual std::vector<std::pair<std::string, nn::Adam*>> optimizers() = 0;
   std::vector<std::pair<std::string, const nn::Adam*>> optimizers() const;
 
+  // Data-parallel training (lib/dist): every optimiser step first averages its gradients over the
+  // processes through `sync` (not owned; null, the default: one process).
+  void set_gradient_sync(nn::GradientSync* sync) { gradient_sync_ = sync; }
+
  protected:
+  nn::GradientSync* gradient_sync_ = nullptr;
   // For decode and decode_view: feature rows [count, feature_size()] in chunks on a tape of its own;
   // image_of(rows) gives the chunk's images [n, C, S, S] (C = 3, or 1 for a gray image written to all
   // three channels) and the offset added before x 255 (model_output_to_frames).

@@ -50,7 +50,7 @@ ModelStep RssmFamily::step(nn::Tape& tape, const SequenceBatch& batch, Rng& rng,
   ModelStep out;
   if (update) {
     tape.backward(r.loss);
-    out.grad_norm = nn::clip_grad_norm(model_.parameters(), grad_clip_);
+    out.grad_norm = nn::clip_grad_norm(model_.parameters(), grad_clip_, gradient_sync_);
     optimizer_.step();
   }
   const LossTerms& t = r.terms;

@@ -113,7 +113,7 @@ ModelStep TiaFamily::step(nn::Tape& tape, const SequenceBatch& batch, Rng& rng, 
       const Var in = adversary_tape_.constant(nn::Shape{N, fd.shape()[1]}, std::span<const float>(fd.data(), fd.numel()));
       const Var target = adversary_tape_.constant(nn::Shape{N, 1}, batch.rewards);
       adversary_tape_.backward(unit_gaussian_nll(net_.adversarial_reward(in), target, N, 1).value);
-      nn::clip_grad_norm(adversary_params_, grad_clip_);
+      nn::clip_grad_norm(adversary_params_, grad_clip_, gradient_sync_);
       adversary_opt_.step();
     }
 
@@ -144,7 +144,7 @@ ModelStep TiaFamily::step(nn::Tape& tape, const SequenceBatch& batch, Rng& rng, 
     }
     double sq = 0;
     for (auto* group : {&task_params_, &distractor_params_, &decode_params_}) {
-      const double norm = nn::clip_grad_norm(*group, grad_clip_);
+      const double norm = nn::clip_grad_norm(*group, grad_clip_, gradient_sync_);
       sq += norm * norm;
     }
     out.grad_norm = std::sqrt(sq);

@@ -98,7 +98,8 @@ void Adam::import_state(const std::string& prefix, const std::map<std::string, T
   steps_ = steps;
 }
 
-double clip_grad_norm(std::span<Parameter* const> params, double max_norm) {
+double clip_grad_norm(std::span<Parameter* const> params, double max_norm, GradientSync* sync) {
+  if (sync) sync->average(params);
   // The squares are summed in fixed chunks of every gradient (8 running sums each, combined in order),
   // and the chunks' sums in order: the same bits for any thread count, and the long gradients' chunks
   // spread over the threads.

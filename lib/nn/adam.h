@@ -48,8 +48,18 @@ class Adam {
   int64_t steps_ = 0;
 };
 
+// Data-parallel training (lib/dist): replaces every gradient of `params` by its mean over the processes,
+// the same bits on every process. Called once per optimiser step, before clipping, over that optimiser's
+// parameters (one fused exchange, not one per tensor).
+class GradientSync {
+ public:
+  virtual ~GradientSync() = default;
+  virtual void average(std::span<Parameter* const> params) = 0;
+};
+
 // Scales all grads so their joint L2 norm is at most max_norm (torch.nn.utils.clip_grad_norm_, with its
-// 1e-6 in the denominator). Returns the norm before clipping.
-double clip_grad_norm(std::span<Parameter* const> params, double max_norm);
+// 1e-6 in the denominator). Returns the norm before clipping. With a sync, the gradients are first
+// averaged over the processes (sync->average): every optimiser step of a learner goes through here.
+double clip_grad_norm(std::span<Parameter* const> params, double max_norm, GradientSync* sync = nullptr);
 
 }  // namespace dn::nn

@@ -2,6 +2,9 @@
 
 #include <cmath>
 #include <numbers>
+#include <string>
+
+#include "core/error.h"
 
 namespace dn::nn {
 
@@ -13,7 +16,23 @@ const float kLog2 = static_cast<float>(std::numbers::ln2);
 Var standard_normal(Tape& tape, const Shape& shape, Rng& rng) {
   const Var eps = tape.full(shape, 0.0f);
   float* v = tape.node(eps.id).value;
-  for (int64_t i = 0; i < shape.numel(); ++i) v[i] = static_cast<float>(rng.normal());
+  const Rng::BatchShard& shard = rng.batch_shard();
+  if (shard.rows == 0) {
+    for (int64_t i = 0; i < shape.numel(); ++i) v[i] = static_cast<float>(rng.normal());
+    return eps;
+  }
+  // A sharded batch: draw every global row of each local batch in order, keep this process's.
+  const int64_t rows = shape.rank() == 0 ? 1 : shape[0];
+  if (rows % shard.count != 0)
+    fail(DN_ESTATE, "a sharded noise draw of " + std::to_string(rows) + " rows is not whole batches of " +
+                        std::to_string(shard.count));
+  const int64_t width = rows == 0 ? 0 : shape.numel() / rows;
+  const int64_t before = shard.begin * width, after = (shard.rows - shard.begin - shard.count) * width;
+  for (int64_t b = 0; b < rows / shard.count; ++b) {
+    for (int64_t i = 0; i < before; ++i) rng.normal();
+    for (int64_t i = 0; i < shard.count * width; ++i) *v++ = static_cast<float>(rng.normal());
+    for (int64_t i = 0; i < after; ++i) rng.normal();
+  }
   return eps;
 }
 

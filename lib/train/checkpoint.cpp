@@ -171,6 +171,13 @@ void write_checkpoint(const std::string& run_dir, const Networks& nets, const Co
                 {"rng", words_to_json(s.rng_words)},
                 {"env_random_state", words_to_json(s.env_random_state)},
                 {"metrics_lines", s.metrics_lines}};
+  if (s.processes != 1) {
+    state["processes"] = s.processes;
+    json ranks = json::array();
+    for (const RankState& r : s.ranks)
+      ranks.push_back({{"rng", words_to_json(r.rng_words)}, {"env_random_state", words_to_json(r.env_random_state)}});
+    state["ranks"] = ranks;
+  }
   write_file((tmp / "state.json").string(), state.dump(2) + "\n");
   write_file((tmp / "config.toml").string(), config.to_toml());
   for (const char* f : {"model.safetensors", "optim.safetensors", "state.json", "config.toml"}) fsync_path((tmp / f).string(), false);
@@ -230,6 +237,8 @@ CheckpointState read_checkpoint_state(const std::string& dir) {
   s.last_train = count("last_train", -1);
   s.last_test = count("last_test", -1);
   s.metrics_lines = count("metrics_lines", -1, true);  // absent before 0.7
+  s.processes = count("processes", 1, true);             // absent before 0.8 and in one-process runs
+  if (s.processes < 1 || s.processes > 65536) fail(DN_EFORMAT, where + "state.json: processes is out of range");
   for (const auto& [key, words] : {std::pair{"rng", &s.rng_words}, std::pair{"env_random_state", &s.env_random_state}}) {
     const auto it = state.find(key);
     if (it == state.end()) fail(DN_EFORMAT, where + "state.json has no " + key);
@@ -237,6 +246,20 @@ CheckpointState read_checkpoint_state(const std::string& dir) {
       *words = words_from_json(*it, key);
     } catch (const Error& e) {
       fail(DN_EFORMAT, where + e.what());
+    }
+  }
+  if (s.processes > 1) {
+    const auto it = state.find("ranks");
+    if (it == state.end() || !it->is_array() || static_cast<int64_t>(it->size()) != s.processes - 1)
+      fail(DN_EFORMAT, where + "state.json: ranks does not hold the states of ranks 1 .. " + std::to_string(s.processes - 1));
+    for (const json& r : *it) {
+      if (!r.is_object() || !r.contains("rng") || !r.contains("env_random_state"))
+        fail(DN_EFORMAT, where + "state.json: a rank's state has no rng or env_random_state");
+      try {
+        s.ranks.push_back({words_from_json(r["rng"], "rng"), words_from_json(r["env_random_state"], "env_random_state")});
+      } catch (const Error& e) {
+        fail(DN_EFORMAT, where + e.what());
+      }
     }
   }
   return s;
@@ -254,10 +277,11 @@ CheckpointState read_checkpoint(const std::string& dir, Networks& nets) {
   return s;
 }
 
-std::string episode_path(const std::string& run_dir, int64_t index) {
+std::string episode_path(const std::string& run_dir, int64_t index, int rank) {
   char name[48];
   std::snprintf(name, sizeof name, "episode-%06lld.safetensors", static_cast<long long>(index));
-  return (fs::path(run_dir) / "replay" / name).string();
+  const fs::path replay = fs::path(run_dir) / "replay";
+  return (rank == 0 ? replay / name : replay / ("rank-" + std::to_string(rank)) / name).string();
 }
 
 void save_episode(const std::string& path, const ReplayBuffer::Episode& e, const envs::EnvInfo& info, bool states) {

@@ -100,32 +100,40 @@ EvalResult run_test_episodes(const Config& config, const Networks& nets, const E
   EvalResult r;
   r.returns.resize(static_cast<size_t>(o.episodes));
   if (o.random_baseline) r.random_returns.resize(static_cast<size_t>(o.episodes));
+  if (o.shards < 1 || o.shard < 0 || o.shard >= o.shards) fail(DN_EINVAL, "evaluate: bad episode shard");
+  // This process's episodes: shard, shard + shards, ... (all of them without shards).
+  const int mine = (o.episodes - o.shard + o.shards - 1) / o.shards;
   std::atomic<int> next{0};
   std::mutex mutex;
   std::exception_ptr failure;
   auto worker = [&] {
     const int saved = nn::num_threads();
     nn::set_num_threads(1);  // acting is one frame at a time; results then do not depend on the worker count
-    for (int e = next++; e < o.episodes; e = next++) {
+    for (int k = next++; k < mine; k = next++) {
+      const int e = o.shard + k * o.shards;
       try {
         r.returns[static_cast<size_t>(e)] = play_agent_episode(config, nets, o, e);
         if (o.random_baseline) r.random_returns[static_cast<size_t>(e)] = play_random_episode(config, o, e);
       } catch (...) {
         const std::lock_guard lock(mutex);
         if (!failure) failure = std::current_exception();
-        next = o.episodes;  // the others stop after their current episode
+        next = mine;  // the others stop after their current episode
       }
     }
     nn::set_num_threads(saved);
   };
   std::vector<std::thread> pool;
-  for (int t = 1; t < std::min(o.threads, o.episodes); ++t) pool.emplace_back(worker);
+  for (int t = 1; t < std::min(o.threads, mine); ++t) pool.emplace_back(worker);
   worker();
   for (auto& t : pool) t.join();
   if (failure) std::rethrow_exception(failure);
-  mean_and_stddev(r.returns, r.mean, r.stddev);
-  if (o.random_baseline) mean_and_stddev(r.random_returns, r.random_mean, r.random_stddev);
+  summarize(r);
   return r;
+}
+
+void summarize(EvalResult& r) {
+  mean_and_stddev(r.returns, r.mean, r.stddev);
+  if (!r.random_returns.empty()) mean_and_stddev(r.random_returns, r.random_mean, r.random_stddev);
 }
 
 }  // namespace dn::train

@@ -32,7 +32,13 @@ struct EvalOptions {
   // the episode: calls for different episodes may run concurrently, those of one episode in order.
   // Never called for an agent that acts on the env's state (its episodes render nothing).
   std::function<void(int episode, const uint8_t* frame)> on_frame;
+  // A multi-process evaluation: this process plays episodes e with e % shards == shard only; the others'
+  // returns are 0 here (the trainer sums the processes' results, then summarize()).
+  int shard = 0, shards = 1;
 };
+
+// mean and stddev (population, as numpy's std) of the returns and random returns.
+void summarize(EvalResult& result);
 
 // Play options.episodes test episodes of `config`'s env (env.id, env.action_repeat) with the networks,
 // which are only read. Throws DN_EINVAL for episodes or threads < 1; rethrows a worker's error.

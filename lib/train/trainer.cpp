@@ -1,5 +1,6 @@
 #include "train/trainer.h"
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -36,7 +37,12 @@ void to_model_batch(const ReplayBatch& replay, int image_size, model::SequenceBa
   out.rewards = replay.rewards;
 }
 
-Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
+uint64_t Trainer::stream_seed(RunStream stream) const {
+  const uint64_t seed = derive_seed(settings_.train.seed, static_cast<uint64_t>(stream));
+  return comm_->rank() == 0 ? seed : derive_seed(seed, static_cast<uint64_t>(comm_->rank()));  // rank 0: as one process
+}
+
+Trainer::Trainer(const Config& config, const std::string& run_dir, int threads, dist::Launch launch)
     : config_(config),
       run_dir_(run_dir),
       threads_(threads),
@@ -45,34 +51,55 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads)
   config_.validate();
   settings_ = run_settings(config_);
   if (threads < 1) fail(DN_EINVAL, "threads must be >= 1");
+  comm_ = dist::connect(launch);
+  batch_rows_ = static_cast<int>(dist::rank_rows(settings_.train.batch_size, comm_->rank(), comm_->size(), "train.batch_size").count);
   nn::set_num_threads(threads);
   // Intermediate gradients are recycled during backward (parameter gradients are bitwise the same):
   // it lowers peak memory by about a quarter (bench train).
   tape_.set_release_grads(true);
   const uint64_t root = settings_.train.seed;
-  env_ = make_run_env(settings_, derive_seed(root, static_cast<uint64_t>(RunStream::CollectEnv)), EpisodeUse::Train);
+  env_ = make_run_env(settings_, stream_seed(RunStream::CollectEnv), EpisodeUse::Train);
   info_ = env_->info();
   nets_ = std::make_unique<Networks>(config_, info_.action_dim, info_.obs_height, info_.state_dim);
   on_state_ = nets_->acts_on_state();
   // Without a world model the replay's records are the env's states (float32 bytes), not frames.
   replay_ = on_state_ ? ReplayBuffer(1, info_.state_dim * static_cast<int>(sizeof(float)), 1, info_.action_dim)
                       : ReplayBuffer(info_.obs_height, info_.obs_width, info_.obs_channels, info_.action_dim);
-  replay_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::Replay)));
-  explore_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::Exploration)));
+  replay_rng_.reseed(stream_seed(RunStream::Replay));
+  explore_rng_.reseed(stream_seed(RunStream::Exploration));
+  // The same noise stream on every rank: each keeps its rows of the one-process batch's draws.
   noise_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::TrainNoise)));
+  if (comm_->size() > 1) {
+    const dist::RowRange rows = dist::rank_rows(settings_.train.batch_size, comm_->rank(), comm_->size(), "train.batch_size");
+    noise_rng_.set_batch_shard({settings_.train.batch_size, rows.begin, rows.count});
+    sync_ = std::make_unique<dist::AveragingSync>(comm_);
+    if (nets_->model) nets_->model->set_gradient_sync(sync_.get());
+    nets_->policy->set_gradient_sync(sync_.get());
+  }
   obs_.resize(on_state_ ? static_cast<size_t>(replay_.frame_bytes()) : env_->observation_size());
   reset_acting();
 
   if (!run_dir_.empty()) {
     std::error_code ec;
-    fs::create_directories(fs::path(run_dir_) / "replay", ec);
-    if (ec) fail(DN_EIO, "cannot create run directory " + run_dir_ + ": " + ec.message());
-    lock_ = RunDirLock(run_dir_);
-    const std::string latest = latest_checkpoint(run_dir_);
-    if (!latest.empty()) {
-      load_checkpoint(latest);
+    // Rank r > 0 keeps its replay shard (and its lock) in RUN/replay/rank-R/.
+    const fs::path own = fs::path(episode_path(run_dir_, 0, comm_->rank())).parent_path();
+    fs::create_directories(own, ec);
+    if (ec) fail(DN_EIO, "cannot create run directory " + own.string() + ": " + ec.message());
+    lock_ = RunDirLock(comm_->rank() == 0 ? run_dir_ : own.string());
+    // Rank 0's `latest` names the checkpoint of every rank (its directory name is its env-step count).
+    std::array<int64_t, 1> checkpoint{-1};
+    if (comm_->rank() == 0)
+      if (const std::string latest = latest_checkpoint(run_dir_); !latest.empty())
+        checkpoint[0] = std::stoll(fs::path(latest).filename().string());
+    comm_->max(checkpoint);
+    if (checkpoint[0] >= 0) {
+      const fs::path latest = fs::path(run_dir_) / "ckpt" / std::to_string(checkpoint[0]);
+      if (!fs::exists(latest / "state.json", ec))
+        fail(DN_EIO, "rank " + std::to_string(comm_->rank()) + " does not see " + latest.string() +
+                         ": the run directory must be on a filesystem every process shares");
+      load_checkpoint(latest.string());
       resumed_ = true;
-    } else {
+    } else if (comm_->rank() == 0) {
       write_file_atomic((fs::path(run_dir_) / "config.toml").string(), config_.to_toml());
     }
   }
@@ -126,7 +153,8 @@ void accumulate(Metrics& sum, const model::Metrics& add) {
 void Trainer::train_round(Metrics& metrics) {
   const auto start = std::chrono::steady_clock::now();
   const int64_t iterations = settings_.train.iterations;
-  const int B = settings_.train.batch_size, L = settings_.train.chunk_length, augment_shift = settings_.train.augment_shift;
+  // With N processes each trains on its B / N rows of every batch (the gradients are averaged).
+  const int B = batch_rows_, L = settings_.train.chunk_length, augment_shift = settings_.train.augment_shift;
   Metrics model_sum, policy_sum;
   double model_grad_norm_sum = 0;
   for (int64_t it = 0; it < iterations; ++it) {
@@ -165,9 +193,12 @@ void Trainer::train_round(Metrics& metrics) {
   }
   const double seconds = seconds_since(start);
   const double n = static_cast<double>(iterations);
-  for (const auto& [name, v] : model_sum) metrics.push_back({"train/" + name, v / n});
-  for (const auto& [name, v] : policy_sum) metrics.push_back({"train/" + name, v / n});
-  if (!on_state_) metrics.push_back({"train/grad_norm/model", model_grad_norm_sum / n});
+  Metrics terms;
+  for (const auto& [name, v] : model_sum) terms.push_back({"train/" + name, v / n});
+  for (const auto& [name, v] : policy_sum) terms.push_back({"train/" + name, v / n});
+  if (!on_state_) terms.push_back({"train/grad_norm/model", model_grad_norm_sum / n});
+  average_over_ranks(terms);  // each rank's terms are means over its rows: their mean is the batch's
+  metrics.insert(metrics.end(), terms.begin(), terms.end());
   metrics.insert(metrics.end(), {{"train/updates", static_cast<double>(updates_)},
                                  {"train/updates_per_s", n / seconds}});
 }
@@ -180,11 +211,58 @@ EvalResult Trainer::evaluate(int episodes, uint64_t seed, agent::ActionMode mode
   o.mode = mode;
   o.threads = threads_;
   o.on_frame = on_frame;
-  return run_test_episodes(config_, *nets_, o);
+  o.shard = comm_->rank();
+  o.shards = comm_->size();
+  EvalResult r = run_test_episodes(config_, *nets_, o);
+  if (comm_->size() > 1) {
+    comm_->sum(r.returns);  // each episode's return from the rank that played it, 0 from the others
+    summarize(r);
+  }
+  return r;
+}
+
+void Trainer::average_over_ranks(Metrics& metrics) {
+  if (comm_->size() == 1) return;
+  std::vector<double> values;
+  for (const auto& [name, v] : metrics) values.push_back(v);
+  comm_->sum(values);
+  for (size_t i = 0; i < values.size(); ++i) metrics[i].second = values[i] / comm_->size();
+}
+
+uint64_t Trainer::parameter_hash() const {
+  uint64_t h = 0xcbf29ce484222325ull;  // FNV-1a over 64-bit words, then the tail bytes
+  for (const auto& [name, tensor] : nets_->parameter_tensors()) {
+    const auto* bytes = reinterpret_cast<const uint8_t*>(tensor->data());
+    const size_t n = static_cast<size_t>(tensor->numel()) * sizeof(float);
+    size_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+      uint64_t w;
+      std::memcpy(&w, bytes + i, 8);
+      h = (h ^ w) * 0x100000001b3ull;
+    }
+    for (; i < n; ++i) h = (h ^ bytes[i]) * 0x100000001b3ull;
+  }
+  return h;
+}
+
+void Trainer::check_parameters_agree() {
+  if (comm_->size() == 1) return;
+  const uint64_t mine = parameter_hash();
+  const std::vector<uint8_t> all = comm_->all_gather(&mine, sizeof(mine));
+  for (int r = 1; r < comm_->size(); ++r) {
+    uint64_t theirs;
+    std::memcpy(&theirs, all.data() + static_cast<size_t>(r) * sizeof(theirs), sizeof(theirs));
+    uint64_t first;
+    std::memcpy(&first, all.data(), sizeof(first));
+    if (theirs != first)
+      fail(DN_ESTATE, "the parameters of rank " + std::to_string(r) + " differ from rank 0's after " + std::to_string(updates_) +
+                          " updates (every rank must run the same build with the same threads per rank): the run stops");
+  }
 }
 
 void Trainer::test_round(Metrics& metrics) {
   const auto start = std::chrono::steady_clock::now();
+  check_parameters_agree();
   const EvalResult r = evaluate(settings_.test.episodes, derive_seed(settings_.test.seed, static_cast<uint64_t>(test_rounds_)),
                                 test_mode());
   ++test_rounds_;
@@ -195,7 +273,7 @@ void Trainer::test_round(Metrics& metrics) {
   }
   metrics.insert(metrics.end(), {{"eval/return_mean", r.mean}, {"eval/return_std", r.stddev}, {"eval/return_min", lo},
                                  {"eval/return_max", hi}, {"eval/episodes", static_cast<double>(r.returns.size())}});
-  if (!on_state_ && has_region_eval(settings_)) {
+  if (!on_state_ && has_region_eval(settings_) && comm_->rank() == 0) {  // rank 0 alone logs
     // The same 100 random-action frames every round (made once from the test seed): does the model
     // reconstruct the agent, and does x hold it (the signal decode)?
     const uint64_t seed = region_eval_seed(settings_);
@@ -205,7 +283,7 @@ void Trainer::test_round(Metrics& metrics) {
     if (e.signal_foreground) metrics.push_back({"eval/region_mse/signal_foreground", *e.signal_foreground});
     if (e.noise_background) metrics.push_back({"eval/region_mse/noise_background", *e.noise_background});
   }
-  analysis::write_run_plot(run_dir_, static_cast<double>(env_steps_), metrics);  // RUN/plot.png; never throws
+  if (comm_->rank() == 0) analysis::write_run_plot(run_dir_, static_cast<double>(env_steps_), metrics);  // never throws
   time_.test += seconds_since(start);
 }
 
@@ -229,11 +307,13 @@ void Trainer::agent_step() {
   const auto stepped = std::chrono::steady_clock::now();
   time_.env += std::chrono::duration<double>(stepped - acted).count();
   replay_.add_step(action.data(), static_cast<float>(out.reward), obs_.data());
-  env_steps_ += out.control_steps;  // env steps count after the action repeat, as the paper does
+  // Env steps count after the action repeat, as the paper does, over all ranks (they step in lockstep).
+  env_steps_ += static_cast<int64_t>(out.control_steps) * comm_->size();
   episode_return_ += out.reward;
   if (out.truncated || out.terminated) {
     replay_.end_episode();
-    if (!run_dir_.empty()) save_episode(episode_path(run_dir_, episodes_), replay_.episodes().back(), info_, on_state_);
+    if (!run_dir_.empty())
+      save_episode(episode_path(run_dir_, episodes_, comm_->rank()), replay_.episodes().back(), info_, on_state_);
     ++episodes_;
   }
   time_.replay += seconds_since(stepped);
@@ -247,8 +327,12 @@ bool is_time_split(const std::string& line) { return line.find("\"time/wall_s\""
 
 void Trainer::log(const Metrics& metrics) {
   last_metrics_ = metrics;
-  if (run_dir_.empty()) return;
   const std::string line = metrics_to_json(metrics);
+  if (run_dir_.empty()) return;
+  if (comm_->rank() != 0) {  // rank 0 writes the run's metrics; every rank counts them (checkpoints)
+    if (!is_time_split(line)) ++metrics_lines_;
+    return;
+  }
   std::ofstream out(fs::path(run_dir_) / "metrics.jsonl", std::ios::app);
   out << line << "\n";
   if (!out) fail(DN_EIO, "cannot append to " + (fs::path(run_dir_) / "metrics.jsonl").string());
@@ -284,7 +368,10 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
     if (!env_->episode_running()) {
       // Episode boundary: the only place where the run stops and checkpoints, so a resumed run
       // continues exactly where this one left off.
-      if (stopping || (stop && stop->load())) {
+      // Every rank stops where any asks to: the ranks agree at every episode boundary.
+      std::array<int64_t, 1> stop_here{stopping || (stop && stop->load()) ? 1 : 0};
+      comm_->max(stop_here);
+      if (stop_here[0]) {
         if (!run_dir_.empty()) save_checkpoint();
         return finish_run(false, seconds_since(start), progress);
       }
@@ -309,17 +396,20 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
     if (!metrics.empty()) {
       metrics.insert(metrics.begin(), {"env_steps", static_cast<double>(env_steps_)});
       log(metrics);
-      if (progress && !progress(metrics)) stopping = true;
+      if (progress && comm_->rank() == 0 && !progress(metrics)) stopping = true;
     }
     agent_step();
     if (!env_->episode_running()) {
+      // The ranks end their episodes together: the mean return of their N episodes.
+      Metrics returns{{"episode/return", episode_return_}};
+      average_over_ranks(returns);
       Metrics episode{{"env_steps", static_cast<double>(env_steps_)},
-                      {"episode/return", episode_return_},
+                      {"episode/return", returns[0].second},
                       {"episode/length", static_cast<double>(info_.max_episode_steps)},
-                      {"episode/count", static_cast<double>(episodes_)},
+                      {"episode/count", static_cast<double>(episodes_ * comm_->size())},
                       {"fps/collect", static_cast<double>(env_steps_) / std::max(collect_seconds_, 1e-9)}};
       log(episode);
-      if (progress && !progress(episode)) stopping = true;
+      if (progress && comm_->rank() == 0 && !progress(episode)) stopping = true;
     }
     if (stop && stop->load()) stopping = true;
   }
@@ -343,8 +433,13 @@ bool Trainer::finish_run(bool finished, double wall, const ProgressFn& progress)
   const double denom = std::max(wall, 1e-9);
   for (const auto& [name, s] : parts) m.push_back({std::string("time/frac/") + name, s / denom});
   m.push_back({"time/frac/other", std::max(0.0, wall - accounted) / denom});
+  if (sync_) {
+    // Inside model_update and policy_update: the gradient exchange (packing and MPI_Allreduce).
+    m.push_back({"time/allreduce_s", sync_->seconds()});
+    m.push_back({"processes", static_cast<double>(comm_->size())});
+  }
   log(m);
-  if (progress) progress(m);  // the run is over: its answer no longer matters
+  if (progress && comm_->rank() == 0) progress(m);  // the run is over: its answer no longer matters
   return finished;
 }
 
@@ -364,7 +459,23 @@ void Trainer::save_checkpoint() {
   noise_rng_.save(s.rng_words);
   s.env_random_state = env_->save_random_state();
   s.metrics_lines = metrics_lines_;
-  write_checkpoint(run_dir_, *nets_, config_, s);
+  s.processes = comm_->size();
+  if (comm_->size() > 1) {
+    // Rank 0 writes the one checkpoint, with every rank's streams and collection env (their words).
+    std::vector<uint64_t> words{s.rng_words.size()};
+    words.insert(words.end(), s.rng_words.begin(), s.rng_words.end());
+    words.insert(words.end(), s.env_random_state.begin(), s.env_random_state.end());
+    std::vector<uint8_t> bytes(words.size() * sizeof(uint64_t));
+    std::memcpy(bytes.data(), words.data(), bytes.size());
+    const auto all = comm_->gather(bytes);
+    for (size_t r = 1; r < all.size(); ++r) {
+      std::vector<uint64_t> w(all[r].size() / sizeof(uint64_t));
+      std::memcpy(w.data(), all[r].data(), w.size() * sizeof(uint64_t));
+      const auto rng_end = w.begin() + 1 + static_cast<std::ptrdiff_t>(w[0]);
+      s.ranks.push_back({std::vector<uint64_t>(w.begin() + 1, rng_end), std::vector<uint64_t>(rng_end, w.end())});
+    }
+  }
+  if (comm_->rank() == 0) write_checkpoint(run_dir_, *nets_, config_, s);
   last_checkpoint_ = env_steps_;
   time_.checkpoint += seconds_since(start);
 }
@@ -379,6 +490,15 @@ void Trainer::load_checkpoint(const std::string& dir) {
                         "\nuse the same settings to resume, or another run directory");
   }
   CheckpointState s = read_checkpoint(dir, *nets_);
+  if (s.processes != comm_->size())
+    fail(DN_EINVAL, "the checkpoint in " + dir + " was made by " + std::to_string(s.processes) + " process" +
+                        (s.processes == 1 ? "" : "es") + ", this run has " + std::to_string(comm_->size()) +
+                        ": resume it with the same count (mpirun -np " + std::to_string(s.processes) + "), or use another run directory");
+  if (comm_->rank() > 0) {
+    const RankState& own = s.ranks[static_cast<size_t>(comm_->rank() - 1)];
+    s.rng_words = own.rng_words;
+    s.env_random_state = own.env_random_state;
+  }
   env_steps_ = s.env_steps;
   updates_ = s.updates;
   episodes_ = s.episodes;
@@ -387,7 +507,7 @@ void Trainer::load_checkpoint(const std::string& dir) {
   last_test_ = s.last_test;
   last_checkpoint_ = s.env_steps;
   if (s.metrics_lines >= 0) {
-    trim_metrics(s.metrics_lines);
+    if (comm_->rank() == 0) trim_metrics(s.metrics_lines);
     metrics_lines_ = s.metrics_lines;
   }
   if (s.rng_words.size() != 3 * Rng::kSavedWords) fail(DN_EFORMAT, "checkpoint " + dir + ": bad RNG state");
@@ -397,7 +517,8 @@ void Trainer::load_checkpoint(const std::string& dir) {
   noise_rng_.load(in);
   env_->load_random_state(s.env_random_state);
   std::vector<ReplayBuffer::Episode> episodes;
-  for (int64_t e = 0; e < episodes_; ++e) episodes.push_back(load_episode(episode_path(run_dir_, e), info_, on_state_));
+  for (int64_t e = 0; e < episodes_; ++e)
+    episodes.push_back(load_episode(episode_path(run_dir_, e, comm_->rank()), info_, on_state_));
   replay_.restore(std::move(episodes));
 }
 

@@ -2,6 +2,17 @@
 // current policy, train the world model and the policy on replayed chunks every train.interval env
 // steps, test every test.interval, checkpoint every checkpoint.interval. Env steps are counted after
 // action repeat, as the paper does.
+//
+// Data-parallel (lib/dist; launch mpi, or auto under mpirun/srun): N processes train one run. Each
+// steps its own collection env (streams derived from the run seed and its rank), keeps its own replay
+// shard (RUN/replay/rank-R/, rank 0's in RUN/replay/) and trains on train.batch_size / N of every batch;
+// gradients are averaged before every clip, and the training noise is the one-process batch's, sliced
+// by rank (Rng::BatchShard), so parameters stay the same bits on every rank (a hash is compared every test
+// round). Env steps count globally (every agent step of the N processes adds N x its env steps), so
+// every interval means what it means in one process. Rank 0 writes config, metrics, plots and the
+// checkpoints (holding every rank's streams); test episodes are spread over the ranks. Every call below is
+// collective: all ranks make it; progress is called on rank 0 only. Episodes must have the same length on
+// every rank (the envs' episodes end only at their time limit).
 #pragma once
 
 #include <atomic>
@@ -13,6 +24,7 @@
 #include <vector>
 
 #include "agent/acting.h"
+#include "dist/communicator.h"
 #include "envs/environment.h"
 #include "model/family.h"
 #include "train/checkpoint.h"
@@ -51,7 +63,7 @@ class Trainer {
  public:
   // run_dir may be empty (nothing is written). An existing run directory with a checkpoint is resumed;
   // a checkpoint whose config differs is refused with DN_EINVAL naming the keys.
-  Trainer(const Config& config, const std::string& run_dir, int threads);
+  Trainer(const Config& config, const std::string& run_dir, int threads, dist::Launch launch = dist::Launch::none);
   ~Trainer();
 
   // Train until total_env_steps (the run's total: a larger value continues a finished run).
@@ -72,6 +84,10 @@ class Trainer {
   const Config& config() const { return config_; }
   const Networks& networks() const { return *nets_; }
   bool resumed() const { return resumed_; }
+  int rank() const { return comm_->rank(); }
+  int processes() const { return comm_->size(); }
+  // A hash of every parameter's bytes (the world model's and the learner's).
+  uint64_t parameter_hash() const;
 
  private:
   void train_round(Metrics& metrics);
@@ -87,11 +103,19 @@ class Trainer {
   // which the resumed run logs again; the time-split records of earlier run calls stay.
   void trim_metrics(int64_t keep_lines);
   void load_checkpoint(const std::string& dir);
+  // Every rank's parameters equal rank 0's, or DN_ESTATE naming the first rank that differs.
+  void check_parameters_agree();
+  // The mean of named values over the ranks (every rank has the same names in the same order).
+  void average_over_ranks(Metrics& metrics);
+  uint64_t stream_seed(RunStream stream) const;  // the rank's seed of a per-rank stream
   // Logs (and passes to `progress`) the time split of this run call; returns `finished`.
   bool finish_run(bool finished, double wall_seconds, const ProgressFn& progress);
 
   Config config_;
   RunSettings settings_;  // config_'s run-level sections, typed
+  std::shared_ptr<dist::Communicator> comm_;
+  std::unique_ptr<dist::AveragingSync> sync_;  // with more than one process
+  int batch_rows_ = 0;  // this rank's rows of every training batch
   std::string run_dir_;
   RunDirLock lock_;  // held while the trainer lives
   int threads_;

@@ -24,7 +24,7 @@
 
 #define STRUCTS(X)                                            \
   X(dn_env_params, 32, 24, 32, 0)                             \
-  X(dn_trainer_params, 80, 80, 0, 0)                          \
+  X(dn_trainer_params, 80, 80, 88, 0)                         \
   X(dn_eval_params, 56, 56, 0, 0)                             \
   X(dn_encode_params, 24, 24, 0, 0)                           \
   X(dn_probe_params, 32, 32, 0, 0)                            \
