@@ -27,3 +27,8 @@ endfunction()
 
 dn_mpi_test(dist_update_test update_equal_test.cpp)
 dn_mpi_test(dist_trainer_test trainer_test.cpp)
+
+# `mpirun -np 2 denoise train`: a rank killed mid-run ends the job in bounded time, the checkpoint loads.
+add_test(NAME dist_kill_rank COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/kill_rank_test.sh $<TARGET_FILE:denoise_cli> ${DENOISE_MPIEXEC}
+                                     ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(dist_kill_rank PROPERTIES ENVIRONMENT "${DENOISE_MPI_ENV}" TIMEOUT 300 PROCESSORS 2)

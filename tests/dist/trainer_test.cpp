@@ -129,3 +129,21 @@ TEST_CASE("a 2-rank checkpoint is refused by another process count, and a batch 
     CHECK(std::string(e.what()).find("train.batch_size = 5 does not divide") != std::string::npos);
   }
 }
+
+TEST_CASE("parameters that differ between the ranks stop the run at the next test round") {
+  auto comm = world();
+  const fs::path dir = fresh_dir("differ");
+  dn::train::Trainer t(debug_config(), dir.string(), 1, dn::dist::Launch::mpi);
+  CHECK(t.run(2000, nullptr));
+  if (comm->rank() == 1) {  // what a rank with another build or thread count would drift into
+    auto& nets = const_cast<dn::train::Networks&>(t.networks());
+    nets.policy->parameter_groups().front().second.front()->value.data()[0] += 1e-3f;
+  }
+  try {
+    t.run(4000, nullptr);
+    FAIL("the run went on with different parameters on the ranks");
+  } catch (const dn::Error& e) {
+    CHECK(e.status() == DN_ESTATE);
+    CHECK(std::string(e.what()).find("the parameters of rank 1 differ from rank 0's") != std::string::npos);
+  }
+}
