@@ -61,8 +61,9 @@ class AveragingSync final : public nn::GradientSync {
  public:
   explicit AveragingSync(std::shared_ptr<Communicator> comm) : comm_(std::move(comm)) {}
   void average(std::span<nn::Parameter* const> params) override;
-  double seconds() const { return seconds_; }  // spent in average() so far (packing and the exchange)
-  int64_t bytes() const { return bytes_; }     // exchanged so far, per process
+  double seconds() const { return seconds_; }  // spent in average() (packing and the exchange)
+  int64_t bytes() const { return bytes_; }     // exchanged, per process
+  void reset_counters() { seconds_ = 0, bytes_ = 0; }
 
  private:
   std::shared_ptr<Communicator> comm_;

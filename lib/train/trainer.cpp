@@ -72,9 +72,10 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads, 
   if (comm_->size() > 1) {
     const dist::RowRange rows = dist::rank_rows(settings_.train.batch_size, comm_->rank(), comm_->size(), "train.batch_size");
     noise_rng_.set_batch_shard({settings_.train.batch_size, rows.begin, rows.count});
-    sync_ = std::make_unique<dist::AveragingSync>(comm_);
-    if (nets_->model) nets_->model->set_gradient_sync(sync_.get());
-    nets_->policy->set_gradient_sync(sync_.get());
+    model_sync_ = std::make_unique<dist::AveragingSync>(comm_);
+    policy_sync_ = std::make_unique<dist::AveragingSync>(comm_);
+    if (nets_->model) nets_->model->set_gradient_sync(model_sync_.get());
+    nets_->policy->set_gradient_sync(policy_sync_.get());
   }
   obs_.resize(on_state_ ? static_cast<size_t>(replay_.frame_bytes()) : env_->observation_size());
   reset_acting();
@@ -363,6 +364,8 @@ bool Trainer::run(int64_t total_env_steps, const ProgressFn& progress, const std
   const int chunk = settings_.train.chunk_length;
   const auto start = std::chrono::steady_clock::now();
   time_ = {};
+  for (auto* sync : {model_sync_.get(), policy_sync_.get()})
+    if (sync) sync->reset_counters();
   bool stopping = false;
   while (env_steps_ < total_env_steps || env_->episode_running()) {
     if (!env_->episode_running()) {
@@ -433,10 +436,14 @@ bool Trainer::finish_run(bool finished, double wall, const ProgressFn& progress)
   const double denom = std::max(wall, 1e-9);
   for (const auto& [name, s] : parts) m.push_back({std::string("time/frac/") + name, s / denom});
   m.push_back({"time/frac/other", std::max(0.0, wall - accounted) / denom});
-  if (sync_) {
-    // Inside model_update and policy_update: the gradient exchange (packing and MPI_Allreduce).
-    m.push_back({"time/allreduce_s", sync_->seconds()});
-    m.push_back({"processes", static_cast<double>(comm_->size())});
+  if (model_sync_) {
+    // Parts of model_update and policy_update: the gradient exchanges (packing and MPI_Allreduce) of
+    // this run call, and their bytes per process.
+    m.push_back({"time/allreduce/model_s", model_sync_->seconds()});
+    m.push_back({"time/allreduce/policy_s", policy_sync_->seconds()});
+    m.push_back({"dist/allreduce_bytes/model", static_cast<double>(model_sync_->bytes())});
+    m.push_back({"dist/allreduce_bytes/policy", static_cast<double>(policy_sync_->bytes())});
+    m.push_back({"dist/processes", static_cast<double>(comm_->size())});
   }
   log(m);
   if (progress && comm_->rank() == 0) progress(m);  // the run is over: its answer no longer matters

@@ -114,7 +114,7 @@ class Trainer {
   Config config_;
   RunSettings settings_;  // config_'s run-level sections, typed
   std::shared_ptr<dist::Communicator> comm_;
-  std::unique_ptr<dist::AveragingSync> sync_;  // with more than one process
+  std::unique_ptr<dist::AveragingSync> model_sync_, policy_sync_;  // with more than one process
   int batch_rows_ = 0;  // this rank's rows of every training batch
   std::string run_dir_;
   RunDirLock lock_;  // held while the trainer lives
