@@ -85,6 +85,7 @@ void AveragingSync::average(std::span<nn::Parameter* const> params) {
     at += p->grad.numel();
   }
   bytes_ += static_cast<int64_t>(total * sizeof(float));
+  ++calls_;
   seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 

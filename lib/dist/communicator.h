@@ -63,13 +63,14 @@ class AveragingSync final : public nn::GradientSync {
   void average(std::span<nn::Parameter* const> params) override;
   double seconds() const { return seconds_; }  // spent in average() (packing and the exchange)
   int64_t bytes() const { return bytes_; }     // exchanged, per process
-  void reset_counters() { seconds_ = 0, bytes_ = 0; }
+  int64_t calls() const { return calls_; }     // exchanges (one per optimiser step)
+  void reset_counters() { seconds_ = 0, bytes_ = 0, calls_ = 0; }
 
  private:
   std::shared_ptr<Communicator> comm_;
   std::vector<float> buffer_;
   double seconds_ = 0;
-  int64_t bytes_ = 0;
+  int64_t bytes_ = 0, calls_ = 0;
 };
 
 // The ranks' rows of a batch of `rows` rows: rank r holds [begin, begin + count). Throws DN_EINVAL naming

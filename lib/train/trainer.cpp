@@ -443,6 +443,8 @@ bool Trainer::finish_run(bool finished, double wall, const ProgressFn& progress)
     m.push_back({"time/allreduce/policy_s", policy_sync_->seconds()});
     m.push_back({"dist/allreduce_bytes/model", static_cast<double>(model_sync_->bytes())});
     m.push_back({"dist/allreduce_bytes/policy", static_cast<double>(policy_sync_->bytes())});
+    m.push_back({"dist/allreduce_calls/model", static_cast<double>(model_sync_->calls())});
+    m.push_back({"dist/allreduce_calls/policy", static_cast<double>(policy_sync_->calls())});
     m.push_back({"dist/processes", static_cast<double>(comm_->size())});
   }
   log(m);

@@ -126,6 +126,7 @@ int main(void) {
   dn_trainer_params_init(&params);
   EXPECT(params.struct_size == sizeof(params) && params.seed == -1 && params.threads == 1);
   EXPECT(strcmp(params.preset, "quick") == 0); /* the CLI's default too */
+  EXPECT(params.distributed == NULL);          /* one process */
 
   /* Configuration errors name the problem and create nothing. */
   params.preset = "fast";
@@ -149,6 +150,11 @@ int main(void) {
   params.struct_size = sizeof(params);
   EXPECT(dn_trainer_create(NULL, &params) == DN_EINVAL);
   dn_trainer_destroy(NULL); /* a no-op */
+  params.distributed = "torus";
+  EXPECT(dn_trainer_create(&trainer, &params) == DN_EINVAL);
+  EXPECT(contains(dn_last_error(), "torus") && contains(dn_last_error(), "auto"));
+  EXPECT(dn_trainer_rank(NULL) == 0 && dn_trainer_processes(NULL) == 0);
+  params.distributed = "auto"; /* no MPI launcher started this test: one process */
 
   /* The training benchmark takes the same settings: applied (a bad value is refused naming the key). */
   {
@@ -227,6 +233,7 @@ int main(void) {
   EXPECT(dn_trainer_create(&trainer, &params) == DN_OK);
   if (!trainer) return 1;
   EXPECT(dn_trainer_resumed(trainer) == 0);
+  EXPECT(dn_trainer_rank(trainer) == 0 && dn_trainer_processes(trainer) == 1);
   EXPECT(dn_trainer_run(trainer, 4000, stop_after_1500, &log) == DN_EABORTED);
   EXPECT(log.calls >= 2 && log.first_stop == 1500 && log.last_env_steps == 2000);
   EXPECT(dn_trainer_env_steps(trainer) == 2000);
