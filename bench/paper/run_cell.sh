@@ -8,7 +8,8 @@
 #
 #   bench/paper/run_cell.sh RUN --env ID --model M --steps N [--steps N2 ...] [--seed S] [--preset P]
 #       [--learner L] [--threads T] [--eval-episodes E] [--probe-episodes P] [--set key=value ...]
-#   env: DENOISE (the CLI; default build/bin/denoise)
+#   env: DENOISE (the CLI; default build/bin/denoise); DENOISE_TRAIN_LAUNCH (a launcher for the train step
+#        only, e.g. "mpirun -np 2" or "srun --mpi=pmix": one run over several processes)
 set -eu
 usage() {
   echo "usage: $0 RUN --env ID --model M --steps N [--steps N2 ...] [--seed S] [--preset P] [--learner L]" \
@@ -75,7 +76,7 @@ for steps in $steps_list; do
   mkdir -p "$cell"
   rm -f "$cell/failed"
   # shellcheck disable=SC2086  # $sets splits into --set key=value words by design
-  step train "$denoise" train --env "$env_id" --model "$model" --learner "$learner" --preset "$preset" \
+  step train ${DENOISE_TRAIN_LAUNCH:-} "$denoise" train --env "$env_id" --model "$model" --learner "$learner" --preset "$preset" \
     --steps "$steps" --seed "$seed" --threads "$threads" --out "$run" $sets
   # Measure the checkpoint of this target (the run may have been extended past it since).
   at=$run

@@ -236,15 +236,16 @@ SLURM_TEMPLATE = """#!/bin/bash
 #   {argv}
 # Submit with `sbatch {out}`. Each task runs bench/paper/run_cell.sh, which resumes a run from its checkpoint
 # and skips measured cells, so resubmitting the array (or one task: sbatch --array=K {out}) continues the grid.
-# Each run is one process with --cpus-per-task threads (MPI runs arrive with the scale-out issue).
+# {processes}
 #SBATCH --job-name={name}
 #SBATCH --array=0-{last}{throttle}
 #SBATCH --cpus-per-task={cpus}
 #SBATCH --mem={mem}
 #SBATCH --time={time}
 #SBATCH --output={logs}/slurm-%A_%a.out
-{partition}set -euo pipefail
+{partition}{ranks}set -euo pipefail
 export DENOISE={denoise}
+{launch}
 cells=(
 {cells}
 )
@@ -263,6 +264,12 @@ def cmd_slurm(args):
         name=args.job_name, last=len(runs) - 1, throttle=f"%{args.max_parallel}" if args.max_parallel else "",
         cpus=cpus, mem=args.mem, time=args.time, logs=logs,
         partition=f"#SBATCH --partition={args.partition}\n" if args.partition else "",
+        processes=(f"Each run trains on {args.ranks} MPI processes, one per node with --cpus-per-task threads "
+                   "(srun; train.batch_size must divide by them); eval, probe and visualize run on the first node."
+                   if args.ranks > 1 else "Each run is one process with --cpus-per-task threads (--ranks N: one run over N nodes by MPI)."),
+        ranks=f"#SBATCH --nodes={args.ranks}\n#SBATCH --ntasks-per-node=1\n" if args.ranks > 1 else "",
+        launch=(f"export DENOISE_TRAIN_LAUNCH={shlex.quote(f'srun --ntasks={args.ranks} --mpi=pmix')}\n"
+                if args.ranks > 1 else ""),
         denoise=shlex.quote(denoise),
         cells="\n".join("  " + shlex.quote(shlex.join(r.command(denoise, cpus))) for r in runs))
     out.write_text(text)
@@ -504,6 +511,8 @@ def main(argv=None):
     sp.add_argument("--partition", help="Slurm partition")
     sp.add_argument("--max-parallel", type=int, help="tasks running at once (the array's %%N throttle)")
     sp.add_argument("--job-name", default="denoise-grid")
+    sp.add_argument("--ranks", type=int, default=1,
+                    help="MPI processes per run (one per node, through srun; default 1: one process)")
     sp = common(sub.add_parser("archive", help="copy the done cells' small files (no checkpoints) to a tree"))
     sp.add_argument("--to", required=True, help="the archive's root (the project's: bench/paper/runs)")
     sp = common(sub.add_parser("report", help="write RESULTS.md and its PNGs from the run directories"))

@@ -110,6 +110,11 @@ grep -q "^#SBATCH --array=0-2%2$" "$work/grid.sbatch" || fail "the array is not 
 bash -n "$work/grid.sbatch"
 task=$(SLURM_ARRAY_TASK_ID=0 bash "$work/grid.sbatch")
 echo "$task" | grep -q "1000 env steps already done" || fail "array task 0 did not skip its done cells: $task"
+# An MPI array: each run over 2 nodes, the train step launched by srun.
+python3 "$sweep" slurm "$work/grid.toml" --out "$work/mpi.sbatch" --denoise "$denoise" --ranks 2
+grep -q "^#SBATCH --nodes=2$" "$work/mpi.sbatch" || fail "no --nodes=2 in the MPI array"
+grep -q "^export DENOISE_TRAIN_LAUNCH='srun --ntasks=2 --mpi=pmix'$" "$work/mpi.sbatch" || fail "no srun launcher"
+bash -n "$work/mpi.sbatch"
 
 # Bad grids are refused with the problem named.
 printf '[[block]]\nname = "x"\nmethods = ["denoised"]\nenvs = ["reacher_easy"]\nseeds = [1]\nstep = 5\n' > "$work/bad.toml"
