@@ -38,9 +38,12 @@ Environment::Environment(std::unique_ptr<Task> task, const EnvConfig& config, ui
       layers_.push_back(std::move(background));
     }
   }
-  if (distractors.camera_jitter)
-    layers_.push_back(std::make_unique<CameraJitter>(
-        SmoothRandomWalkConfig{}, Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::CameraJitter)))));
+  if (distractors.camera_jitter) {
+    // The same shake relative to the frame at every size (the paper's 120 pixels per unit are at 64).
+    SmoothRandomWalkConfig walk;
+    walk.pixels_per_unit *= config.width / 64.0;
+    layers_.push_back(std::make_unique<CameraJitter>(walk, Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::CameraJitter)))));
+  }
   for (const auto& layer : layers_) {
     auto names = layer->noise_state_names();
     layer_noise_dims_.push_back(names.size());

@@ -46,6 +46,7 @@ const std::vector<TaskEntry>& tasks() {
 EnvConfig with_params(EnvConfig config, const EnvParams& params) {
   if (params.action_repeat > 0) config.action_repeat = params.action_repeat;
   if (params.max_control_steps > 0) config.max_control_steps = params.max_control_steps;
+  if (params.image_size > 0) config.width = config.height = params.image_size;
   return config;
 }
 
@@ -78,6 +79,10 @@ EnvMaker desk_maker(bool noisy) {
     noise.video.total_frames = params.video_frames;
     auto task = std::make_unique<desk::DeskTvGreenHue>(
         noise, Rng(derive_seed(seed, static_cast<uint64_t>(EnvStream::DeskNoise))));
+    if (params.image_size > 0 && params.image_size != desk::DeskTvGreenHue::env_config().width)
+      fail(DN_EINVAL, "image_size is " + std::to_string(params.image_size) + "; the desk renders " +
+                          std::to_string(desk::DeskTvGreenHue::env_config().width) + "x" +
+                          std::to_string(desk::DeskTvGreenHue::env_config().height) + " only (or 0: its own)");
     return std::make_unique<Environment>(std::move(task), with_params(desk::DeskTvGreenHue::env_config(), params), seed);
   };
 }
@@ -122,6 +127,8 @@ const std::vector<RegisteredEnv>& registered_envs() {
 std::unique_ptr<Environment> make_env(const std::string& id, uint64_t seed, const EnvParams& params) {
   if (params.action_repeat < 0)
     fail(DN_EINVAL, "action_repeat is " + std::to_string(params.action_repeat) + "; it must be >= 1 (or 0: the env's own)");
+  if (params.image_size != 0 && (params.image_size < 16 || params.image_size > 512))
+    fail(DN_EINVAL, "image_size is " + std::to_string(params.image_size) + "; it must be in [16, 512] (or 0: the env's own)");
   if (params.max_control_steps < 0)
     fail(DN_EINVAL, "max_control_steps is " + std::to_string(params.max_control_steps) +
                         "; it must be >= 1 (or 0: the env's own)");

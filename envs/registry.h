@@ -23,6 +23,11 @@ struct EnvParams {
   bool video_restart_each_episode = false;
   int action_repeat = 0;            // control steps per agent step; 0: the env's own (2 for every env here)
   int max_control_steps = 0;        // time limit in control steps; 0: the env's own (1000 for every env here)
+  // Square observations of this many pixels; 0: the env's own (64 for the DMC ids, 96 for the desk). The
+  // DMC ids render any size from 16 to 512, their distractors with them: the video background is resized
+  // to it, the noisy sensor reads the same fraction of the frame, the camera jitter moves the same fraction
+  // (120 pixels per unit at 64). The desk renders 96 only.
+  int image_size = 0;
 };
 
 // All ids in registration order (canonical ids and aliases). Thread-safe (built once).

@@ -144,6 +144,9 @@ const std::vector<KeySpec>& schema() {
       {"env.id", std::string("reacher_easy"), "environment id"},
       {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env)", 1,
        1000},
+      {"env.image_size", int64_t{0},
+       "square observations of this many pixels, distractors included (0: the env's own, 64 for DMC, 96 for the "
+       "desk; the pixel SAC baselines render 84 or 100)", 0, 512},
       {"model.kind", std::string("denoised"),
        "denoised (x and y latents), dreamer (one latent), tia (task and distractor latent MDPs, Fu et al. 2021) or "
        "state (no world model: the policy learns from the env's true state, the paper's upper bound)",
@@ -761,6 +764,7 @@ RunSettings run_settings(const Config& c) {
   RunSettings s;
   s.env.id = c.get_string("env.id");
   s.env.action_repeat = static_cast<int>(c.get_int("env.action_repeat"));
+  s.env.image_size = static_cast<int>(c.get_int("env.image_size"));
   s.train.seed = static_cast<uint64_t>(c.get_int("train.seed"));
   s.train.prefill_steps = c.get_int("train.prefill_steps");
   s.train.interval = c.get_int("train.interval");

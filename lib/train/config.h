@@ -74,6 +74,7 @@ struct RunSettings {
   struct Env {
     std::string id;
     int action_repeat = 2;
+    int image_size = 0;  // 0: the env's own
   } env;
   struct Train {
     uint64_t seed = 0;

@@ -4,6 +4,7 @@
 #include <cstring>
 #include <string>
 
+#include "agent/frame_stack.h"
 #include "core/error.h"
 
 namespace dn::train {
@@ -44,9 +45,8 @@ bool ReplayBuffer::can_sample(int chunk) const {
   return false;
 }
 
-void ReplayBuffer::sample(int batch, int chunk, Rng& rng, ReplayBatch& out) const {
+std::vector<int64_t> ReplayBuffer::chunk_starts(int chunk) const {
   const size_t complete = static_cast<size_t>(complete_episodes());
-  // Cumulative counts of chunk starts per complete episode.
   std::vector<int64_t> cumulative(complete);
   int64_t total = 0;
   for (size_t i = 0; i < complete; ++i) {
@@ -55,16 +55,25 @@ void ReplayBuffer::sample(int batch, int chunk, Rng& rng, ReplayBatch& out) cons
   }
   if (total == 0)
     fail(DN_ESTATE, "replay buffer: no complete episode has " + std::to_string(chunk) + " entries to sample");
+  return cumulative;
+}
+
+std::pair<size_t, int64_t> ReplayBuffer::pick_chunk(const std::vector<int64_t>& cumulative, Rng& rng) const {
+  // One uniform draw over all chunk starts picks the episode (weight N - L + 1) and the start.
+  const int64_t pick = static_cast<int64_t>(rng.below(static_cast<uint64_t>(cumulative.back())));
+  const size_t e = static_cast<size_t>(std::upper_bound(cumulative.begin(), cumulative.end(), pick) - cumulative.begin());
+  return {e, pick - (e == 0 ? 0 : cumulative[e - 1])};
+}
+
+void ReplayBuffer::sample(int batch, int chunk, Rng& rng, ReplayBatch& out) const {
+  const std::vector<int64_t> cumulative = chunk_starts(chunk);
   out.chunk = chunk;
   out.batch = batch;
   out.frames.resize(static_cast<size_t>(chunk) * batch * frame_bytes_);
   out.actions.resize(static_cast<size_t>(chunk) * batch * action_dim_);
   out.rewards.resize(static_cast<size_t>(chunk) * batch);
   for (int b = 0; b < batch; ++b) {
-    // One uniform draw over all chunk starts picks the episode (weight N - L + 1) and the start.
-    const int64_t pick = static_cast<int64_t>(rng.below(static_cast<uint64_t>(total)));
-    const size_t e = static_cast<size_t>(std::upper_bound(cumulative.begin(), cumulative.end(), pick) - cumulative.begin());
-    const int64_t start = pick - (e == 0 ? 0 : cumulative[e - 1]);
+    const auto [e, start] = pick_chunk(cumulative, rng);
     const Episode& ep = episodes_[e];
     for (int t = 0; t < chunk; ++t) {
       const size_t src = static_cast<size_t>(start + t), dst = static_cast<size_t>(t) * batch + b;
@@ -72,6 +81,29 @@ void ReplayBuffer::sample(int batch, int chunk, Rng& rng, ReplayBatch& out) cons
       std::memcpy(&out.actions[dst * action_dim_], &ep.actions[src * action_dim_], sizeof(float) * action_dim_);
       out.rewards[dst] = ep.rewards[src];
     }
+  }
+}
+
+void ReplayBuffer::sample_stacked(int batch, int depth, Rng& rng, StackedBatch& out) const {
+  if (channels_ != 3) fail(DN_EINVAL, "replay buffer: stacked sampling needs RGB frames, not " + std::to_string(channels_) + " channels");
+  if (depth < 1) fail(DN_EINVAL, "replay buffer: frame stack depth must be >= 1");
+  const std::vector<int64_t> cumulative = chunk_starts(2);
+  const size_t stacked = static_cast<size_t>(frame_bytes_) * depth;
+  out.batch = batch;
+  out.depth = depth;
+  out.obs.resize(stacked * batch);
+  out.next_obs.resize(stacked * batch);
+  out.actions.resize(static_cast<size_t>(batch) * action_dim_);
+  out.rewards.resize(static_cast<size_t>(batch));
+  for (int b = 0; b < batch; ++b) {
+    const auto [e, j] = pick_chunk(cumulative, rng);
+    const Episode& ep = episodes_[e];
+    agent::stack_episode_frames(ep.frames.data(), j, depth, height_, width_, &out.obs[b * stacked]);
+    agent::stack_episode_frames(ep.frames.data(), j + 1, depth, height_, width_, &out.next_obs[b * stacked]);
+    // Entry j + 1 holds (a_j, r_{j+1}, o_{j+1}).
+    std::memcpy(&out.actions[static_cast<size_t>(b) * action_dim_], &ep.actions[static_cast<size_t>(j + 1) * action_dim_],
+                sizeof(float) * action_dim_);
+    out.rewards[static_cast<size_t>(b)] = ep.rewards[static_cast<size_t>(j + 1)];
   }
 }
 

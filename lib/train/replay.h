@@ -9,11 +9,21 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "core/rng.h"
 
 namespace dn::train {
+
+// Transitions of stacked frames (the pixel SAC baselines): B of (o_j, a_j, r_{j+1}, o_{j+1}), each
+// observation the `depth` frames ending at it, [B, 3 * depth, H, W] uint8 (agent/frame_stack.h).
+struct StackedBatch {
+  int batch = 0, depth = 0;
+  std::vector<uint8_t> obs, next_obs;
+  std::vector<float> actions;  // [B, A]: a_j, between o_j and o_{j+1}
+  std::vector<float> rewards;  // [B]: r_{j+1}
+};
 
 struct ReplayBatch {
   int chunk = 0, batch = 0;
@@ -39,6 +49,10 @@ class ReplayBuffer {
   bool can_sample(int chunk) const;
   // Throws DN_ESTATE when no complete episode is long enough.
   void sample(int batch, int chunk, Rng& rng, ReplayBatch& out) const;
+  // B transitions drawn like chunks of 2 (uniform over every transition of every complete episode), their
+  // observations stacked from the RGB frames stored (never stored stacked: a third of the memory, the same
+  // bytes). Throws DN_ESTATE without a complete episode of 2 entries, DN_EINVAL for non-RGB records.
+  void sample_stacked(int batch, int depth, Rng& rng, StackedBatch& out) const;
 
   struct Episode {
     std::vector<uint8_t> frames;
@@ -52,6 +66,10 @@ class ReplayBuffer {
   void restore(std::vector<Episode> episodes);
 
  private:
+  // Chunk starts of every complete episode, cumulative: one uniform draw below the total picks one.
+  std::vector<int64_t> chunk_starts(int chunk) const;
+  std::pair<size_t, int64_t> pick_chunk(const std::vector<int64_t>& cumulative, Rng& rng) const;
+
   int height_, width_, channels_, action_dim_, frame_bytes_;
   std::vector<Episode> episodes_;
   bool open_ = false;

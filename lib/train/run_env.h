@@ -17,6 +17,7 @@ inline std::unique_ptr<envs::Environment> make_run_env(const RunSettings& settin
                                                        EpisodeUse use = EpisodeUse::Test) {
   envs::EnvParams params;
   params.action_repeat = settings.env.action_repeat;
+  params.image_size = settings.env.image_size;
   if (use == EpisodeUse::Train) params.max_control_steps = static_cast<int>(settings.train.episode_length);
   return envs::make_env(settings.env.id, seed, params);
 }

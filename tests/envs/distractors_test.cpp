@@ -369,3 +369,69 @@ TEST_CASE("video source: a damaged file decodes what it can or fails with DN_EIO
   CHECK(failures >= 1);  // the empty cut at least
   CHECK(partial >= 1);   // a cut inside the frames keeps the ones before it
 }
+
+TEST_CASE("other image sizes: every DMC id at 84 and 100, its distractors with it; the desk and bad sizes refused") {
+  for (const int size : {84, 100}) {
+    CAPTURE(size);
+    EnvParams params;
+    params.image_size = size;
+    // The video background at this size: gray video pixels where the noiseless twin shows floor, the
+    // agent's pixels untouched (the same rule as at 64).
+    auto clean = make_env("cheetah_run_noiseless", 8, params);
+    auto video = make_env("cheetah_run_video_background", 8, params);
+    CHECK(clean->info().obs_height == size);
+    CHECK(clean->info().obs_width == size);
+    REQUIRE(video->observation_size() == static_cast<size_t>(size * size * 3));
+    std::vector<uint8_t> a(clean->observation_size()), b(video->observation_size());
+    clean->reset(a.data(), a.size());
+    video->reset(b.data(), b.size());
+    int replaced = 0, kept = 0;
+    for (size_t i = 0; i < a.size(); i += 3) {
+      if (is_background(a[i], a[i + 1], a[i + 2], BackgroundMask::BlueStrictlyGreatest)) {
+        replaced += b[i] == b[i + 1] && b[i + 1] == b[i + 2];
+      } else {
+        CHECK((b[i] == a[i] && b[i + 1] == a[i + 1] && b[i + 2] == a[i + 2]));
+        ++kept;
+      }
+    }
+    CHECK(replaced > size * size / 2);
+    CHECK(kept > size * size / 20);
+    // The camera jitter moves the same fraction of the frame as at 64: the same walk, scaled pixels.
+    EnvParams at64;
+    auto small = make_env("reacher_easy_video_background_camera_jitter", 3, at64);
+    auto large = make_env("reacher_easy_video_background_camera_jitter", 3, params);
+    std::vector<uint8_t> s(small->observation_size()), l(large->observation_size());
+    small->reset(s.data(), s.size());
+    large->reset(l.data(), l.size());
+    const float action[2] = {0.3f, -0.2f};
+    for (int k = 0; k < 5; ++k) {
+      small->step(action, 2, s.data(), s.size());
+      large->step(action, 2, l.data(), l.size());
+    }
+    const auto names = small->noise_state_names();
+    std::vector<double> ns(names.size()), nl(names.size());
+    small->noise_state(ns.data(), ns.size());
+    large->noise_state(nl.data(), nl.size());
+    for (size_t i = 0; i < names.size(); ++i) {
+      CAPTURE(names[i]);
+      if (names[i].rfind("jitter/", 0) == 0) {
+        CHECK(std::fabs(ns[i]) > 0.01);
+        CHECK(nl[i] == doctest::Approx(ns[i] * size / 64.0));
+      }
+    }
+    // Every DMC id renders at this size.
+    for (const auto& e : registered_envs()) {
+      if (e.id.rfind("desk", 0) == 0) continue;
+      CAPTURE(e.id);
+      auto env = make_env(e.id, 1, params);
+      std::vector<uint8_t> frame(env->observation_size());
+      CHECK(frame.size() == static_cast<size_t>(size * size * 3));
+      env->reset(frame.data(), frame.size());
+    }
+  }
+  EnvParams bad;
+  bad.image_size = 84;
+  CHECK_THROWS_WITH_AS(make_env("desk_tv_green_hue_noisy", 1, bad), doctest::Contains("the desk renders 96x96 only"), dn::Error);
+  bad.image_size = 8;
+  CHECK_THROWS_WITH_AS(make_env("reacher_easy", 1, bad), doctest::Contains("image_size is 8"), dn::Error);
+}

@@ -7,6 +7,7 @@
 
 #include "core/error.h"
 #include "core/rng.h"
+#include "agent/frame_stack.h"
 #include "train/augment.h"
 #include "train/replay.h"
 
@@ -171,4 +172,62 @@ TEST_CASE("augment: random_shift_chunks uses one offset per chunk, within the pa
   dn::Rng rng2(5);
   dn::train::random_shift_chunks(again, H, W, C, pad, rng2);
   CHECK(again.frames == batch.frames);
+}
+
+TEST_CASE("frame stack: channel 3k + c of the stack is colour c of frame k (oldest first), by pixel") {
+  const int H = 3, W = 4;
+  std::vector<std::vector<uint8_t>> frames(3, std::vector<uint8_t>(H * W * 3));
+  for (int k = 0; k < 3; ++k)
+    for (int p = 0; p < H * W; ++p)
+      for (int c = 0; c < 3; ++c) frames[k][3 * p + c] = static_cast<uint8_t>(100 * k + 10 * c + p);
+  const uint8_t* pick[3] = {frames[0].data(), frames[1].data(), frames[2].data()};
+  std::vector<uint8_t> out(9 * H * W);
+  dn::agent::stack_frames(pick, 3, H, W, out.data());
+  for (int k = 0; k < 3; ++k)
+    for (int c = 0; c < 3; ++c)
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) CHECK(out[((3 * k + c) * H + y) * W + x] == 100 * k + 10 * c + (y * W + x));
+  // Acting: the first frame fills every slot at reset; each push drops the oldest.
+  dn::agent::FrameStack stack(H, W);
+  stack.reset(frames[1].data());
+  for (int k = 0; k < 3; ++k) CHECK(stack.observation()[(3 * k) * H * W] == 100);
+  stack.push(frames[2].data());
+  CHECK(stack.observation()[0] == 100);
+  CHECK(stack.observation()[3 * H * W] == 100);
+  CHECK(stack.observation()[6 * H * W] == 200);
+  stack.push(frames[0].data());
+  CHECK(stack.observation()[0] == 100);
+  CHECK(stack.observation()[3 * H * W] == 200);
+  CHECK(stack.observation()[6 * H * W] == 0);
+}
+
+TEST_CASE("replay: stacked transitions (o_j, a_j, r_{j+1}, o_{j+1}), frames before the start repeat frame 0") {
+  ReplayBuffer r(2, 2, 3, 2);
+  add_episode(r, 1, 6);
+  add_episode(r, 2, 40);
+  dn::Rng rng(3);
+  dn::train::StackedBatch b;
+  r.sample_stacked(500, 3, rng, b);
+  const size_t stacked = 9 * 4;
+  std::map<int, int> starts;
+  for (int i = 0; i < 500; ++i) {
+    const int episode = static_cast<int>(b.actions[2 * i]);
+    const int next = static_cast<int>(b.actions[2 * i + 1]);  // a_j is stored with entry j + 1
+    const int j = next - 1;
+    CHECK(b.rewards[i] == static_cast<float>(episode * 1000 + j + 1));
+    for (int k = 0; k < 3; ++k) {
+      const int entry = std::max(0, j - 2 + k), next_entry = std::max(0, j + 1 - 2 + k);
+      for (int c = 0; c < 3; ++c)
+        for (int p = 0; p < 4; ++p) {
+          CHECK(b.obs[i * stacked + (3 * k + c) * 4 + p] == static_cast<uint8_t>(episode * 16 + entry % 16));
+          CHECK(b.next_obs[i * stacked + (3 * k + c) * 4 + p] == static_cast<uint8_t>(episode * 16 + next_entry % 16));
+        }
+    }
+    ++starts[episode * 100 + j];
+  }
+  CHECK(starts.count(100) == 1);  // j = 0 is drawn (its stack: frame 0 three times)
+  CHECK(starts.count(105) == 1);  // the last transition of episode 1 (entries 5 -> 6)
+  CHECK(starts.count(106) == 0);
+  ReplayBuffer gray(2, 2, 1, 2);
+  CHECK_THROWS_WITH_AS(gray.sample_stacked(1, 3, rng, b), doctest::Contains("RGB"), dn::Error);
 }
