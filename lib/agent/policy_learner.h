@@ -23,6 +23,9 @@ struct PolicyBatch {
   const float* signal = nullptr;   // [T * B, signal size], time-major, detached
   const float* actions = nullptr;  // [T, B, A], row t = a_{t-1} (the batch's actions)
   const float* rewards = nullptr;  // [T, B], row t = r_t, the env's reward on arriving at step t
+  // Pixel learners without a world model (curl): frame stacks [T, B, 3 x frames, S, S] uint8 of the
+  // chunks (T = 2: one transition each; agent/frame_stack.h), in place of signal.
+  const uint8_t* pixels = nullptr;
 };
 
 class PolicyLearner {

@@ -17,7 +17,8 @@ std::vector<int64_t> repeat(int64_t width, int64_t layers) {
   return std::vector<int64_t>(static_cast<size_t>(layers), width);
 }
 
-// torch.min(a, b) from the existing ops (ties send the gradient to a).
+}  // namespace
+
 Var minimum(Var a, Var b) { return -nn::maximum(-a, -b); }
 
 double mean_of(Var x) {
@@ -28,13 +29,14 @@ double mean_of(Var x) {
   return s / static_cast<double>(n);
 }
 
+
+namespace {
 // clip_grad_norm with max_norm 0 would zero the gradients: 0 means "measure only" here.
 double clip_or_measure(std::span<nn::Parameter* const> params, double max_norm, nn::GradientSync* sync) {
   return nn::clip_grad_norm(params, max_norm > 0 ? max_norm : std::numeric_limits<double>::infinity(), sync);
 }
+}  // namespace
 
-// An MLP initialised as config.init asks. With orthogonal init the PyTorch-default draws would be thrown
-// away, so they come from a scratch stream and `init` feeds only the orthogonal matrices.
 std::unique_ptr<nn::MLP> make_mlp(int64_t in, const std::vector<int64_t>& hidden, int64_t out, const SacConfig& c,
                                   Rng& init) {
   if (c.init == SacConfig::Init::torch_default) return std::make_unique<nn::MLP>(in, hidden, out, init, c.activation);
@@ -47,12 +49,24 @@ std::unique_ptr<nn::MLP> make_mlp(int64_t in, const std::vector<int64_t>& hidden
   return net;
 }
 
-void copy_values(const nn::MLP& from, const nn::MLP& to) {
+void copy_values(const nn::Module& from, const nn::Module& to) {
   const auto src = from.parameters(), dst = to.parameters();
   for (size_t k = 0; k < src.size(); ++k) dst[k]->value = src[k]->value;
 }
 
-}  // namespace
+void polyak_update(const nn::Module& online, const nn::Module& target, double tau) {
+  const float keep = static_cast<float>(1.0 - tau), mix = static_cast<float>(tau);
+  const auto src = online.parameters(), dst = target.parameters();
+  for (size_t k = 0; k < src.size(); ++k) {
+    const float* p = src[k]->value.data();
+    float* t = dst[k]->value.data();
+    const int64_t n = dst[k]->value.numel();
+    // fma: the same bits whatever the compiler contracts (tests compare them exactly); each element
+    // alone, so threading the long tensors changes no value.
+#pragma omp parallel for schedule(static) if (n >= nn::kParallelGrain)
+    for (int64_t i = 0; i < n; ++i) t[i] = std::fma(mix, p[i], keep * t[i]);
+  }
+}
 
 void orthogonal_fill(nn::Tensor& weight, Rng& rng) {
   if (weight.shape().rank() < 2) fail(DN_EINVAL, "orthogonal_fill needs a matrix, got shape " + weight.shape().str());
@@ -182,17 +196,7 @@ Var Sac::q_value(const nn::MLP& q, Var obs, Var action) const {
 }
 
 void Sac::polyak(const nn::MLP& online, const nn::MLP& target) const {
-  const float keep = static_cast<float>(1.0 - config_.tau), mix = static_cast<float>(config_.tau);
-  const auto src = online.parameters(), dst = target.parameters();
-  for (size_t k = 0; k < src.size(); ++k) {
-    const float* p = src[k]->value.data();
-    float* t = dst[k]->value.data();
-    const int64_t n = dst[k]->value.numel();
-    // fma: the same bits whatever the compiler contracts (tests compare them exactly); each element
-    // alone, so threading the long tensors changes no value.
-#pragma omp parallel for schedule(static) if (n >= nn::kParallelGrain)
-    for (int64_t i = 0; i < n; ++i) t[i] = std::fma(mix, p[i], keep * t[i]);
-  }
+  polyak_update(online, target, config_.tau);
 }
 
 SacTerms Sac::update(nn::Tape& tape, const Transitions& batch, Rng& rng) {

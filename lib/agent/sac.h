@@ -173,6 +173,17 @@ class Sac {
   nn::GradientSync* gradient_sync_ = nullptr;
 };
 
+// Shared with the pixel SAC learners (agent/curl.h).
+// An MLP initialised as config.init asks (with orthogonal init the PyTorch-default draws come from a
+// scratch stream and `init` feeds only the orthogonal matrices).
+std::unique_ptr<nn::MLP> make_mlp(int64_t in, const std::vector<int64_t>& hidden, int64_t out, const SacConfig& config,
+                                  Rng& init);
+void copy_values(const nn::Module& from, const nn::Module& to);  // same structure: every value copied
+// target <- (1 - tau) target + tau online, as std::fma(tau, online, (1 - tau) * target) per element.
+void polyak_update(const nn::Module& online, const nn::Module& target, double tau);
+nn::Var minimum(nn::Var a, nn::Var b);  // torch.min(a, b) (ties send the gradient to a)
+double mean_of(nn::Var x);             // in double
+
 // Fills a [rows, cols] weight as torch.nn.init.orthogonal_ (gain 1): rows x cols standard normals in
 // row-major order, QR of the taller orientation with R's diagonal made positive. Exposed for tests.
 void orthogonal_fill(nn::Tensor& weight, Rng& rng);
