@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "agent/acting.h"
+#include "agent/frame_stack.h"
 #include "bindings_c/guard.h"
 #include "bindings_c/struct_abi.h"
 #include "bindings_c/agent_handle.h"
@@ -18,6 +19,11 @@ struct dn_agent_state {
   dn::agent::ActingState acting;
   dn::nn::Tape tape;
   dn::Rng rng;
+  // Agents that act on frame stacks (model.kind = curl): the episode's last frames; the first frame
+  // after a reset fills the stack.
+  std::unique_ptr<dn::agent::FrameStack> stack;
+  bool stack_started = false;
+  std::vector<float> stacked;
 };
 
 using dn::capi::check_buffer;
@@ -34,11 +40,14 @@ dn::agent::ActionMode action_mode(int32_t mode) {
     default: dn::fail(DN_EINVAL, "unknown act mode " + std::to_string(mode));
   }
 }
-void reset_acting(const dn::train::LoadedAgent& a, dn::agent::ActingState& acting) {
-  if (a.nets->acts_on_state())
-    acting.reset(a.env_info.action_dim);
+void reset_acting(const dn::train::LoadedAgent& a, dn_agent_state& s) {
+  if (!a.nets->model)
+    s.acting.reset(a.env_info.action_dim);
   else
-    acting.reset(*a.nets->model, dn::model::FilterScope::all);  // dn_agent_state_features reads every group
+    s.acting.reset(*a.nets->model, dn::model::FilterScope::all);  // dn_agent_state_features reads every group
+  if (a.nets->acts_on_frames() && !s.stack)
+    s.stack = std::make_unique<dn::agent::FrameStack>(a.env_info.obs_height, a.env_info.obs_width, a.nets->frames());
+  s.stack_started = false;
 }
 
 // The agent behind an act call, after the checks both act calls share.
@@ -118,7 +127,7 @@ DN_API dn_status dn_agent_state_create(const dn_agent* agent, uint64_t seed, dn_
     auto s = std::make_unique<dn_agent_state>();
     s->agent = agent;
     s->rng.reseed(seed);
-    reset_acting(*agent->impl, s->acting);
+    reset_acting(*agent->impl, *s);
     *out = s.release();
   });
 }
@@ -130,7 +139,7 @@ DN_API void dn_agent_state_destroy(dn_agent_state* state) {
 DN_API dn_status dn_agent_state_reset(dn_agent_state* state) {
   return guard(__func__, [&] {
     require(state, "state");
-    reset_acting(*state->agent->impl, state->acting);
+    reset_acting(*state->agent->impl, *state);
   });
 }
 
@@ -145,6 +154,17 @@ DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, cons
       dn::fail(DN_EBUFSIZE, "observation of " + std::to_string(obs_size) + " bytes, " + std::to_string(needed) + " needed");
     check_action(a, action, action_dim);
     const dn::agent::ActionMode m = action_mode(mode);
+    if (a.nets->acts_on_frames()) {
+      if (state->stack_started)
+        state->stack->push(obs);
+      else
+        state->stack->reset(obs);
+      state->stack_started = true;
+      state->stacked.assign(state->stack->observation().begin(), state->stack->observation().end());
+      dn::agent::act_on_state(*a.nets->policy, state->acting, state->stacked.data(), static_cast<int64_t>(state->stacked.size()),
+                              m, a.settings.train.exploration_noise, state->tape, state->rng, action);
+      return;
+    }
     dn::agent::act(*a.nets->model, *a.nets->policy, state->acting, obs, m,
                    a.settings.train.exploration_noise, state->tape, state->rng, action);
   });
@@ -171,8 +191,10 @@ DN_API dn_status dn_agent_state_features(const dn_agent_state* state, int32_t pa
     if (part < DN_LATENT_X || part > DN_LATENT_Z) dn::fail(DN_EINVAL, "unknown latent part " + std::to_string(part));
     const auto& nets = *state->agent->impl->nets;
     // A state agent's only "features" are the state it last acted on (part x).
+    // A frame-stack agent's: none (its encoder's features are not exposed here yet).
     const std::vector<float> f = nets.acts_on_state() ? (part == DN_LATENT_X ? state->acting.features : std::vector<float>{})
-                                                      : dn::agent::state_features(*nets.model, state->acting, static_cast<size_t>(part));
+                                 : !nets.model       ? std::vector<float>{}
+                                                     : dn::agent::state_features(*nets.model, state->acting, static_cast<size_t>(part));
     if (f.empty()) return;
     require(out, "out");
     if (n < f.size()) dn::fail(DN_EBUFSIZE, "features need " + std::to_string(f.size()) + " floats");

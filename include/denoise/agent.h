@@ -69,7 +69,9 @@ DN_API dn_status dn_agent_state_reset(dn_agent_state* state);
 /* Filter observation o_t (uint8 HWC, obs_size bytes) into the state and write a_t (action_dim floats
  * in [-1, 1]). Errors: DN_EINVAL (NULL, unknown mode, action_dim mismatch), DN_EBUFSIZE (obs too
  * small, or an agent that acts on the env's state: dn_agent_act_state). Thread-safe for different states
- * of the same agent. */
+ * of the same agent. An agent without a world model that acts on stacked frames (model.kind = curl,
+ * since 0.8) keeps the episode's last frames in the state: pass every frame once, in order; the first
+ * after dn_agent_state_create or _reset fills the stack (as the env's reset frame does in training). */
 DN_API dn_status dn_agent_act(const dn_agent* agent, dn_agent_state* state, const uint8_t* obs, size_t obs_size,
                               int32_t mode, float* action, size_t action_dim);
 

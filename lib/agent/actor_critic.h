@@ -10,6 +10,7 @@
 #include <string>
 
 #include "agent/policy_learner.h"
+#include "agent/curl.h"
 #include "agent/sac.h"
 #include "core/rng.h"
 #include "model/family.h"
@@ -33,6 +34,7 @@ struct PolicyConfig {
   double actor_entropy = 0.0;
   // policy.kind = sac: latent SAC's settings (the actor's sizes and std above are shared with it).
   SacConfig sac;
+  CurlConfig curl;  // policy.kind = curl
 };
 
 // The actor's tanh-Normal: a = tanh(u), u ~ N(mean, std) with mean = s tanh(m / s) and

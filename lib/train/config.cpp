@@ -84,7 +84,25 @@ const std::vector<KeySpec>& schema() {
       // Policy learning by backpropagation through the x dynamics (§4a).
       {"policy.kind", std::string("backprop"),
        "the policy learner: backprop (through the learned dynamics, the paper's default) or sac (soft "
-       "actor-critic on the posterior signal features, the paper's second learner)", -kInf, kInf, {"backprop", "sac"}},
+       "actor-critic on the posterior signal features, the paper's second learner); curl goes with model.kind = curl",
+       -kInf, kInf, {"backprop", "sac", "curl"}},
+      // CURL (baselines.md §4): SAC on a pixel encoder with a contrastive loss between random crops.
+      {"policy.curl.crop_size", int64_t{84}, "CURL: random crops (training) and the centre crop (acting) of env.image_size", 8, 512},
+      {"policy.curl.frames", int64_t{3}, "CURL: frames stacked per observation", 1, 16},
+      {"policy.curl.feature_dim", int64_t{50}, "CURL: encoder features (after its LayerNorm)", 1, 4096},
+      {"policy.curl.conv_filters", int64_t{32}, "CURL: filters of each encoder conv", 1, 1024},
+      {"policy.curl.conv_layers", int64_t{4}, "CURL: encoder convs (the first with stride 2)", 1, 16},
+      {"policy.curl.hidden", int64_t{1024}, "CURL: hidden width of the actor and Q nets (two layers each)", 1, 65536},
+      {"policy.curl.actor_lr", 1e-3, "CURL: the actor's Adam learning rate", 0.0, 1.0},
+      {"policy.curl.critic_lr", 1e-3, "CURL: the critic's (Q nets and encoder) Adam learning rate", 0.0, 1.0},
+      {"policy.curl.encoder_lr", 1e-3, "CURL: the contrastive Adams' learning rate (encoder and W)", 0.0, 1.0},
+      {"policy.curl.alpha_lr", 1e-4, "CURL: the temperature's Adam learning rate (beta1 0.5)", 0.0, 1.0},
+      {"policy.curl.init_alpha", 0.1, "CURL: initial temperature", 1e-12, kInf},
+      {"policy.curl.tau_q", 0.01, "CURL: Polyak rate of the target Q nets", 0.0, 1.0},
+      {"policy.curl.tau_encoder", 0.05, "CURL: Polyak rate of the target (key) encoder", 0.0, 1.0},
+      {"policy.curl.update_interval", int64_t{2}, "CURL: updates between actor, temperature and target steps", 1, 1000000},
+      {"policy.curl.double_step", true,
+       "CURL: the official code's second Adam step of the encoder on the contrastive loss (its issues #20, #28)"},
       {"policy.sac.lr", -1.0, "latent SAC: Adam learning rate of actor, Q nets and temperature (-1: the paper's for "
        "the env: 1e-4 on walker, else 3e-4)", -1.0, 1.0},
       {"policy.sac.grad_clip", -1.0, "latent SAC: global L2 norm clip of each of its three optimisers' gradients, 0 "
@@ -127,7 +145,8 @@ const std::vector<KeySpec>& schema() {
       {"train.batch_size", int64_t{50}, "chunks per batch B", 1, 100000},
       {"train.chunk_length", int64_t{50}, "steps per chunk L", 2, 100000},
       {"train.interval", int64_t{1000}, "env steps between training rounds", 1, 1000000000},
-      {"train.iterations", int64_t{100}, "gradient steps per training round", 1, 1000000},
+      {"train.iterations", int64_t{100}, "gradient steps per training round (0: one per agent step of the round, "
+       "train.interval / env.action_repeat)", 0, 1000000},
       {"train.prefill_steps", int64_t{5000}, "env steps of uniform random actions before training", 0, 1000000000},
       {"train.exploration_noise", 0.3, "std of the Gaussian noise added to training actions", 0.0, 10.0},
       {"train.episode_length", int64_t{0},
@@ -142,15 +161,16 @@ const std::vector<KeySpec>& schema() {
        "(tanh of the mean)", -kInf, kInf, {"sample_mode", "mean"}},
       {"checkpoint.interval", int64_t{250000}, "env steps between checkpoints", 1, 1000000000},
       {"env.id", std::string("reacher_easy"), "environment id"},
-      {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env)", 1,
-       1000},
+      {"env.action_repeat", int64_t{2}, "control steps per agent step, rewards summed (2 in the paper for every env; 0: "
+       "the method's for the env, CURL's 4, or 2 on walker)", 0, 1000},
       {"env.image_size", int64_t{0},
        "square observations of this many pixels, distractors included (0: the env's own, 64 for DMC, 96 for the "
        "desk; the pixel SAC baselines render 84 or 100)", 0, 512},
       {"model.kind", std::string("denoised"),
        "denoised (x and y latents), dreamer (one latent), tia (task and distractor latent MDPs, Fu et al. 2021) or "
-       "state (no world model: the policy learns from the env's true state, the paper's upper bound)",
-       -kInf, kInf, {"denoised", "dreamer", "tia", "state"}},
+       "state (no world model: the policy learns from the env's true state, the paper's upper bound) or curl (no "
+       "world model: SAC on a contrastive pixel encoder of stacked frames, Laskin et al. 2020)",
+       -kInf, kInf, {"denoised", "dreamer", "tia", "state", "curl"}},
   };
   return keys;
 }
@@ -400,7 +420,38 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
     return;
   }
-  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, tia, state");
+  if (variant == "curl") {
+    // CURL (baselines.md §4): 100x100 renders of 3 stacked frames cropped to 84, action repeat 4 (2 on
+    // walker: env.action_repeat 0 resolves it), one update per agent step after 1000 random agent steps,
+    // a test round every 10k agent steps. paper: the official sizes (batch 512, hidden 1024); quick: a
+    // batch of 64 and hidden 256 for 100k env steps on 2 cores; debug: 24-pixel renders, tiny nets.
+    const bool paper = preset == "paper", tiny = preset == "debug";
+    const auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, "--model curl"); };
+    set("model.kind", std::string("curl"));
+    set("policy.kind", std::string("curl"));
+    set("env.image_size", int64_t{tiny ? 24 : 100});
+    set("env.action_repeat", int64_t{0});
+    set("policy.curl.crop_size", int64_t{tiny ? 20 : 84});
+    set("policy.curl.hidden", int64_t{paper ? 1024 : tiny ? 16 : 256});
+    if (tiny) {
+      set("policy.curl.conv_filters", int64_t{4});
+      set("policy.curl.conv_layers", int64_t{2});
+      set("policy.curl.feature_dim", int64_t{6});
+    }
+    set("train.batch_size", int64_t{paper ? 512 : tiny ? 4 : 64});
+    set("train.chunk_length", int64_t{2});  // one transition per sampled chunk
+    set("train.prefill_steps", int64_t{tiny ? 200 : 4000});
+    set("train.interval", int64_t{tiny ? 100 : 200});
+    set("train.iterations", int64_t{0});  // one update per agent step
+    set("train.exploration_noise", 0.0);  // SAC explores with its own policy samples
+    set("train.episode_length", int64_t{0});
+    set("test.interval", int64_t{paper ? 40000 : tiny ? 500 : 10000});
+    set("test.episodes", int64_t{tiny ? 1 : 10});
+    set("test.policy", std::string("mean"));
+    set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
+    return;
+  }
+  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, tia, state, curl");
 }
 
 void Config::assign(const std::string& key, const ConfigValue& value, const std::string& source) {
@@ -667,6 +718,12 @@ void Config::resolve_env_defaults() {
   const bool walker = env.rfind("walker_walk", 0) == 0;
   resolve("policy.sac.lr", walker ? 1e-4 : 3e-4);
   resolve("policy.sac.grad_clip", walker ? 100.0 : 0.0);
+  // Action repeat 0: the method's for the env (baselines.md §0: CURL 4, 2 on walker; the paper's 2 else).
+  if (get_int("env.action_repeat") == 0)
+    values_["env.action_repeat"] = int64_t{get_string("model.kind") == "curl" && !walker ? 4 : 2};
+  // Iterations 0: one update per agent step of a round.
+  if (get_int("train.iterations") == 0)
+    values_["train.iterations"] = std::max<int64_t>(1, get_int("train.interval") / get_int("env.action_repeat"));
   resolve_network_defaults();
 }
 
@@ -698,6 +755,9 @@ void Config::require_resolved() const {
 }
 
 void Config::validate() const {
+  if (get_int("env.action_repeat") < 1 || get_int("train.iterations") < 1)
+    fail(DN_EINVAL, "config keys 'env.action_repeat' and 'train.iterations' are 0 (per env) but were not resolved "
+                    "(Config::resolve_env_defaults)");
   if (get_int("model.cnn_depth") == 0)
     fail(DN_EINVAL, "config key 'model.cnn_depth' must be -1 (per env) or >= 1");
   if (const double fn = get_float("model.kl.free_nats_x"); fn < 0 && fn != -1.0)
@@ -721,6 +781,10 @@ void Config::validate() const {
                         " env steps) gives training episodes shorter than 'train.chunk_length' (" +
                         std::to_string(get_int("train.chunk_length")) + " agent steps at 'env.action_repeat' " +
                         std::to_string(repeat) + "): no chunk could be sampled");
+  if ((get_string("model.kind") == "curl") != (get_string("policy.kind") == "curl"))
+    fail(DN_EINVAL, "model.kind = curl and policy.kind = curl go together (CURL's encoder is its learner's)");
+  if (get_string("model.kind") == "curl" && get_int("train.chunk_length") != 2)
+    fail(DN_EINVAL, "model.kind = curl samples one transition per chunk: train.chunk_length must be 2");
   if (get_string("model.kind") == "state" && get_string("policy.kind") != "sac")
     fail(DN_EINVAL, "model.kind = state has no world model to backpropagate through: it needs policy.kind = sac");
   if (get_string("model.kind") == "state" && get_int("train.chunk_length") < 2)
@@ -858,6 +922,25 @@ agent::PolicyConfig policy_config(const Config& c) {
   s.target_update_interval = c.get_int("policy.sac.target_update_interval");
   s.q_loss_half = c.get_string("policy.sac.q_loss") == "half";
   s.alpha_loss_uses_log_alpha = c.get_string("policy.sac.alpha_loss") == "log_alpha";
+  // CURL (baselines.md §4); image_size comes from the env (Networks).
+  agent::CurlConfig& u = p.curl;
+  u.image_size = c.get_int("env.image_size");
+  u.crop_size = c.get_int("policy.curl.crop_size");
+  u.frames = c.get_int("policy.curl.frames");
+  u.feature_dim = c.get_int("policy.curl.feature_dim");
+  u.conv_filters = c.get_int("policy.curl.conv_filters");
+  u.conv_layers = c.get_int("policy.curl.conv_layers");
+  u.hidden = c.get_int("policy.curl.hidden");
+  u.actor_lr = c.get_float("policy.curl.actor_lr");
+  u.critic_lr = c.get_float("policy.curl.critic_lr");
+  u.encoder_lr = c.get_float("policy.curl.encoder_lr");
+  u.alpha_lr = c.get_float("policy.curl.alpha_lr");
+  u.init_alpha = c.get_float("policy.curl.init_alpha");
+  u.discount = p.discount;
+  u.tau_q = c.get_float("policy.curl.tau_q");
+  u.tau_encoder = c.get_float("policy.curl.tau_encoder");
+  u.actor_update_interval = u.target_update_interval = c.get_int("policy.curl.update_interval");
+  u.double_contrastive_step = c.get_bool("policy.curl.double_step");
   return p;
 }
 

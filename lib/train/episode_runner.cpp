@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "core/error.h"
+#include "agent/frame_stack.h"
 #include "nn/threads.h"
 #include "train/run_env.h"
 #include "train/run_streams.h"
@@ -52,16 +53,33 @@ double play_agent_episode(const Config& config, const Networks& nets, const Eval
   std::vector<uint8_t> obs(env->observation_size());
   std::vector<float> action(static_cast<size_t>(env->info().action_dim));
   agent::ActingState state;
-  state.reset(*nets.model);
+  if (nets.model)
+    state.reset(*nets.model);
+  else
+    state.reset(env->info().action_dim);
   Rng rng(episode_stream(o.seed, RunStream::Eval, e));
   nn::Tape tape;
   env->reset(obs.data(), obs.size());
   if (o.on_frame) o.on_frame(e, obs.data());
+  // A pixel learner without a world model acts on the stack of the last frames (the first repeated).
+  std::unique_ptr<agent::FrameStack> stack;
+  std::vector<float> stacked;
+  if (nets.acts_on_frames()) {
+    stack = std::make_unique<agent::FrameStack>(env->info().obs_height, env->info().obs_width, nets.frames());
+    stack->reset(obs.data());
+  }
   double total = 0;
   envs::StepOutcome out;
   do {
-    agent::act(*nets.model, *nets.policy, state, obs.data(), o.mode, 0.0, tape, rng, action.data());
+    if (stack) {
+      stacked.assign(stack->observation().begin(), stack->observation().end());
+      agent::act_on_state(*nets.policy, state, stacked.data(), static_cast<int64_t>(stacked.size()), o.mode, 0.0, tape, rng,
+                          action.data());
+    } else {
+      agent::act(*nets.model, *nets.policy, state, obs.data(), o.mode, 0.0, tape, rng, action.data());
+    }
     out = env->step(action.data(), action.size(), obs.data(), obs.size());
+    if (stack) stack->push(obs.data());
     total += out.reward;
     if (o.on_frame) o.on_frame(e, obs.data());
   } while (!out.truncated && !out.terminated);

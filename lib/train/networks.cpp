@@ -52,8 +52,19 @@ nn::SafetensorsContent upgrade_first_format(const nn::SafetensorsContent& conten
 
 Networks::Networks(const Config& c, int64_t action_dim, int image_size, int64_t state_size)
     : init_rng_(derive_seed(run_settings(c).train.seed, static_cast<uint64_t>(RunStream::ModelInit))) {
-  if (run_settings(c).model_kind != "state") model = model::make_world_model(family_config(c, action_dim, image_size), init_rng_);
-  policy = agent::make_policy_learner(policy_config(c), model.get(), state_size, action_dim, init_rng_);
+  const std::string kind = run_settings(c).model_kind;
+  agent::PolicyConfig pc = policy_config(c);
+  if (kind == "state") {
+    input_ = Input::state;
+  } else if (kind == "curl") {
+    input_ = Input::frame_stack;
+    frames_ = static_cast<int>(pc.curl.frames);
+    pc.curl.image_size = image_size;
+    state_size = 3 * pc.curl.frames * image_size * image_size;  // what the learner observes: a stack
+  } else {
+    model = model::make_world_model(family_config(c, action_dim, image_size), init_rng_);
+  }
+  policy = agent::make_policy_learner(pc, model.get(), state_size, action_dim, init_rng_);
 }
 
 nn::TensorRefs Networks::parameter_tensors() const {

@@ -18,9 +18,21 @@ class Networks {
  public:
   // image_size: of the env's observations; state_size: of its true state (what model.kind = state acts on).
   Networks(const Config& config, int64_t action_dim, int image_size, int64_t state_size = 0);
-  std::unique_ptr<model::WorldModelFamily> model;  // null for model.kind = state: the policy sees the env's state
+  std::unique_ptr<model::WorldModelFamily> model;  // null for model.kind = state and curl
   std::unique_ptr<agent::PolicyLearner> policy;
-  bool acts_on_state() const { return !model; }
+  // What the policy acts on: a world model's signal features, the env's true state (model.kind = state),
+  // or stacks of the last frames (model.kind = curl: the learner's own encoder; agent/frame_stack.h).
+  enum class Input { world_model, state, frame_stack };
+  Input input() const { return input_; }
+  bool acts_on_state() const { return input_ == Input::state; }
+  bool acts_on_frames() const { return input_ == Input::frame_stack; }
+  int frames() const { return frames_; }  // stacked per observation (acts_on_frames)
+
+ private:
+  Input input_ = Input::world_model;
+  int frames_ = 0;
+
+ public:
 
   // Named tensors for checkpoints, by component: "model.<family>.<parameter>" and
   // "policy.<learner>.<group>.<parameter>"; optimiser moments under "model.<family>.<optimiser>." and

@@ -91,19 +91,20 @@ void ReplayBuffer::sample_stacked(int batch, int depth, Rng& rng, StackedBatch& 
   const size_t stacked = static_cast<size_t>(frame_bytes_) * depth;
   out.batch = batch;
   out.depth = depth;
-  out.obs.resize(stacked * batch);
-  out.next_obs.resize(stacked * batch);
-  out.actions.resize(static_cast<size_t>(batch) * action_dim_);
-  out.rewards.resize(static_cast<size_t>(batch));
+  out.pixels.resize(2 * stacked * batch);
+  out.actions.assign(2 * static_cast<size_t>(batch) * action_dim_, 0.0f);
+  out.rewards.assign(2 * static_cast<size_t>(batch), 0.0f);
+  float* actions = out.actions.data() + static_cast<size_t>(batch) * action_dim_;  // row 1
+  float* rewards = out.rewards.data() + batch;
   for (int b = 0; b < batch; ++b) {
     const auto [e, j] = pick_chunk(cumulative, rng);
     const Episode& ep = episodes_[e];
-    agent::stack_episode_frames(ep.frames.data(), j, depth, height_, width_, &out.obs[b * stacked]);
-    agent::stack_episode_frames(ep.frames.data(), j + 1, depth, height_, width_, &out.next_obs[b * stacked]);
+    agent::stack_episode_frames(ep.frames.data(), j, depth, height_, width_, &out.pixels[b * stacked]);
+    agent::stack_episode_frames(ep.frames.data(), j + 1, depth, height_, width_, &out.pixels[(batch + b) * stacked]);
     // Entry j + 1 holds (a_j, r_{j+1}, o_{j+1}).
-    std::memcpy(&out.actions[static_cast<size_t>(b) * action_dim_], &ep.actions[static_cast<size_t>(j + 1) * action_dim_],
+    std::memcpy(actions + static_cast<size_t>(b) * action_dim_, &ep.actions[static_cast<size_t>(j + 1) * action_dim_],
                 sizeof(float) * action_dim_);
-    out.rewards[static_cast<size_t>(b)] = ep.rewards[static_cast<size_t>(j + 1)];
+    rewards[b] = ep.rewards[static_cast<size_t>(j + 1)];
   }
 }
 

@@ -16,13 +16,14 @@
 
 namespace dn::train {
 
-// Transitions of stacked frames (the pixel SAC baselines): B of (o_j, a_j, r_{j+1}, o_{j+1}), each
-// observation the `depth` frames ending at it, [B, 3 * depth, H, W] uint8 (agent/frame_stack.h).
+// Transitions of stacked frames (the pixel SAC baselines): B of (o_j, a_j, r_{j+1}, o_{j+1}) as chunks of
+// two steps, time-major like a ReplayBatch (agent::PolicyBatch reads them so), each observation the `depth`
+// frames ending at it (agent/frame_stack.h).
 struct StackedBatch {
   int batch = 0, depth = 0;
-  std::vector<uint8_t> obs, next_obs;
-  std::vector<float> actions;  // [B, A]: a_j, between o_j and o_{j+1}
-  std::vector<float> rewards;  // [B]: r_{j+1}
+  std::vector<uint8_t> pixels;  // [2, B, 3 * depth, H, W]: row 0 the o_j, row 1 the o_{j+1}
+  std::vector<float> actions;   // [2, B, A]: row 1 a_j (row 0 zero)
+  std::vector<float> rewards;   // [2, B]: row 1 r_{j+1} (row 0 zero)
 };
 
 struct ReplayBatch {

@@ -62,6 +62,8 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads, 
   info_ = env_->info();
   nets_ = std::make_unique<Networks>(config_, info_.action_dim, info_.obs_height, info_.state_dim);
   on_state_ = nets_->acts_on_state();
+  on_frames_ = nets_->acts_on_frames();
+  if (on_frames_) stack_ = std::make_unique<agent::FrameStack>(info_.obs_height, info_.obs_width, nets_->frames());
   // Without a world model the replay's records are the env's states (float32 bytes), not frames.
   replay_ = on_state_ ? ReplayBuffer(1, info_.state_dim * static_cast<int>(sizeof(float)), 1, info_.action_dim)
                       : ReplayBuffer(info_.obs_height, info_.obs_width, info_.obs_channels, info_.action_dim);
@@ -109,10 +111,12 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads, 
 Trainer::~Trainer() = default;
 
 void Trainer::reset_acting() {
-  if (on_state_)
+  if (!nets_->model) {
     acting_.reset(info_.action_dim);
-  else
+    if (on_frames_) stack_->reset(obs_.data());  // the episode's first frame fills the stack
+  } else {
     acting_.reset(*nets_->model);
+  }
 }
 
 void Trainer::reset_env() {
@@ -160,6 +164,17 @@ void Trainer::train_round(Metrics& metrics) {
   double model_grad_norm_sum = 0;
   for (int64_t it = 0; it < iterations; ++it) {
     auto t = std::chrono::steady_clock::now();
+    if (on_frames_) {
+      // Transitions of frame stacks for a pixel learner with its own encoder.
+      replay_.sample_stacked(B, nets_->frames(), replay_rng_, stacked_);
+      time_.replay += seconds_since(t);
+      t = std::chrono::steady_clock::now();
+      const agent::PolicyBatch policy_batch{2, B, nullptr, stacked_.actions.data(), stacked_.rewards.data(), stacked_.pixels.data()};
+      accumulate(policy_sum, nets_->policy->update(tape_, policy_batch, noise_rng_));
+      time_.policy_update += seconds_since(t);
+      ++updates_;
+      continue;
+    }
     replay_.sample(B, L, replay_rng_, replay_batch_);
     if (on_state_) {
       // No world model: the learner trains on the sampled env states, actions and rewards.
@@ -197,7 +212,7 @@ void Trainer::train_round(Metrics& metrics) {
   Metrics terms;
   for (const auto& [name, v] : model_sum) terms.push_back({"train/" + name, v / n});
   for (const auto& [name, v] : policy_sum) terms.push_back({"train/" + name, v / n});
-  if (!on_state_) terms.push_back({"train/grad_norm/model", model_grad_norm_sum / n});
+  if (nets_->model) terms.push_back({"train/grad_norm/model", model_grad_norm_sum / n});
   average_over_ranks(terms);  // each rank's terms are means over its rows: their mean is the batch's
   metrics.insert(metrics.end(), terms.begin(), terms.end());
   metrics.insert(metrics.end(), {{"train/updates", static_cast<double>(updates_)},
@@ -274,7 +289,7 @@ void Trainer::test_round(Metrics& metrics) {
   }
   metrics.insert(metrics.end(), {{"eval/return_mean", r.mean}, {"eval/return_std", r.stddev}, {"eval/return_min", lo},
                                  {"eval/return_max", hi}, {"eval/episodes", static_cast<double>(r.returns.size())}});
-  if (!on_state_ && has_region_eval(settings_) && comm_->rank() == 0) {  // rank 0 alone logs
+  if (nets_->model && has_region_eval(settings_) && comm_->rank() == 0) {  // rank 0 alone logs
     // The same 100 random-action frames every round (made once from the test seed): does the model
     // reconstruct the agent, and does x hold it (the signal decode)?
     const uint64_t seed = region_eval_seed(settings_);
@@ -298,6 +313,11 @@ void Trainer::agent_step() {
     std::memcpy(state.data(), obs_.data(), obs_.size());
     agent::act_on_state(*nets_->policy, acting_, state.data(), info_.state_dim, agent::ActionMode::Explore,
                         settings_.train.exploration_noise, tape_, explore_rng_, action.data());
+  } else if (on_frames_) {
+    const auto& stack = stack_->observation();
+    stack_values_.assign(stack.begin(), stack.end());
+    agent::act_on_state(*nets_->policy, acting_, stack_values_.data(), static_cast<int64_t>(stack_values_.size()),
+                        agent::ActionMode::Explore, settings_.train.exploration_noise, tape_, explore_rng_, action.data());
   } else {
     agent::act(*nets_->model, *nets_->policy, acting_, obs_.data(), agent::ActionMode::Explore,
                settings_.train.exploration_noise, tape_, explore_rng_, action.data());
@@ -305,6 +325,7 @@ void Trainer::agent_step() {
   const auto acted = std::chrono::steady_clock::now();
   time_.act += std::chrono::duration<double>(acted - start).count();
   const envs::StepOutcome out = step_env(action.data());
+  if (on_frames_) stack_->push(obs_.data());
   const auto stepped = std::chrono::steady_clock::now();
   time_.env += std::chrono::duration<double>(stepped - acted).count();
   replay_.add_step(action.data(), static_cast<float>(out.reward), obs_.data());

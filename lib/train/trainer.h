@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "agent/acting.h"
+#include "agent/frame_stack.h"
 #include "dist/communicator.h"
 #include "envs/environment.h"
 #include "model/family.h"
@@ -127,6 +128,10 @@ class Trainer {
   nn::Tape tape_;
   agent::ActingState acting_;
   bool on_state_ = false;     // model.kind = state: no world model, no rendering
+  bool on_frames_ = false;    // model.kind = curl: no world model, the policy acts on frame stacks
+  std::unique_ptr<agent::FrameStack> stack_;  // on_frames_: the current episode's last frames
+  std::vector<float> stack_values_;           // its stack as the learner's input (0..255)
+  StackedBatch stacked_;                      // on_frames_: a sampled batch
   std::vector<uint8_t> obs_;  // the current frame, or the current state as float32 bytes
   std::vector<float> states_;  // a sampled batch's states (on_state_)
   model::SequenceBatch batch_;

@@ -19,6 +19,13 @@ set_target_properties(c_trainer_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRE
 target_compile_options(c_trainer_test PRIVATE -Wall -Wextra -pedantic -Werror -O2)
 add_test(NAME c_trainer_test COMMAND c_trainer_test)
 
+# An agent that acts on stacked frames (model.kind = curl) through the C API.
+add_executable(c_frame_agent_test c_frame_agent_test.c)
+target_link_libraries(c_frame_agent_test PRIVATE denoise)
+set_target_properties(c_frame_agent_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(c_frame_agent_test PRIVATE -Wall -Wextra -pedantic -Werror -O2)
+add_test(NAME c_frame_agent_test COMMAND c_frame_agent_test)
+
 # The struct_size promise: every release size of every struct, the pre-0.7 _init symbols, larger structs.
 add_executable(c_struct_sizes_test c_struct_sizes_test.c)
 target_link_libraries(c_struct_sizes_test PRIVATE denoise)

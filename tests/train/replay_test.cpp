@@ -210,17 +210,20 @@ TEST_CASE("replay: stacked transitions (o_j, a_j, r_{j+1}, o_{j+1}), frames befo
   r.sample_stacked(500, 3, rng, b);
   const size_t stacked = 9 * 4;
   std::map<int, int> starts;
+  REQUIRE(b.pixels.size() == 2 * 500 * stacked);
   for (int i = 0; i < 500; ++i) {
-    const int episode = static_cast<int>(b.actions[2 * i]);
-    const int next = static_cast<int>(b.actions[2 * i + 1]);  // a_j is stored with entry j + 1
+    CHECK(b.actions[2 * i] == 0.0f);  // row 0 holds no action or reward
+    CHECK(b.rewards[i] == 0.0f);
+    const int episode = static_cast<int>(b.actions[2 * (500 + i)]);
+    const int next = static_cast<int>(b.actions[2 * (500 + i) + 1]);  // a_j is stored with entry j + 1
     const int j = next - 1;
-    CHECK(b.rewards[i] == static_cast<float>(episode * 1000 + j + 1));
+    CHECK(b.rewards[500 + i] == static_cast<float>(episode * 1000 + j + 1));
     for (int k = 0; k < 3; ++k) {
       const int entry = std::max(0, j - 2 + k), next_entry = std::max(0, j + 1 - 2 + k);
       for (int c = 0; c < 3; ++c)
         for (int p = 0; p < 4; ++p) {
-          CHECK(b.obs[i * stacked + (3 * k + c) * 4 + p] == static_cast<uint8_t>(episode * 16 + entry % 16));
-          CHECK(b.next_obs[i * stacked + (3 * k + c) * 4 + p] == static_cast<uint8_t>(episode * 16 + next_entry % 16));
+          CHECK(b.pixels[i * stacked + (3 * k + c) * 4 + p] == static_cast<uint8_t>(episode * 16 + entry % 16));
+          CHECK(b.pixels[(500 + i) * stacked + (3 * k + c) * 4 + p] == static_cast<uint8_t>(episode * 16 + next_entry % 16));
         }
     }
     ++starts[episode * 100 + j];

@@ -212,6 +212,56 @@ TEST_CASE("trainer: latent SAC and state SAC train, name their tensors by compon
   }
 }
 
+TEST_CASE("trainer: CURL trains on frame stacks, names its tensors by component and resumes bit-exactly") {
+  Config config = debug_config();
+  config.apply_model_variant("curl", "debug");
+  const std::string whole = fresh_dir("curl_whole"), parts = fresh_dir("curl_parts");
+  const int64_t total = 3000;
+  {
+    Trainer t(config, whole, 1);
+    CHECK(t.config().get_int("env.action_repeat") == 4);  // CURL's on reacher (0 resolved per env)
+    CHECK(t.config().get_int("train.iterations") == 25);  // one update per agent step: 100 env steps / 4
+    CHECK(t.run(total, {}));
+    int rounds = 0;
+    for (const auto& line : deterministic_metrics(whole)) rounds += line.find("train/policy/curl_loss") != std::string::npos;
+    // Rounds every 100 env steps once the replay holds a complete episode (1000 env steps): 1000 .. 2900.
+    CHECK(rounds == 20);
+    CHECK(t.updates() == 500);
+  }
+  train_stopped_at_1500_then_resumed(config, parts, total);
+  CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
+  for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
+    INFO(f);
+    CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
+  }
+  const auto weights = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/model.safetensors").string());
+  for (const char* tensor : {"policy.curl.encoder.0.weight", "policy.curl.critic_head.ln.weight", "policy.curl.actor.net.0.weight",
+                             "policy.curl.encoder_target.1.bias", "policy.curl.bilinear.value", "policy.curl.q2_target.0.weight"}) {
+    INFO(tensor);
+    CHECK(weights.tensors.count(tensor) == 1);
+  }
+  CHECK(weights.tensors.at("policy.curl.encoder.0.weight").shape() == dn::nn::Shape{4, 9, 3, 3});  // 3 stacked RGB frames
+  const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
+  CHECK(moments.metadata.at("policy.curl.q1_opt.step") == "500");
+  CHECK(moments.metadata.at("policy.curl.actor_opt.step") == "250");  // every second update
+  // The replay keeps single frames at the render size; the learner stacks them.
+  const auto episode = dn::nn::load_safetensors((fs::path(whole) / "replay/episode-000000.safetensors").string());
+  CHECK(episode.byte_tensors.at("frames").shape == dn::nn::Shape{251, 24, 24, 3});
+  // A loaded agent plays the trainer's test episodes.
+  const auto agent = dn::train::LoadedAgent::load(whole);
+  CHECK(agent->nets->acts_on_frames());
+  dn::train::EvalOptions o;
+  o.episodes = 2;
+  o.seed = 5;
+  o.mode = dn::agent::ActionMode::Mean;
+  Trainer t(config, whole, 2);
+  CHECK(t.evaluate(2, 5, dn::agent::ActionMode::Mean).returns == dn::train::run_test_episodes(agent->config, *agent->nets, o).returns);
+  if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
+    fs::remove_all(whole);
+    fs::remove_all(parts);
+  }
+}
+
 TEST_CASE("trainer: TIA trains with both learners, names its tensors and optimisers by component and resumes bit-exactly") {
   for (const std::string learner : {"backprop", "sac"}) {
     CAPTURE(learner);
@@ -377,7 +427,18 @@ TEST_CASE("trainer: env.action_repeat sets the control steps per agent step of t
   std::string message;
   CHECK(status_of([&] { Trainer t(paper_repeat, run, 1); }, &message) == DN_EINVAL);
   CHECK(message.find("env.action_repeat") != std::string::npos);
-  CHECK(status_of([] { debug_config().set("env.action_repeat=0"); }) == DN_EINVAL);
+  CHECK(status_of([] { debug_config().set("env.action_repeat=-1"); }) == DN_EINVAL);
+  // 0: the method's repeat for the env (the paper's 2 for the world models, CURL's 4 but on walker).
+  Config method = debug_config();
+  method.set("env.action_repeat=0");
+  method.resolve_env_defaults();
+  CHECK(method.get_int("env.action_repeat") == 2);
+  Config curl_walker = debug_config();
+  curl_walker.apply_model_variant("curl", "debug");
+  curl_walker.set("env.id=walker_walk");
+  curl_walker.resolve_env_defaults();
+  CHECK(curl_walker.get_int("env.action_repeat") == 2);
+  CHECK(curl_walker.get_int("train.iterations") == 50);  // one update per agent step: 100 / 2
   fs::remove_all(run);
 }
 
