@@ -11,6 +11,7 @@
 
 #include "agent/policy_learner.h"
 #include "agent/curl.h"
+#include "agent/dbc.h"
 #include "agent/sac.h"
 #include "core/rng.h"
 #include "model/family.h"
@@ -34,7 +35,9 @@ struct PolicyConfig {
   double actor_entropy = 0.0;
   // policy.kind = sac: latent SAC's settings (the actor's sizes and std above are shared with it).
   SacConfig sac;
-  CurlConfig curl;  // policy.kind = curl
+  PixelSacConfig pixel;  // the core of the pixel learners below (copied into each)
+  CurlConfig curl;       // policy.kind = curl
+  DbcConfig dbc;         // policy.kind = dbc
 };
 
 // The actor's tanh-Normal: a = tanh(u), u ~ N(mean, std) with mean = s tanh(m / s) and

@@ -2,6 +2,7 @@
 
 #include "agent/actor_critic.h"
 #include "agent/curl.h"
+#include "agent/dbc.h"
 #include "agent/latent_sac.h"
 #include "core/error.h"
 
@@ -20,18 +21,23 @@ std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, c
     if (!family) fail(DN_EINVAL, "policy.kind=backprop learns through a world model's dynamics: model.kind=state has none");
     return std::make_unique<DynamicsBackprop>(*family, config, init);
   }
-  if (config.kind == "curl") {
-    if (family) fail(DN_EINVAL, "policy.kind=curl learns its own pixel encoder: it needs model.kind=curl (no world model)");
-    auto curl = std::make_unique<Curl>(action_dim, config.curl, init);
-    if (curl->observation_size() != state_size)
-      fail(DN_EINVAL, "CURL observes stacks of " + std::to_string(curl->observation_size()) + " values, the env gives " +
+  if (config.kind == "curl" || config.kind == "dbc") {
+    if (family)
+      fail(DN_EINVAL, "policy.kind=" + config.kind + " learns its own pixel encoder: it needs model.kind=" + config.kind + " (no world model)");
+    std::unique_ptr<PixelSac> learner;
+    if (config.kind == "curl")
+      learner = std::make_unique<Curl>(action_dim, config.curl, init);
+    else
+      learner = std::make_unique<Dbc>(action_dim, config.dbc, init);
+    if (learner->observation_size() != state_size)
+      fail(DN_EINVAL, config.kind + " observes stacks of " + std::to_string(learner->observation_size()) + " values, the env gives " +
                           std::to_string(state_size));
-    return curl;
+    return learner;
   }
   if (config.kind == "sac")
     return family ? std::make_unique<LatentSac>(*family, config.sac, init)
                   : std::make_unique<LatentSac>(state_size, action_dim, config.sac, init);
-  fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop, sac, curl)");
+  fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop, sac, curl, dbc)");
 }
 
 }  // namespace dn::agent

@@ -85,24 +85,30 @@ const std::vector<KeySpec>& schema() {
       {"policy.kind", std::string("backprop"),
        "the policy learner: backprop (through the learned dynamics, the paper's default) or sac (soft "
        "actor-critic on the posterior signal features, the paper's second learner); curl goes with model.kind = curl",
-       -kInf, kInf, {"backprop", "sac", "curl"}},
-      // CURL (baselines.md §4): SAC on a pixel encoder with a contrastive loss between random crops.
-      {"policy.curl.crop_size", int64_t{84}, "CURL: random crops (training) and the centre crop (acting) of env.image_size", 8, 512},
-      {"policy.curl.frames", int64_t{3}, "CURL: frames stacked per observation", 1, 16},
-      {"policy.curl.feature_dim", int64_t{50}, "CURL: encoder features (after its LayerNorm)", 1, 4096},
-      {"policy.curl.conv_filters", int64_t{32}, "CURL: filters of each encoder conv", 1, 1024},
-      {"policy.curl.conv_layers", int64_t{4}, "CURL: encoder convs (the first with stride 2)", 1, 16},
-      {"policy.curl.hidden", int64_t{1024}, "CURL: hidden width of the actor and Q nets (two layers each)", 1, 65536},
-      {"policy.curl.actor_lr", 1e-3, "CURL: the actor's Adam learning rate", 0.0, 1.0},
-      {"policy.curl.critic_lr", 1e-3, "CURL: the critic's (Q nets and encoder) Adam learning rate", 0.0, 1.0},
+       -kInf, kInf, {"backprop", "sac", "curl", "dbc"}},
+      // The model-free pixel SAC core of CURL and DBC (baselines.md §3-4, agent/pixel_sac.h).
+      {"policy.pixel.crop_size", int64_t{84}, "pixel SAC: random crops (training) and the centre crop (acting) of "
+       "env.image_size (DBC: the whole image)", 8, 512},
+      {"policy.pixel.frames", int64_t{3}, "pixel SAC: frames stacked per observation", 1, 16},
+      {"policy.pixel.feature_dim", int64_t{50}, "pixel SAC: encoder features (after its LayerNorm)", 1, 4096},
+      {"policy.pixel.conv_filters", int64_t{32}, "pixel SAC: filters of each encoder conv", 1, 1024},
+      {"policy.pixel.conv_layers", int64_t{4}, "pixel SAC: encoder convs (the first with stride 2)", 1, 16},
+      {"policy.pixel.hidden", int64_t{1024}, "pixel SAC: hidden width of the actor and Q nets (two layers each)", 1, 65536},
+      {"policy.pixel.actor_lr", 1e-3, "pixel SAC: the actor's Adam learning rate", 0.0, 1.0},
+      {"policy.pixel.critic_lr", 1e-3, "pixel SAC: the critic's (Q nets and encoder) Adam learning rate", 0.0, 1.0},
+      {"policy.pixel.alpha_lr", 1e-4, "pixel SAC: the temperature's Adam learning rate (beta1 0.5)", 0.0, 1.0},
+      {"policy.pixel.init_alpha", 0.1, "pixel SAC: initial temperature", 1e-12, kInf},
+      {"policy.pixel.tau_q", 0.01, "pixel SAC: Polyak rate of the target Q nets", 0.0, 1.0},
+      {"policy.pixel.tau_encoder", 0.05, "pixel SAC: Polyak rate of the target encoder", 0.0, 1.0},
+      {"policy.pixel.update_interval", int64_t{2}, "pixel SAC: updates between actor, temperature and target steps", 1, 1000000},
       {"policy.curl.encoder_lr", 1e-3, "CURL: the contrastive Adams' learning rate (encoder and W)", 0.0, 1.0},
-      {"policy.curl.alpha_lr", 1e-4, "CURL: the temperature's Adam learning rate (beta1 0.5)", 0.0, 1.0},
-      {"policy.curl.init_alpha", 0.1, "CURL: initial temperature", 1e-12, kInf},
-      {"policy.curl.tau_q", 0.01, "CURL: Polyak rate of the target Q nets", 0.0, 1.0},
-      {"policy.curl.tau_encoder", 0.05, "CURL: Polyak rate of the target (key) encoder", 0.0, 1.0},
-      {"policy.curl.update_interval", int64_t{2}, "CURL: updates between actor, temperature and target steps", 1, 1000000},
       {"policy.curl.double_step", true,
        "CURL: the official code's second Adam step of the encoder on the contrastive loss (its issues #20, #28)"},
+      {"policy.dbc.encoder_lr", 1e-3, "DBC: the encoder's Adam learning rate on the bisimulation and model losses", 0.0, 1.0},
+      {"policy.dbc.decoder_lr", 1e-3, "DBC: the transition and reward models' Adam learning rate", 0.0, 1.0},
+      {"policy.dbc.decoder_weight_decay", 1e-7, "DBC: L2 weight decay of the transition and reward models' Adam", 0.0, 1.0},
+      {"policy.dbc.bisim_coef", 0.5, "DBC: weight of the bisimulation loss against the model losses", 0.0, kInf},
+      {"policy.dbc.transition_hidden", int64_t{512}, "DBC: hidden width of the transition and reward models", 1, 65536},
       {"policy.sac.lr", -1.0, "latent SAC: Adam learning rate of actor, Q nets and temperature (-1: the paper's for "
        "the env: 1e-4 on walker, else 3e-4)", -1.0, 1.0},
       {"policy.sac.grad_clip", -1.0, "latent SAC: global L2 norm clip of each of its three optimisers' gradients, 0 "
@@ -168,9 +174,10 @@ const std::vector<KeySpec>& schema() {
        "desk; the pixel SAC baselines render 84 or 100)", 0, 512},
       {"model.kind", std::string("denoised"),
        "denoised (x and y latents), dreamer (one latent), tia (task and distractor latent MDPs, Fu et al. 2021) or "
-       "state (no world model: the policy learns from the env's true state, the paper's upper bound) or curl (no "
-       "world model: SAC on a contrastive pixel encoder of stacked frames, Laskin et al. 2020)",
-       -kInf, kInf, {"denoised", "dreamer", "tia", "state", "curl"}},
+       "state (no world model: the policy learns from the env's true state, the paper's upper bound), curl (no "
+       "world model: SAC on a contrastive pixel encoder of stacked frames, Laskin et al. 2020) or dbc (SAC on a "
+       "bisimulation-trained pixel encoder, Zhang et al. 2021)",
+       -kInf, kInf, {"denoised", "dreamer", "tia", "state", "curl", "dbc"}},
   };
   return keys;
 }
@@ -420,6 +427,37 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
     return;
   }
+  if (variant == "dbc") {
+    // DBC (baselines.md §3): 84x84 renders of 3 stacked frames, no crops, action repeat 2 on every task,
+    // one update per agent step after 1000 random agent steps. paper: the official run scripts' sizes
+    // (batch 128 as run_local's, hidden 1024); quick: batch 64, hidden 256; debug: 24-pixel renders.
+    const bool paper = preset == "paper", tiny = preset == "debug";
+    const auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, "--model dbc"); };
+    set("model.kind", std::string("dbc"));
+    set("policy.kind", std::string("dbc"));
+    set("env.image_size", int64_t{tiny ? 24 : 84});
+    set("env.action_repeat", int64_t{2});
+    set("policy.pixel.crop_size", int64_t{tiny ? 24 : 84});
+    set("policy.pixel.hidden", int64_t{paper ? 1024 : tiny ? 16 : 256});
+    if (tiny) {
+      set("policy.pixel.conv_filters", int64_t{4});
+      set("policy.pixel.conv_layers", int64_t{2});
+      set("policy.pixel.feature_dim", int64_t{6});
+      set("policy.dbc.transition_hidden", int64_t{16});
+    }
+    set("train.batch_size", int64_t{paper ? 128 : tiny ? 4 : 64});
+    set("train.chunk_length", int64_t{2});
+    set("train.prefill_steps", int64_t{tiny ? 200 : 2000});
+    set("train.interval", int64_t{tiny ? 100 : 200});
+    set("train.iterations", int64_t{0});
+    set("train.exploration_noise", 0.0);
+    set("train.episode_length", int64_t{0});
+    set("test.interval", int64_t{tiny ? 500 : 10000});
+    set("test.episodes", int64_t{tiny ? 1 : 10});
+    set("test.policy", std::string("mean"));
+    set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
+    return;
+  }
   if (variant == "curl") {
     // CURL (baselines.md §4): 100x100 renders of 3 stacked frames cropped to 84, action repeat 4 (2 on
     // walker: env.action_repeat 0 resolves it), one update per agent step after 1000 random agent steps,
@@ -431,12 +469,12 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("policy.kind", std::string("curl"));
     set("env.image_size", int64_t{tiny ? 24 : 100});
     set("env.action_repeat", int64_t{0});
-    set("policy.curl.crop_size", int64_t{tiny ? 20 : 84});
-    set("policy.curl.hidden", int64_t{paper ? 1024 : tiny ? 16 : 256});
+    set("policy.pixel.crop_size", int64_t{tiny ? 20 : 84});
+    set("policy.pixel.hidden", int64_t{paper ? 1024 : tiny ? 16 : 256});
     if (tiny) {
-      set("policy.curl.conv_filters", int64_t{4});
-      set("policy.curl.conv_layers", int64_t{2});
-      set("policy.curl.feature_dim", int64_t{6});
+      set("policy.pixel.conv_filters", int64_t{4});
+      set("policy.pixel.conv_layers", int64_t{2});
+      set("policy.pixel.feature_dim", int64_t{6});
     }
     set("train.batch_size", int64_t{paper ? 512 : tiny ? 4 : 64});
     set("train.chunk_length", int64_t{2});  // one transition per sampled chunk
@@ -451,7 +489,7 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
     return;
   }
-  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, tia, state, curl");
+  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, tia, state, curl, dbc");
 }
 
 void Config::assign(const std::string& key, const ConfigValue& value, const std::string& source) {
@@ -781,10 +819,12 @@ void Config::validate() const {
                         " env steps) gives training episodes shorter than 'train.chunk_length' (" +
                         std::to_string(get_int("train.chunk_length")) + " agent steps at 'env.action_repeat' " +
                         std::to_string(repeat) + "): no chunk could be sampled");
-  if ((get_string("model.kind") == "curl") != (get_string("policy.kind") == "curl"))
-    fail(DN_EINVAL, "model.kind = curl and policy.kind = curl go together (CURL's encoder is its learner's)");
-  if (get_string("model.kind") == "curl" && get_int("train.chunk_length") != 2)
-    fail(DN_EINVAL, "model.kind = curl samples one transition per chunk: train.chunk_length must be 2");
+  for (const char* pixel : {"curl", "dbc"}) {
+    if ((get_string("model.kind") == pixel) != (get_string("policy.kind") == pixel))
+      fail(DN_EINVAL, std::string("model.kind = ") + pixel + " and policy.kind = " + pixel + " go together (the encoder is the learner's)");
+    if (get_string("model.kind") == pixel && get_int("train.chunk_length") != 2)
+      fail(DN_EINVAL, std::string("model.kind = ") + pixel + " samples one transition per chunk: train.chunk_length must be 2");
+  }
   if (get_string("model.kind") == "state" && get_string("policy.kind") != "sac")
     fail(DN_EINVAL, "model.kind = state has no world model to backpropagate through: it needs policy.kind = sac");
   if (get_string("model.kind") == "state" && get_int("train.chunk_length") < 2)
@@ -922,25 +962,32 @@ agent::PolicyConfig policy_config(const Config& c) {
   s.target_update_interval = c.get_int("policy.sac.target_update_interval");
   s.q_loss_half = c.get_string("policy.sac.q_loss") == "half";
   s.alpha_loss_uses_log_alpha = c.get_string("policy.sac.alpha_loss") == "log_alpha";
-  // CURL (baselines.md §4); image_size comes from the env (Networks).
-  agent::CurlConfig& u = p.curl;
+  // The pixel SAC core of CURL and DBC (baselines.md §3-4); image_size comes from the env (Networks).
+  agent::PixelSacConfig& u = p.pixel;
   u.image_size = c.get_int("env.image_size");
-  u.crop_size = c.get_int("policy.curl.crop_size");
-  u.frames = c.get_int("policy.curl.frames");
-  u.feature_dim = c.get_int("policy.curl.feature_dim");
-  u.conv_filters = c.get_int("policy.curl.conv_filters");
-  u.conv_layers = c.get_int("policy.curl.conv_layers");
-  u.hidden = c.get_int("policy.curl.hidden");
-  u.actor_lr = c.get_float("policy.curl.actor_lr");
-  u.critic_lr = c.get_float("policy.curl.critic_lr");
-  u.encoder_lr = c.get_float("policy.curl.encoder_lr");
-  u.alpha_lr = c.get_float("policy.curl.alpha_lr");
-  u.init_alpha = c.get_float("policy.curl.init_alpha");
+  u.crop_size = c.get_int("policy.pixel.crop_size");
+  u.frames = c.get_int("policy.pixel.frames");
+  u.feature_dim = c.get_int("policy.pixel.feature_dim");
+  u.conv_filters = c.get_int("policy.pixel.conv_filters");
+  u.conv_layers = c.get_int("policy.pixel.conv_layers");
+  u.hidden = c.get_int("policy.pixel.hidden");
+  u.actor_lr = c.get_float("policy.pixel.actor_lr");
+  u.critic_lr = c.get_float("policy.pixel.critic_lr");
+  u.alpha_lr = c.get_float("policy.pixel.alpha_lr");
+  u.init_alpha = c.get_float("policy.pixel.init_alpha");
   u.discount = p.discount;
-  u.tau_q = c.get_float("policy.curl.tau_q");
-  u.tau_encoder = c.get_float("policy.curl.tau_encoder");
-  u.actor_update_interval = u.target_update_interval = c.get_int("policy.curl.update_interval");
-  u.double_contrastive_step = c.get_bool("policy.curl.double_step");
+  u.tau_q = c.get_float("policy.pixel.tau_q");
+  u.tau_encoder = c.get_float("policy.pixel.tau_encoder");
+  u.actor_update_interval = u.target_update_interval = c.get_int("policy.pixel.update_interval");
+  static_cast<agent::PixelSacConfig&>(p.curl) = u;
+  p.curl.encoder_lr = c.get_float("policy.curl.encoder_lr");
+  p.curl.double_contrastive_step = c.get_bool("policy.curl.double_step");
+  static_cast<agent::PixelSacConfig&>(p.dbc) = u;
+  p.dbc.encoder_lr = c.get_float("policy.dbc.encoder_lr");
+  p.dbc.decoder_lr = c.get_float("policy.dbc.decoder_lr");
+  p.dbc.decoder_weight_decay = c.get_float("policy.dbc.decoder_weight_decay");
+  p.dbc.bisim_coef = c.get_float("policy.dbc.bisim_coef");
+  p.dbc.transition_hidden = c.get_int("policy.dbc.transition_hidden");
   return p;
 }
 

@@ -18,10 +18,10 @@ class Networks {
  public:
   // image_size: of the env's observations; state_size: of its true state (what model.kind = state acts on).
   Networks(const Config& config, int64_t action_dim, int image_size, int64_t state_size = 0);
-  std::unique_ptr<model::WorldModelFamily> model;  // null for model.kind = state and curl
+  std::unique_ptr<model::WorldModelFamily> model;  // null for model.kind = state, curl and dbc
   std::unique_ptr<agent::PolicyLearner> policy;
   // What the policy acts on: a world model's signal features, the env's true state (model.kind = state),
-  // or stacks of the last frames (model.kind = curl: the learner's own encoder; agent/frame_stack.h).
+  // or stacks of the last frames (model.kind = curl, dbc: the learner's own encoder; agent/frame_stack.h).
   enum class Input { world_model, state, frame_stack };
   Input input() const { return input_; }
   bool acts_on_state() const { return input_ == Input::state; }

@@ -212,53 +212,67 @@ TEST_CASE("trainer: latent SAC and state SAC train, name their tensors by compon
   }
 }
 
-TEST_CASE("trainer: CURL trains on frame stacks, names its tensors by component and resumes bit-exactly") {
-  Config config = debug_config();
-  config.apply_model_variant("curl", "debug");
-  const std::string whole = fresh_dir("curl_whole"), parts = fresh_dir("curl_parts");
-  const int64_t total = 3000;
-  {
-    Trainer t(config, whole, 1);
-    CHECK(t.config().get_int("env.action_repeat") == 4);  // CURL's on reacher (0 resolved per env)
-    CHECK(t.config().get_int("train.iterations") == 25);  // one update per agent step: 100 env steps / 4
-    CHECK(t.run(total, {}));
-    int rounds = 0;
-    for (const auto& line : deterministic_metrics(whole)) rounds += line.find("train/policy/curl_loss") != std::string::npos;
-    // Rounds every 100 env steps once the replay holds a complete episode (1000 env steps): 1000 .. 2900.
-    CHECK(rounds == 20);
-    CHECK(t.updates() == 500);
-  }
-  train_stopped_at_1500_then_resumed(config, parts, total);
-  CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
-  for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
-    INFO(f);
-    CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
-  }
-  const auto weights = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/model.safetensors").string());
-  for (const char* tensor : {"policy.curl.encoder.0.weight", "policy.curl.critic_head.ln.weight", "policy.curl.actor.net.0.weight",
-                             "policy.curl.encoder_target.1.bias", "policy.curl.bilinear.value", "policy.curl.q2_target.0.weight"}) {
-    INFO(tensor);
-    CHECK(weights.tensors.count(tensor) == 1);
-  }
-  CHECK(weights.tensors.at("policy.curl.encoder.0.weight").shape() == dn::nn::Shape{4, 9, 3, 3});  // 3 stacked RGB frames
-  const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
-  CHECK(moments.metadata.at("policy.curl.q1_opt.step") == "500");
-  CHECK(moments.metadata.at("policy.curl.actor_opt.step") == "250");  // every second update
-  // The replay keeps single frames at the render size; the learner stacks them.
-  const auto episode = dn::nn::load_safetensors((fs::path(whole) / "replay/episode-000000.safetensors").string());
-  CHECK(episode.byte_tensors.at("frames").shape == dn::nn::Shape{251, 24, 24, 3});
-  // A loaded agent plays the trainer's test episodes.
-  const auto agent = dn::train::LoadedAgent::load(whole);
-  CHECK(agent->nets->acts_on_frames());
-  dn::train::EvalOptions o;
-  o.episodes = 2;
-  o.seed = 5;
-  o.mode = dn::agent::ActionMode::Mean;
-  Trainer t(config, whole, 2);
-  CHECK(t.evaluate(2, 5, dn::agent::ActionMode::Mean).returns == dn::train::run_test_episodes(agent->config, *agent->nets, o).returns);
-  if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
-    fs::remove_all(whole);
-    fs::remove_all(parts);
+TEST_CASE("trainer: CURL and DBC train on frame stacks, name their tensors by component and resume bit-exactly") {
+  struct Case {
+    const char* kind;
+    int64_t repeat, iterations, updates, frames;
+    std::vector<const char*> tensors;
+  };
+  const std::vector<Case> cases{
+      // CURL: action repeat 4 on reacher (0 resolved per env), one update per agent step (100 env steps / 4).
+      {"curl", 4, 25, 500, 251, {"policy.curl.encoder.0.weight", "policy.curl.critic_head.ln.weight", "policy.curl.actor.net.0.weight",
+                                 "policy.curl.encoder_target.1.bias", "policy.curl.bilinear.value", "policy.curl.q2_target.0.weight"}},
+      // DBC: action repeat 2 on every task.
+      {"dbc", 2, 50, 1000, 501, {"policy.dbc.encoder.0.weight", "policy.dbc.transition.fc_sigma.weight",
+                                 "policy.dbc.reward_decoder.out.bias", "policy.dbc.actor_head.fc.weight"}}};
+  for (const Case& k : cases) {
+    CAPTURE(k.kind);
+    Config config = debug_config();
+    config.apply_model_variant(k.kind, "debug");
+    const std::string whole = fresh_dir(std::string(k.kind) + "_whole"), parts = fresh_dir(std::string(k.kind) + "_parts");
+    const int64_t total = 3000;
+    {
+      Trainer t(config, whole, 1);
+      CHECK(t.config().get_int("env.action_repeat") == k.repeat);
+      CHECK(t.config().get_int("train.iterations") == k.iterations);
+      CHECK(t.run(total, {}));
+      int rounds = 0;
+      for (const auto& line : deterministic_metrics(whole)) rounds += line.find("train/policy/q_loss") != std::string::npos;
+      // Rounds every 100 env steps once the replay holds a complete episode (1000 env steps): 1000 .. 2900.
+      CHECK(rounds == 20);
+      CHECK(t.updates() == k.updates);
+    }
+    train_stopped_at_1500_then_resumed(config, parts, total);
+    CHECK(deterministic_metrics(whole) == deterministic_metrics(parts));
+    for (const char* f : {"model.safetensors", "optim.safetensors", "state.json"}) {
+      INFO(f);
+      CHECK(read_bytes(fs::path(whole) / "ckpt/3000" / f) == read_bytes(fs::path(parts) / "ckpt/3000" / f));
+    }
+    const auto weights = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/model.safetensors").string());
+    for (const char* tensor : k.tensors) {
+      INFO(tensor);
+      CHECK(weights.tensors.count(tensor) == 1);
+    }
+    CHECK(weights.tensors.at(std::string("policy.") + k.kind + ".encoder.0.weight").shape() == dn::nn::Shape{4, 9, 3, 3});  // 3 RGB frames
+    const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
+    CHECK(moments.metadata.at(std::string("policy.") + k.kind + ".q1_opt.step") == std::to_string(k.updates));
+    CHECK(moments.metadata.at(std::string("policy.") + k.kind + ".actor_opt.step") == std::to_string(k.updates / 2));  // every second
+    // The replay keeps single frames at the render size; the learner stacks them.
+    const auto episode = dn::nn::load_safetensors((fs::path(whole) / "replay/episode-000000.safetensors").string());
+    CHECK(episode.byte_tensors.at("frames").shape == dn::nn::Shape{k.frames, 24, 24, 3});
+    // A loaded agent plays the trainer's test episodes.
+    const auto agent = dn::train::LoadedAgent::load(whole);
+    CHECK(agent->nets->acts_on_frames());
+    dn::train::EvalOptions o;
+    o.episodes = 2;
+    o.seed = 5;
+    o.mode = dn::agent::ActionMode::Mean;
+    Trainer t(config, whole, 2);
+    CHECK(t.evaluate(2, 5, dn::agent::ActionMode::Mean).returns == dn::train::run_test_episodes(agent->config, *agent->nets, o).returns);
+    if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
+      fs::remove_all(whole);
+      fs::remove_all(parts);
+    }
   }
 }
 
