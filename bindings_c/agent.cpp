@@ -93,8 +93,7 @@ DN_API dn_status dn_agent_get_info(const dn_agent* agent, dn_agent_info* out) {
     dn::capi::struct_bytes<dn_agent_info>(out->struct_size);
     const auto& i = agent->impl->env_info;
     const auto& nets = *agent->impl->nets;
-    const std::vector<dn::model::FeatureGroup> none;
-    const auto& groups = nets.model ? nets.model->feature_groups() : none;
+    const std::vector<dn::model::FeatureGroup> groups = nets.feature_groups();
     auto group_size = [&](size_t g) { return static_cast<int32_t>(g < groups.size() ? groups[g].size : 0); };
     const dn_agent_info info{sizeof(dn_agent_info),
                          i.action_dim,

@@ -10,6 +10,7 @@
 #include "analysis/plot.h"
 #include "analysis/probe.h"
 #include "bindings_c/agent_handle.h"
+#include "agent/acting.h"
 #include "bindings_c/guard.h"
 #include "bindings_c/struct_abi.h"
 
@@ -82,22 +83,28 @@ DN_API dn_status dn_agent_encode_sequence(const dn_agent* agent, const uint8_t* 
     }
     if (steps == 0) dn::fail(DN_EINVAL, "steps is 0");
     const auto& a = *agent->impl;
-    if (!a.nets->model) dn::fail(DN_EINVAL, "this agent has no world model (model.kind = state): nothing to encode or decode");
-    const auto& model = *a.nets->model;
+    if (a.nets->acts_on_state()) dn::fail(DN_EINVAL, "this agent acts on the env's state (model.kind = state): nothing to encode");
     const size_t frame = static_cast<size_t>(a.env_info.obs_height) * a.env_info.obs_width * a.env_info.obs_channels;
     const size_t A = static_cast<size_t>(a.env_info.action_dim);
     check_buffer(obs_size, steps * frame, "obs (bytes)");
     if (action_count != steps * A)
       dn::fail(DN_EINVAL, "action_count is " + std::to_string(action_count) + ", steps * action_dim is " +
                               std::to_string(steps * A));
-    // Parts x, y, z are the family's feature groups 0, 1, 2 (group 0 the signal).
-    const auto& groups = model.feature_groups();
+    // Parts x, y, z are the family's feature groups 0, 1, 2 (group 0 the signal); a pixel learner's one
+    // part is its encoder's features of the frame stacks.
+    const auto groups = a.nets->feature_groups();
     auto part_size = [&](size_t g) { return g < groups.size() ? static_cast<size_t>(groups[g].size) : size_t{0}; };
     check_buffer(x_n, steps * part_size(0), "x (floats)");
     if (y) check_buffer(y_n, steps * part_size(1), "y (floats)");
     if (z) check_buffer(z_n, steps * part_size(2), "z (floats)");
+    if (!a.nets->model) {
+      const std::vector<float> f = dn::agent::encode_frame_stacks(*a.nets->policy, obs, static_cast<int64_t>(steps), a.nets->frames(),
+                                                                  a.env_info.obs_height, a.env_info.obs_width);
+      std::copy(f.begin(), f.end(), x);
+      return;
+    }
     const dn::analysis::Encoding e =
-        dn::analysis::encode_sequence(model, obs, actions, static_cast<int64_t>(steps), p.seed, p.posterior_mean != 0);
+        dn::analysis::encode_sequence(*a.nets->model, obs, actions, static_cast<int64_t>(steps), p.seed, p.posterior_mean != 0);
     float* outs[3] = {x, y, z};
     for (size_t g = 0; g < 3; ++g)
       if (outs[g] && part_size(g) > 0) {
@@ -117,12 +124,14 @@ DN_API dn_status dn_agent_decode(const dn_agent* agent, const float* x, size_t x
 }
 
 DN_API int32_t dn_agent_feature_group_count(const dn_agent* agent) {
-  if (!agent || !agent->impl->nets->model) return 0;
+  if (!agent) return 0;
+  if (!agent->impl->nets->model) return agent->impl->nets->policy->observation_feature_size() > 0 ? 1 : 0;
   return static_cast<int32_t>(agent->impl->nets->model->feature_groups().size());
 }
 
 DN_API const char* dn_agent_feature_group_name(const dn_agent* agent, int32_t part) {
   if (part < 0 || part >= dn_agent_feature_group_count(agent)) return nullptr;
+  if (!agent->impl->nets->model) return "encoder";  // a pixel learner's own encoder
   return agent->impl->nets->model->feature_groups()[static_cast<size_t>(part)].name.c_str();
 }
 

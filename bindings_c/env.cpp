@@ -32,7 +32,7 @@ DN_API const char* dn_env_id(size_t i) {
 }
 
 DN_API dn_status dn_env_params_init_size(dn_env_params* params, uint32_t struct_size) {
-  return dn::capi::init_size(__func__, params, struct_size, dn_env_params{sizeof(dn_env_params), nullptr, 1000, 0, 0});
+  return dn::capi::init_size(__func__, params, struct_size, dn_env_params{sizeof(dn_env_params), nullptr, 1000, 0, 0, 0, 0, 0});
 }
 
 DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uint64_t seed,
@@ -51,6 +51,7 @@ DN_API dn_status dn_env_create_with_params(dn_env** out, const char* env_id, uin
       p.video_frames = given.video_frames;
       p.video_restart_each_episode = given.video_restart_each_episode != 0;
       p.action_repeat = given.action_repeat;  // make_env checks it
+      p.image_size = given.image_size;
     }
     auto env = std::make_unique<dn_env>();
     env->impl = dn::envs::make_env(env_id, seed, p);

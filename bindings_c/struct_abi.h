@@ -30,7 +30,7 @@ struct StructSizes;  // static constexpr const char* name; static constexpr uint
 
 // Sizes at the releases that had the struct (x86-64 and every LP64 target); a struct absent from a release
 // had none. Release history: tests/abi/struct_sizes.txt (tests/abi/struct_sizes.sh measures it from git).
-DN_STRUCT_SIZES(dn_env_params, 24, 32);           // 0.1; 0.2 appended action_repeat
+DN_STRUCT_SIZES(dn_env_params, 24, 32, 40);       // 0.1; 0.2 appended action_repeat; 0.8 image_size
 DN_STRUCT_SIZES(dn_env_info, 56);                 // 0.1
 DN_STRUCT_SIZES(dn_step_result, 20);              // 0.1
 DN_STRUCT_SIZES(dn_trainer_params, 80, 88);       // 0.1; 0.8 appended distributed
@@ -50,6 +50,7 @@ DN_STRUCT_SIZES(dn_regress_progress, 64);         // 0.1
 
 // An older size must end where the first appended field starts (no padding of the old struct may overlap it).
 static_assert(offsetof(dn_env_params, action_repeat) == 24);
+static_assert(offsetof(dn_env_params, image_size) == 32);  // past the 0.2 size: its padding is never read
 static_assert(offsetof(dn_agent_info, state_dim) == 48);
 static_assert(offsetof(dn_bench_row, flops) == 72);
 static_assert(offsetof(dn_bench_train_params, state_dim) == 80);

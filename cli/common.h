@@ -23,11 +23,12 @@ inline void check(dn_status status) {
 // An env handle that is destroyed on scope exit.
 class Env {
  public:
-  // action_repeat 0: the env's own.
-  Env(const std::string& id, uint64_t seed, int32_t action_repeat = 0) {
+  // action_repeat, image_size 0: the env's own.
+  Env(const std::string& id, uint64_t seed, int32_t action_repeat = 0, int32_t image_size = 0) {
     dn_env_params params;
     dn_env_params_init(&params);
     params.action_repeat = action_repeat;
+    params.image_size = image_size;
     check(dn_env_create_with_params(&env_, id.c_str(), seed, &params));
     info_.struct_size = sizeof info_;
     check(dn_env_get_info(env_, &info_));

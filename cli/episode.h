@@ -41,7 +41,7 @@ struct Episode {
 };
 
 inline Episode play_episode(const Agent& a, const std::string& env_id, uint64_t seed, int32_t mode) {
-  Env env(env_id, seed, a.info.action_repeat);
+  Env env(env_id, seed, a.info.action_repeat, a.info.obs_height);  // the agent's render size
   if (env.info().action_dim != a.info.action_dim || env.info().obs_height != a.info.obs_height ||
       env.info().obs_width != a.info.obs_width)
     throw CliError("env " + env_id + " does not match the agent's action or image size");

@@ -105,7 +105,7 @@ void run_eval(const EvalOptions& o) {
     std::error_code ec;
     std::filesystem::create_directories(o.video_dir, ec);
     if (ec) throw CliError("cannot create " + o.video_dir + ": " + ec.message());
-    Env probe(env_id, 0, ainfo.action_repeat);
+    Env probe(env_id, 0, ainfo.action_repeat, ainfo.obs_height);
     video.dir = o.video_dir;
     video.width = probe.info().obs_width;
     video.height = probe.info().obs_height;

@@ -80,6 +80,12 @@ typedef struct dn_env_params {
    * paper's). A repeat that does not divide the time limit (1000 control steps) makes the last agent step
    * shorter. Appended in 0.2.0: the 0.1 struct_size (without it) is accepted and means 0. */
   int32_t action_repeat;
+  int32_t padding_0_2; /* the 0.2 struct's tail padding: ignored (callers of that size may leave it unset) */
+  /* Since 0.8. Square observations of this many pixels; default 0: the env's own (64 for the DMC ids, 96
+   * for the desk). The DMC ids render any size from 16 to 512 with their distractors (the pixel SAC
+   * baselines: 84 or 100, dn_agent_info.obs_height of their agents); the desk only 96. DN_EINVAL otherwise. */
+  int32_t image_size;
+  int32_t reserved_0_8; /* keep 0 (no tail padding: every byte of the struct is a field) */
 } dn_env_params;
 
 /* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a

@@ -5,6 +5,8 @@
 #include <cstring>
 
 #include "agent/actor_critic.h"
+#include "agent/frame_stack.h"
+#include "core/error.h"
 
 namespace dn::agent {
 
@@ -52,6 +54,27 @@ void act_on_state(const PolicyLearner& policy, ActingState& state, const float* 
   const int64_t A = policy.action_dim();
   choose_action(dist.mean.data(), dist.std.data(), A, mode, exploration_noise, rng, action);
   std::memcpy(state.action.data(), action, sizeof(float) * static_cast<size_t>(A));
+}
+
+std::vector<float> encode_frame_stacks(const PolicyLearner& policy, const uint8_t* frames, int64_t steps, int depth,
+                                       int height, int width) {
+  const int64_t F = policy.observation_feature_size(), stack = 3LL * depth * height * width, chunk = 32;
+  if (F <= 0) fail(DN_EINVAL, std::string("the ") + policy.kind() + " learner has no observation encoder of its own");
+  std::vector<float> out(static_cast<size_t>(steps * F)), values;
+  std::vector<uint8_t> one(static_cast<size_t>(stack));
+  nn::Tape tape;
+  for (int64_t t0 = 0; t0 < steps; t0 += chunk) {
+    const int64_t n = std::min(chunk, steps - t0);
+    values.resize(static_cast<size_t>(n * stack));
+    for (int64_t i = 0; i < n; ++i) {
+      stack_episode_frames(frames, t0 + i, depth, height, width, one.data());
+      std::copy(one.begin(), one.end(), values.begin() + i * stack);
+    }
+    tape.clear();
+    const nn::Var f = policy.observation_features(tape.constant(nn::Shape{n, stack}, values));
+    std::copy_n(f.data(), n * F, out.begin() + t0 * F);
+  }
+  return out;
 }
 
 ActionMode test_action_mode(const std::string& test_policy) {

@@ -20,6 +20,11 @@ enum class ActionMode {
 };
 
 // The mode that config key test.policy names: "sample_mode" -> Mode, "mean" -> Mean.
+// The observation encoder's features [steps, observation_feature_size()] of an episode's frames (uint8 HWC
+// [steps, H, W, 3]), each step's stack of `depth` frames built as acting builds it (frame 0 repeated).
+std::vector<float> encode_frame_stacks(const PolicyLearner& policy, const uint8_t* frames, int64_t steps, int depth,
+                                       int height, int width);
+
 ActionMode test_action_mode(const std::string& test_policy);
 
 // Per-episode acting state: the family's filter state, the last action and the last features. One per

@@ -160,15 +160,21 @@ Var q_value(const nn::MLP& q, Var features, Var action) {
 }
 }  // namespace
 
-model::Gaussian PixelSac::action_distribution(Var observation) const {
+Var PixelSac::centre_crops(Var observation) const {
   const int64_t N = observation.shape()[0], C = 3 * config_.frames, S = config_.image_size, K = config_.crop_size;
   if (observation.numel() != N * C * S * S)
     fail(DN_EINVAL, std::string(kind()) + " acts on stacks of " + std::to_string(C) + "x" + std::to_string(S) + "x" + std::to_string(S));
   const int off = static_cast<int>((S - K) / 2);
   Var stacks = nn::reshape(observation, nn::Shape{N, C, S, S});
   if (K < S) stacks = nn::slice(nn::slice(stacks, 2, off, K), 3, off, K);
-  return actor_->distribution(actor_features(stacks));
+  return stacks;
 }
+
+model::Gaussian PixelSac::action_distribution(Var observation) const {
+  return actor_->distribution(actor_features(centre_crops(observation)));
+}
+
+Var PixelSac::observation_features(Var observation) const { return critic_features(centre_crops(observation), false); }
 
 void PixelSac::check_batch(const PolicyBatch& batch, const char* method) const {
   if (!batch.pixels || batch.time != 2 || !batch.actions || !batch.rewards || batch.batch < 1)

@@ -70,6 +70,9 @@ class PixelSac : public PolicyLearner {
   model::Gaussian action_distribution(nn::Var observation) const override;
   std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const override;
   std::vector<std::pair<std::string, nn::Adam*>> optimizers() override;
+  // The critic encoder's features (the representation the method learns) of the centre crops.
+  int64_t observation_feature_size() const override { return config_.feature_dim; }
+  nn::Var observation_features(nn::Var observation) const override;
 
   int64_t observation_size() const { return 3 * config_.frames * config_.image_size * config_.image_size; }
   int64_t updates() const { return q1_opt_->steps(); }  // Q1's Adam steps once per update
@@ -78,6 +81,7 @@ class PixelSac : public PolicyLearner {
  protected:
   // Draws, from `init`: the critic encoder, the actor's head, the actor, Q1, Q2 (then the method its own).
   PixelSac(int64_t action_dim, const PixelSacConfig& config, Rng& init);
+  nn::Var centre_crops(nn::Var observation) const;  // uncropped stacks [N, 3F * S * S] -> [N, 3F, K, K]
 
   // `count` independent crops of every observation of the batch's row 0, then one of row 1 (uniform
   // offsets in [0, S - crop) per axis, as the official codes draw them, one pair per sample and crop; none

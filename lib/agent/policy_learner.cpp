@@ -14,6 +14,10 @@ std::vector<std::pair<std::string, const nn::Adam*>> PolicyLearner::optimizers()
   return out;
 }
 
+nn::Var PolicyLearner::observation_features(nn::Var) const {
+  fail(DN_EINVAL, std::string("the ") + kind() + " learner has no observation encoder of its own");
+}
+
 // The one factory of policy learners: a new learner is a new entry here.
 std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, const model::WorldModelFamily* family,
                                                    int64_t state_size, int64_t action_dim, Rng& init) {

@@ -41,6 +41,12 @@ class PolicyLearner {
   // Only reads the learner: threads may call it concurrently with their own tapes.
   virtual model::Gaussian action_distribution(nn::Var signal) const = 0;
 
+  // Learners with an observation encoder of their own (the pixel SAC baselines): the size and the features
+  // of observations [N, observation size] (what `denoise probe` reads of them). Others have none: 0, and
+  // DN_EINVAL.
+  virtual int64_t observation_feature_size() const { return 0; }
+  virtual nn::Var observation_features(nn::Var observation) const;
+
   // Checkpoints: parameters in named groups ("actor", "value", ...) and optimisers by name.
   virtual std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const = 0;
   virtual std::vector<std::pair<std::string, nn::Adam*>> optimizers() = 0;

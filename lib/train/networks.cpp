@@ -67,6 +67,12 @@ Networks::Networks(const Config& c, int64_t action_dim, int image_size, int64_t 
   policy = agent::make_policy_learner(pc, model.get(), state_size, action_dim, init_rng_);
 }
 
+std::vector<model::FeatureGroup> Networks::feature_groups() const {
+  if (model) return model->feature_groups();
+  if (policy->observation_feature_size() > 0) return {{"encoder", policy->observation_feature_size()}};
+  return {};
+}
+
 nn::TensorRefs Networks::parameter_tensors() const {
   nn::TensorRefs refs;
   if (model) add_named(refs, model_prefix(*model), model->parameters());

@@ -27,6 +27,9 @@ class Networks {
   bool acts_on_state() const { return input_ == Input::state; }
   bool acts_on_frames() const { return input_ == Input::frame_stack; }
   int frames() const { return frames_; }  // stacked per observation (acts_on_frames)
+  // What encoding reads: the world model's feature groups, or a pixel learner's encoder ("encoder", its
+  // features), or none (model.kind = state).
+  std::vector<model::FeatureGroup> feature_groups() const;
 
  private:
   Input input_ = Input::world_model;

@@ -23,7 +23,7 @@
 #undef dn_regress_params_init
 
 #define STRUCTS(X)                                            \
-  X(dn_env_params, 32, 24, 32, 0)                             \
+  X(dn_env_params, 32, 24, 32, 40)                            \
   X(dn_trainer_params, 80, 80, 88, 0)                         \
   X(dn_eval_params, 56, 56, 0, 0)                             \
   X(dn_encode_params, 24, 24, 0, 0)                           \

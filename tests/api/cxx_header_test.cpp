@@ -19,7 +19,8 @@ static_assert(offsetof(dn_step_result, episode_step) == 16);
 static_assert(sizeof(dn_step_result) == 20);
 static_assert(offsetof(dn_env_params, video_dir) == 8);
 static_assert(offsetof(dn_env_params, action_repeat) == 24);  // 0.2.0 appended it; 0.1's size was 24
-static_assert(sizeof(dn_env_params) == 32);
+static_assert(offsetof(dn_env_params, image_size) == 32);  // 0.8.0 appended it past the 0.2 size
+static_assert(sizeof(dn_env_params) == 40);
 static_assert(offsetof(dn_agent_info, env_steps) == 32);
 static_assert(offsetof(dn_agent_info, test_mode) == 40);
 static_assert(offsetof(dn_agent_info, action_repeat) == 44);  // 0.2.0: in 0.1's tail padding
