@@ -457,7 +457,9 @@ uint32_t train_row_bit(const std::string& name) {
   if (name == "policy_update") return DN_BENCH_TRAIN_POLICY;
   if (name == "latent_sac_update") return DN_BENCH_TRAIN_LATENT_SAC;
   if (name == "state_sac_update") return DN_BENCH_TRAIN_STATE_SAC;
-  throw CliError("unknown row '" + name + "' (model_update, policy_update, latent_sac_update, state_sac_update)");
+  if (name == "curl_update") return DN_BENCH_TRAIN_CURL;
+  if (name == "dbc_update") return DN_BENCH_TRAIN_DBC;
+  throw CliError("unknown row '" + name + "' (model_update, policy_update, latent_sac_update, state_sac_update, curl_update, dbc_update)");
 }
 
 constexpr uint32_t kSacRows = DN_BENCH_TRAIN_LATENT_SAC | DN_BENCH_TRAIN_STATE_SAC;
@@ -617,8 +619,8 @@ void run_train_bench(const TrainBenchOptions& o) {
     for (int threads : o.threads) run_train_rows_here(o, threads, o.batch, o.chunk, bits, o.json);
     return;
   }
-  // Configurations: the given batch x chunk, or 50 x 50 and the quick preset's (16 x 32); the state SAC row
-  // takes its preset's state-SAC batch (B x 2) unless --batch or --chunk is given.
+  // Configurations: the given batch x chunk, or 50 x 50 and the quick preset's (16 x 32); the state SAC and
+  // pixel-baseline rows take their variants' batches (B x 2) unless --batch is given (their chunk is 2).
   std::vector<std::pair<int, int>> shapes;
   const bool given_shape = o.batch > 0 || o.chunk > 0;
   if (given_shape)
@@ -629,7 +631,10 @@ void run_train_bench(const TrainBenchOptions& o) {
   for (int threads : o.threads)
     for (size_t shape = 0; shape < shapes.size(); ++shape)
       for (const auto& r : o.rows) {
-        if (r != "state_sac_update" || given_shape)
+        const bool pixel = r == "curl_update" || r == "dbc_update";
+        if (pixel && given_shape)
+          rows.emplace_back(r, int64_t{shapes[shape].first} * 2, threads, shapes[shape].first, 2);
+        else if ((r != "state_sac_update" && !pixel) || given_shape)
           rows.emplace_back(r, int64_t{shapes[shape].first} * shapes[shape].second, threads, shapes[shape].first,
                             shapes[shape].second);
         else if (shape == 0)
@@ -750,7 +755,8 @@ void add_bench_command(CLI::App& app) {
   train->add_option("--rows", train_opts->rows,
                     "Rows to run: model_update, policy_update, latent_sac_update (policy.kind=sac on the preset's "
                     "world model, batch x chunk signal features), state_sac_update (the preset's --model state SAC "
-                    "and its batch unless --batch/--chunk)")
+                    "and its batch unless --batch/--chunk), curl_update, dbc_update (the preset's --model curl / dbc "
+                    "on random 3-frame stacks)")
       ->delimiter(',')
       ->capture_default_str();
   train->add_option("--state-dim", train_opts->state_dim, "state_sac_update: env state length (17: cheetah)")

@@ -104,6 +104,10 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
 #define DN_BENCH_TRAIN_STATE_SAC 8u  /* "state_sac_update": the state-SAC config of `--model state` for the
                                         preset (paper: 2 x 1024, batch 1024; others: 2 x 256, batch 256; chunk
                                         2; batch and chunk override them) on env states of state_dim values */
+/* Added in 0.8.0: one update of a model-free pixel baseline (its `--model curl` / `--model dbc` config for the
+ * preset; batch overrides B) on B transitions of random 3-frame stacks at its render size. */
+#define DN_BENCH_TRAIN_CURL 16u /* "curl_update": CURL (100x100 stacks cropped to 84, contrastive step) */
+#define DN_BENCH_TRAIN_DBC 32u  /* "dbc_update": DBC (84x84 stacks, transition, reward and bisimulation losses) */
 
 /* Options of dn_bench_train_run. Initialise with dn_bench_train_params_init, then change fields. */
 typedef struct dn_bench_train_params {
