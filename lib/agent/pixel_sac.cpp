@@ -123,10 +123,7 @@ PixelSac::PixelSac(int64_t action_dim, const PixelSacConfig& c, Rng& init) : con
   copy_values(*critic_head_, *critic_head_target_);
   copy_values(*q1_, *q1_target_);
   copy_values(*q2_, *q2_target_);
-  log_alpha_ = std::make_unique<nn::Parameter>();
-  log_alpha_->name = "value";
-  log_alpha_->value = nn::Tensor(nn::Shape{}, static_cast<float>(std::log(c.init_alpha)));
-  log_alpha_->grad = nn::Tensor(nn::Shape{});
+  log_alpha_ = make_log_alpha(c.init_alpha);
   q1_opt_ = adam(q1_->parameters(), c.critic_lr);
   q2_opt_ = adam(q2_->parameters(), c.critic_lr);
   critic_encoder_opt_ = adam(encoder_parameters(), c.critic_lr);

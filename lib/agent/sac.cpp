@@ -49,6 +49,14 @@ std::unique_ptr<nn::MLP> make_mlp(int64_t in, const std::vector<int64_t>& hidden
   return net;
 }
 
+std::unique_ptr<nn::Parameter> make_log_alpha(double init_alpha) {
+  auto p = std::make_unique<nn::Parameter>();
+  p->name = "value";
+  p->value = nn::Tensor(nn::Shape{}, static_cast<float>(std::log(init_alpha)));
+  p->grad = nn::Tensor(nn::Shape{});
+  return p;
+}
+
 void copy_values(const nn::Module& from, const nn::Module& to) {
   const auto src = from.parameters(), dst = to.parameters();
   for (size_t k = 0; k < src.size(); ++k) dst[k]->value = src[k]->value;
@@ -160,10 +168,7 @@ Sac::Sac(int64_t feature_size, int64_t action_dim, const SacConfig& c, Rng& init
   copy_values(*q1_, *q1_target_);
   copy_values(*q2_, *q2_target_);
 
-  log_alpha_ = std::make_unique<nn::Parameter>();
-  log_alpha_->name = "value";
-  log_alpha_->value = nn::Tensor(nn::Shape{}, static_cast<float>(std::log(c.init_alpha)));
-  log_alpha_->grad = nn::Tensor(nn::Shape{});
+  log_alpha_ = make_log_alpha(c.init_alpha);
 
   actor_opt_ = std::make_unique<nn::Adam>(actor_->parameters(), nn::AdamOptions{.lr = c.actor_lr, .eps = c.adam_eps});
   q_params_ = q1_->parameters();

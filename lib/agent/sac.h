@@ -182,6 +182,8 @@ void copy_values(const nn::Module& from, const nn::Module& to);  // same structu
 // target <- (1 - tau) target + tau online, as std::fma(tau, online, (1 - tau) * target) per element.
 void polyak_update(const nn::Module& online, const nn::Module& target, double tau);
 nn::Var minimum(nn::Var a, nn::Var b);  // torch.min(a, b) (ties send the gradient to a)
+// The temperature's parameter: log(init_alpha), shape [] (one value), named "value".
+std::unique_ptr<nn::Parameter> make_log_alpha(double init_alpha);
 double mean_of(nn::Var x);             // in double
 
 // Fills a [rows, cols] weight as torch.nn.init.orthogonal_ (gain 1): rows x cols standard normals in

@@ -80,6 +80,17 @@ void train_stopped_at_1500_then_resumed(const Config& config, const std::string&
   CHECK(t.run(total, {}));
 }
 
+// A loaded agent, rebuilt from the run's config, plays the trainer's test episodes for a seed.
+void check_agent_plays_trainer_episodes(const Config& config, const std::string& run) {
+  const auto agent = dn::train::LoadedAgent::load(run);
+  dn::train::EvalOptions o;
+  o.episodes = 2;
+  o.seed = 5;
+  o.mode = dn::agent::ActionMode::Mean;
+  Trainer t(config, run, 2);
+  CHECK(t.evaluate(2, 5, dn::agent::ActionMode::Mean).returns == dn::train::run_test_episodes(agent->config, *agent->nets, o).returns);
+}
+
 }  // namespace
 
 TEST_CASE("trainer: debug preset trains, checkpoints, and a stopped then resumed run equals an uninterrupted one") {
@@ -260,15 +271,8 @@ TEST_CASE("trainer: CURL and DBC train on frame stacks, name their tensors by co
     // The replay keeps single frames at the render size; the learner stacks them.
     const auto episode = dn::nn::load_safetensors((fs::path(whole) / "replay/episode-000000.safetensors").string());
     CHECK(episode.byte_tensors.at("frames").shape == dn::nn::Shape{k.frames, 24, 24, 3});
-    // A loaded agent plays the trainer's test episodes.
-    const auto agent = dn::train::LoadedAgent::load(whole);
-    CHECK(agent->nets->acts_on_frames());
-    dn::train::EvalOptions o;
-    o.episodes = 2;
-    o.seed = 5;
-    o.mode = dn::agent::ActionMode::Mean;
-    Trainer t(config, whole, 2);
-    CHECK(t.evaluate(2, 5, dn::agent::ActionMode::Mean).returns == dn::train::run_test_episodes(agent->config, *agent->nets, o).returns);
+    CHECK(dn::train::LoadedAgent::load(whole)->nets->acts_on_frames());
+    check_agent_plays_trainer_episodes(config, whole);
     if (!getenv("DENOISE_KEEP_TEST_RUNS")) {
       fs::remove_all(whole);
       fs::remove_all(parts);
