@@ -20,7 +20,7 @@ usage() {
 denoise=${DENOISE:-build/bin/denoise}
 run=$1
 shift
-env_id="" model="" seed=1 preset=quick learner=backprop threads=1 eval_episodes=100 probe_episodes=10
+env_id="" model="" seed=1 preset=quick learner="" threads=1 eval_episodes=100 probe_episodes=10
 steps_list="" sets=""
 while [ $# -gt 0 ]; do
   [ $# -ge 2 ] || { echo "$0: $1 needs a value" >&2; usage; }
@@ -76,7 +76,8 @@ for steps in $steps_list; do
   mkdir -p "$cell"
   rm -f "$cell/failed"
   # shellcheck disable=SC2086  # $sets splits into --set key=value words by design
-  step train ${DENOISE_TRAIN_LAUNCH:-} "$denoise" train --env "$env_id" --model "$model" --learner "$learner" --preset "$preset" \
+  # No --learner: the model's own (backprop for the world models; CURL and DBC are their learners).
+  step train ${DENOISE_TRAIN_LAUNCH:-} "$denoise" train --env "$env_id" --model "$model" ${learner:+--learner "$learner"} --preset "$preset" \
     --steps "$steps" --seed "$seed" --threads "$threads" --out "$run" $sets
   # Measure the checkpoint of this target (the run may have been extended past it since).
   at=$run

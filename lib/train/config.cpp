@@ -821,7 +821,8 @@ void Config::validate() const {
                         std::to_string(repeat) + "): no chunk could be sampled");
   for (const char* pixel : {"curl", "dbc"}) {
     if ((get_string("model.kind") == pixel) != (get_string("policy.kind") == pixel))
-      fail(DN_EINVAL, std::string("model.kind = ") + pixel + " and policy.kind = " + pixel + " go together (the encoder is the learner's)");
+      fail(DN_EINVAL, std::string("model.kind = ") + pixel + " and policy.kind = " + pixel + " go together (the encoder is the learner's: "
+                      "give no --learner with --model " + pixel + ")");
     if (get_string("model.kind") == pixel && get_int("train.chunk_length") != 2)
       fail(DN_EINVAL, std::string("model.kind = ") + pixel + " samples one transition per chunk: train.chunk_length must be 2");
   }
