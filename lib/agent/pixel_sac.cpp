@@ -237,11 +237,13 @@ void PixelSac::actor_step(bool due, nn::Tape& tape, Var obs, float alpha, Rng& r
     for (const char* name : {"policy/actor_loss", "policy/alpha_loss", "policy/log_prob", "grad_norm/actor"}) m.push_back({name, 0.0});
     return;
   }
-  const model::Gaussian pi = actor_->distribution(actor_features(obs));
+  // One forward of the (just-updated) conv serves both heads: the actor's and, detached, the critic's.
+  const Var conv = tape.detach((*conv_)(obs));
+  const model::Gaussian pi = actor_->distribution((*actor_head_)(conv));
   const Var u = nn::normal_rsample(pi.mean, pi.std, rng);
   const Var log_pi = nn::tanh_normal_log_prob_sum(u, pi.mean, pi.std);
   const Var a = nn::tanh(u);
-  const Var f = tape.detach(critic_features(obs, true));
+  const Var f = tape.detach((*critic_head_)(conv));
   Var loss;
   {
     const std::vector<nn::Parameter*> q = joined({q1_.get(), q2_.get()});
