@@ -155,12 +155,16 @@ void run_train(const TrainOptions& o) {
   progress.total = o.steps;
   progress.tty = ::isatty(STDERR_FILENO) != 0;
   if (dn_trainer_resumed(trainer)) seed_from_metrics_file(o.out, progress);
-  // SIGINT / SIGTERM: finish the current episode, checkpoint, exit 0 (re-run to resume).
+  // SIGINT / SIGTERM / SIGUSR1: finish the current episode, checkpoint, exit 0 (re-run to resume). Under
+  // mpirun, SIGUSR1 is the one to send: mpirun forwards it to every rank and waits for them, while on
+  // SIGINT or SIGTERM it aborts the job (the ranks get SIGTERM, then SIGKILL).
   std::signal(SIGINT, request_stop);
   std::signal(SIGTERM, request_stop);
+  std::signal(SIGUSR1, request_stop);
   const dn_status status = dn_trainer_run(trainer, o.steps, on_progress, &progress);
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
+  std::signal(SIGUSR1, SIG_DFL);
   if (!reporter) {
     if (status != DN_EABORTED) check(status);
     return;
