@@ -191,8 +191,9 @@ void add_train_command(CLI::App& app) {
                   "denoised, dreamer, tia (task and distractor latent MDPs with a pixel mask, Fu et al. 2021), or "
                   "state (SAC on the env's true state: no pixels, no world model; the paper's upper bound), or curl (SAC on a "
                   "contrastive encoder of 3 stacked 100x100 frames cropped to 84, Laskin et al. 2020; no world model), or dbc "
-                  "(SAC on a bisimulation-trained encoder of 3 stacked 84x84 frames, Zhang et al. 2021)")
-      ->check(CLI::IsMember({"denoised", "dreamer", "tia", "state", "curl", "dbc"}));
+                  "(SAC on a bisimulation-trained encoder of 3 stacked 84x84 frames, Zhang et al. 2021), or pisac (SAC on "
+                  "a predictive-information encoder of 3 stacked 84x84 frames, Lee et al. 2020, no augmentation)")
+      ->check(CLI::IsMember({"denoised", "dreamer", "tia", "state", "curl", "dbc", "pisac"}));
   cmd->add_option("--learner", o->learner,
                   "Policy learner: backprop (through the learned dynamics, the default) or sac (soft actor-critic on "
                   "the posterior signal features); sets policy.kind")

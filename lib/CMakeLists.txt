@@ -18,7 +18,7 @@ add_subdirectory(nn)
 add_library(dn_model STATIC
   model/rssm.cpp model/conv_nets.cpp model/world_model.cpp model/family.cpp model/rssm_family.cpp
   model/tia.cpp model/tia_family.cpp
-  agent/actor_critic.cpp agent/acting.cpp agent/policy_learner.cpp agent/sac.cpp agent/latent_sac.cpp agent/frame_stack.cpp agent/pixel_sac.cpp agent/curl.cpp agent/dbc.cpp)
+  agent/actor_critic.cpp agent/acting.cpp agent/policy_learner.cpp agent/sac.cpp agent/latent_sac.cpp agent/frame_stack.cpp agent/pixel_sac.cpp agent/curl.cpp agent/dbc.cpp agent/pisac.cpp)
 target_link_libraries(dn_model PUBLIC dn_nn)
 
 # lib/dist: the trainer's peers. MPI (Open MPI, scripts/install-deps.sh installs it) where it is found;

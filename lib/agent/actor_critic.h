@@ -12,6 +12,7 @@
 #include "agent/policy_learner.h"
 #include "agent/curl.h"
 #include "agent/dbc.h"
+#include "agent/pisac.h"
 #include "agent/sac.h"
 #include "core/rng.h"
 #include "model/family.h"
@@ -38,6 +39,7 @@ struct PolicyConfig {
   PixelSacConfig pixel;  // the core of the pixel learners below (copied into each)
   CurlConfig curl;       // policy.kind = curl
   DbcConfig dbc;         // policy.kind = dbc
+  PisacConfig pisac;     // policy.kind = pisac
 };
 
 // The actor's tanh-Normal: a = tanh(u), u ~ N(mean, std) with mean = s tanh(m / s) and

@@ -25,6 +25,14 @@ std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, c
     if (!family) fail(DN_EINVAL, "policy.kind=backprop learns through a world model's dynamics: model.kind=state has none");
     return std::make_unique<DynamicsBackprop>(*family, config, init);
   }
+  if (config.kind == "pisac") {
+    if (family) fail(DN_EINVAL, "policy.kind=pisac learns its own pixel encoder: it needs model.kind=pisac (no world model)");
+    auto learner = std::make_unique<Pisac>(action_dim, config.pisac, init);
+    if (learner->observation_size() != state_size)
+      fail(DN_EINVAL, "pisac observes stacks of " + std::to_string(learner->observation_size()) + " values, the env gives " +
+                          std::to_string(state_size));
+    return learner;
+  }
   if (config.kind == "curl" || config.kind == "dbc") {
     if (family)
       fail(DN_EINVAL, "policy.kind=" + config.kind + " learns its own pixel encoder: it needs model.kind=" + config.kind + " (no world model)");
@@ -41,7 +49,7 @@ std::unique_ptr<PolicyLearner> make_policy_learner(const PolicyConfig& config, c
   if (config.kind == "sac")
     return family ? std::make_unique<LatentSac>(*family, config.sac, init)
                   : std::make_unique<LatentSac>(state_size, action_dim, config.sac, init);
-  fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop, sac, curl, dbc)");
+  fail(DN_EINVAL, "unknown policy.kind '" + config.kind + "' (backprop, sac, curl, dbc, pisac)");
 }
 
 }  // namespace dn::agent

@@ -85,7 +85,7 @@ const std::vector<KeySpec>& schema() {
       {"policy.kind", std::string("backprop"),
        "the policy learner: backprop (through the learned dynamics, the paper's default) or sac (soft "
        "actor-critic on the posterior signal features, the paper's second learner); curl goes with model.kind = curl",
-       -kInf, kInf, {"backprop", "sac", "curl", "dbc"}},
+       -kInf, kInf, {"backprop", "sac", "curl", "dbc", "pisac"}},
       // The model-free pixel SAC core of CURL and DBC (baselines.md §3-4, agent/pixel_sac.h).
       {"policy.pixel.crop_size", int64_t{84}, "pixel SAC: random crops (training) and the centre crop (acting) of "
        "env.image_size (DBC: the whole image)", 8, 512},
@@ -109,6 +109,10 @@ const std::vector<KeySpec>& schema() {
       {"policy.dbc.decoder_weight_decay", 1e-7, "DBC: L2 weight decay of the transition and reward models' Adam", 0.0, 1.0},
       {"policy.dbc.bisim_coef", 0.5, "DBC: weight of the bisimulation loss against the model losses", 0.0, kInf},
       {"policy.dbc.transition_hidden", int64_t{512}, "DBC: hidden width of the transition and reward models", 1, 65536},
+      {"policy.pisac.lr", 3e-4, "PI-SAC: every Adam's learning rate", 0.0, 1.0},
+      {"policy.pisac.beta", 0.01, "PI-SAC: the CEB's beta (weight of its residual terms)", 0.0, kInf},
+      {"policy.pisac.initial_feature_steps", int64_t{-1}, "PI-SAC: CEB-only updates before SAC starts (-1: the "
+       "official per env, 5000 on reacher, else 10000)", -1, 100000000},
       {"policy.sac.lr", -1.0, "latent SAC: Adam learning rate of actor, Q nets and temperature (-1: the paper's for "
        "the env: 1e-4 on walker, else 3e-4)", -1.0, 1.0},
       {"policy.sac.grad_clip", -1.0, "latent SAC: global L2 norm clip of each of its three optimisers' gradients, 0 "
@@ -176,8 +180,9 @@ const std::vector<KeySpec>& schema() {
        "denoised (x and y latents), dreamer (one latent), tia (task and distractor latent MDPs, Fu et al. 2021) or "
        "state (no world model: the policy learns from the env's true state, the paper's upper bound), curl (no "
        "world model: SAC on a contrastive pixel encoder of stacked frames, Laskin et al. 2020) or dbc (SAC on a "
-       "bisimulation-trained pixel encoder, Zhang et al. 2021)",
-       -kInf, kInf, {"denoised", "dreamer", "tia", "state", "curl", "dbc"}},
+       "bisimulation-trained pixel encoder, Zhang et al. 2021) or pisac (SAC on a predictive-information pixel "
+       "encoder, Lee et al. 2020, without augmentation)",
+       -kInf, kInf, {"denoised", "dreamer", "tia", "state", "curl", "dbc", "pisac"}},
   };
   return keys;
 }
@@ -458,6 +463,38 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
     return;
   }
+  if (variant == "pisac") {
+    // PI-SAC without augmentation (baselines.md §5): 84x84 renders of 3 stacked frames, windows of 5 agent
+    // steps, action repeat 4 (2 on walker), one update per agent step after 1000 random agent steps and
+    // the CEB-only warm-up. paper: batch 256 (the gin's); quick: batch 64; debug: 24-pixel renders.
+    const bool tiny = preset == "debug";
+    const auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, "--model pisac"); };
+    set("model.kind", std::string("pisac"));
+    set("policy.kind", std::string("pisac"));
+    set("env.image_size", int64_t{tiny ? 24 : 84});
+    set("env.action_repeat", int64_t{0});
+    set("policy.pixel.hidden", int64_t{tiny ? 16 : 256});
+    if (tiny) {
+      set("policy.pixel.conv_filters", int64_t{4});
+      set("policy.pixel.conv_layers", int64_t{2});
+      set("policy.pixel.feature_dim", int64_t{6});
+      set("policy.pisac.initial_feature_steps", int64_t{10});
+    } else if (preset != "paper") {
+      set("policy.pisac.initial_feature_steps", int64_t{1000});
+    }
+    set("train.batch_size", int64_t{preset == "paper" ? 256 : tiny ? 4 : 64});
+    set("train.chunk_length", int64_t{5});  // a window of 5 agent steps per sample
+    set("train.prefill_steps", int64_t{tiny ? 200 : 4000});
+    set("train.interval", int64_t{tiny ? 100 : 200});
+    set("train.iterations", int64_t{0});
+    set("train.exploration_noise", 0.0);
+    set("train.episode_length", int64_t{0});
+    set("test.interval", int64_t{tiny ? 500 : 10000});
+    set("test.episodes", int64_t{tiny ? 1 : 10});
+    set("test.policy", std::string("mean"));
+    set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
+    return;
+  }
   if (variant == "curl") {
     // CURL (baselines.md §4): 100x100 renders of 3 stacked frames cropped to 84, action repeat 4 (2 on
     // walker: env.action_repeat 0 resolves it), one update per agent step after 1000 random agent steps,
@@ -489,7 +526,7 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
     return;
   }
-  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, tia, state, curl, dbc");
+  fail(DN_EINVAL, "unknown model '" + variant + "'; valid models: denoised, dreamer, tia, state, curl, dbc, pisac");
 }
 
 void Config::assign(const std::string& key, const ConfigValue& value, const std::string& source) {
@@ -758,7 +795,10 @@ void Config::resolve_env_defaults() {
   resolve("policy.sac.grad_clip", walker ? 100.0 : 0.0);
   // Action repeat 0: the method's for the env (baselines.md §0: CURL 4, 2 on walker; the paper's 2 else).
   if (get_int("env.action_repeat") == 0)
-    values_["env.action_repeat"] = int64_t{get_string("model.kind") == "curl" && !walker ? 4 : 2};
+    values_["env.action_repeat"] =
+        int64_t{(get_string("model.kind") == "curl" || get_string("model.kind") == "pisac") && !walker ? 4 : 2};
+  if (get_int("policy.pisac.initial_feature_steps") == -1)
+    values_["policy.pisac.initial_feature_steps"] = int64_t{env.rfind("reacher", 0) == 0 ? 5000 : 10000};
   // Iterations 0: one update per agent step of a round.
   if (get_int("train.iterations") == 0)
     values_["train.iterations"] = std::max<int64_t>(1, get_int("train.interval") / get_int("env.action_repeat"));
@@ -819,13 +859,17 @@ void Config::validate() const {
                         " env steps) gives training episodes shorter than 'train.chunk_length' (" +
                         std::to_string(get_int("train.chunk_length")) + " agent steps at 'env.action_repeat' " +
                         std::to_string(repeat) + "): no chunk could be sampled");
-  for (const char* pixel : {"curl", "dbc"}) {
+  for (const char* pixel : {"curl", "dbc", "pisac"}) {
     if ((get_string("model.kind") == pixel) != (get_string("policy.kind") == pixel))
       fail(DN_EINVAL, std::string("model.kind = ") + pixel + " and policy.kind = " + pixel + " go together (the encoder is the learner's: "
                       "give no --learner with --model " + pixel + ")");
-    if (get_string("model.kind") == pixel && get_int("train.chunk_length") != 2)
-      fail(DN_EINVAL, std::string("model.kind = ") + pixel + " samples one transition per chunk: train.chunk_length must be 2");
+    const int64_t window = std::string(pixel) == "pisac" ? 5 : 2;
+    if (get_string("model.kind") == pixel && get_int("train.chunk_length") != window)
+      fail(DN_EINVAL, std::string("model.kind = ") + pixel + " samples windows of " + std::to_string(window) +
+                          " steps: train.chunk_length must be " + std::to_string(window));
   }
+  if (get_int("policy.pisac.initial_feature_steps") < -1)
+    fail(DN_EINVAL, "config key 'policy.pisac.initial_feature_steps' must be -1 (per env) or >= 0");
   if (get_string("model.kind") == "state" && get_string("policy.kind") != "sac")
     fail(DN_EINVAL, "model.kind = state has no world model to backpropagate through: it needs policy.kind = sac");
   if (get_string("model.kind") == "state" && get_int("train.chunk_length") < 2)
@@ -989,6 +1033,17 @@ agent::PolicyConfig policy_config(const Config& c) {
   p.dbc.decoder_weight_decay = c.get_float("policy.dbc.decoder_weight_decay");
   p.dbc.bisim_coef = c.get_float("policy.dbc.bisim_coef");
   p.dbc.transition_hidden = c.get_int("policy.dbc.transition_hidden");
+  agent::PisacConfig& q = p.pisac;
+  q.image_size = u.image_size;
+  q.frames = u.frames;
+  q.feature_dim = u.feature_dim;
+  q.conv_filters = u.conv_filters;
+  q.conv_layers = u.conv_layers;
+  q.hidden = u.hidden;
+  q.lr = c.get_float("policy.pisac.lr");
+  q.beta = c.get_float("policy.pisac.beta");
+  q.discount = p.discount;
+  q.initial_feature_steps = c.get_int("policy.pisac.initial_feature_steps");
   return p;
 }
 

@@ -56,10 +56,10 @@ Networks::Networks(const Config& c, int64_t action_dim, int image_size, int64_t 
   agent::PolicyConfig pc = policy_config(c);
   if (kind == "state") {
     input_ = Input::state;
-  } else if (kind == "curl" || kind == "dbc") {
+  } else if (kind == "curl" || kind == "dbc" || kind == "pisac") {
     input_ = Input::frame_stack;
     frames_ = static_cast<int>(pc.pixel.frames);
-    pc.curl.image_size = pc.dbc.image_size = image_size;
+    pc.curl.image_size = pc.dbc.image_size = pc.pisac.image_size = image_size;
     state_size = 3 * pc.pixel.frames * image_size * image_size;  // what the learner observes: a stack
   } else {
     model = model::make_world_model(family_config(c, action_dim, image_size), init_rng_);

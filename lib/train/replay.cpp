@@ -84,27 +84,27 @@ void ReplayBuffer::sample(int batch, int chunk, Rng& rng, ReplayBatch& out) cons
   }
 }
 
-void ReplayBuffer::sample_stacked(int batch, int depth, Rng& rng, StackedBatch& out) const {
+void ReplayBuffer::sample_stacked(int batch, int depth, Rng& rng, StackedBatch& out, int window) const {
   if (channels_ != 3) fail(DN_EINVAL, "replay buffer: stacked sampling needs RGB frames, not " + std::to_string(channels_) + " channels");
-  if (depth < 1) fail(DN_EINVAL, "replay buffer: frame stack depth must be >= 1");
-  const std::vector<int64_t> cumulative = chunk_starts(2);
-  const size_t stacked = static_cast<size_t>(frame_bytes_) * depth;
+  if (depth < 1 || window < 2) fail(DN_EINVAL, "replay buffer: frame stack depth must be >= 1 and the window >= 2");
+  const std::vector<int64_t> cumulative = chunk_starts(window);
+  const size_t stacked = static_cast<size_t>(frame_bytes_) * depth, L = static_cast<size_t>(window), B = static_cast<size_t>(batch);
   out.batch = batch;
   out.depth = depth;
-  out.pixels.resize(2 * stacked * batch);
-  out.actions.assign(2 * static_cast<size_t>(batch) * action_dim_, 0.0f);
-  out.rewards.assign(2 * static_cast<size_t>(batch), 0.0f);
-  float* actions = out.actions.data() + static_cast<size_t>(batch) * action_dim_;  // row 1
-  float* rewards = out.rewards.data() + batch;
-  for (int b = 0; b < batch; ++b) {
+  out.window = window;
+  out.pixels.resize(L * stacked * B);
+  out.actions.resize(L * B * action_dim_);
+  out.rewards.resize(L * B);
+  for (size_t b = 0; b < B; ++b) {
     const auto [e, j] = pick_chunk(cumulative, rng);
     const Episode& ep = episodes_[e];
-    agent::stack_episode_frames(ep.frames.data(), j, depth, height_, width_, &out.pixels[b * stacked]);
-    agent::stack_episode_frames(ep.frames.data(), j + 1, depth, height_, width_, &out.pixels[(batch + b) * stacked]);
-    // Entry j + 1 holds (a_j, r_{j+1}, o_{j+1}).
-    std::memcpy(actions + static_cast<size_t>(b) * action_dim_, &ep.actions[static_cast<size_t>(j + 1) * action_dim_],
-                sizeof(float) * action_dim_);
-    rewards[b] = ep.rewards[static_cast<size_t>(j + 1)];
+    // Entry j + t holds (a_{j+t-1}, r_{j+t}, o_{j+t}).
+    for (size_t t = 0; t < L; ++t) {
+      const size_t row = t * B + b, entry = static_cast<size_t>(j) + t;
+      agent::stack_episode_frames(ep.frames.data(), static_cast<int64_t>(entry), depth, height_, width_, &out.pixels[row * stacked]);
+      std::memcpy(&out.actions[row * action_dim_], &ep.actions[entry * action_dim_], sizeof(float) * action_dim_);
+      out.rewards[row] = ep.rewards[entry];
+    }
   }
 }
 

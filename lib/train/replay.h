@@ -16,14 +16,14 @@
 
 namespace dn::train {
 
-// Transitions of stacked frames (the pixel SAC baselines): B of (o_j, a_j, r_{j+1}, o_{j+1}) as chunks of
-// two steps, time-major like a ReplayBatch (agent::PolicyBatch reads them so), each observation the `depth`
-// frames ending at it (agent/frame_stack.h).
+// Chunks of stacked frames (the pixel SAC baselines): B windows of L consecutive entries j .. j + L - 1,
+// time-major like a ReplayBatch (agent::PolicyBatch reads them so), each observation the `depth` frames
+// ending at it (agent/frame_stack.h). L = 2: transitions (o_j, a_j, r_{j+1}, o_{j+1}).
 struct StackedBatch {
-  int batch = 0, depth = 0;
-  std::vector<uint8_t> pixels;  // [2, B, 3 * depth, H, W]: row 0 the o_j, row 1 the o_{j+1}
-  std::vector<float> actions;   // [2, B, A]: row 1 a_j (row 0 zero)
-  std::vector<float> rewards;   // [2, B]: row 1 r_{j+1} (row 0 zero)
+  int batch = 0, depth = 0, window = 0;
+  std::vector<uint8_t> pixels;  // [L, B, 3 * depth, H, W]: row t the o_{j+t}
+  std::vector<float> actions;   // [L, B, A]: row t a_{j+t-1} (entry j + t's; zero at an episode start)
+  std::vector<float> rewards;   // [L, B]: row t r_{j+t}
 };
 
 struct ReplayBatch {
@@ -50,10 +50,10 @@ class ReplayBuffer {
   bool can_sample(int chunk) const;
   // Throws DN_ESTATE when no complete episode is long enough.
   void sample(int batch, int chunk, Rng& rng, ReplayBatch& out) const;
-  // B transitions drawn like chunks of 2 (uniform over every transition of every complete episode), their
+  // B windows drawn like chunks of `window` (uniform over every start of every complete episode), their
   // observations stacked from the RGB frames stored (never stored stacked: a third of the memory, the same
   // bytes). Throws DN_ESTATE without a complete episode of 2 entries, DN_EINVAL for non-RGB records.
-  void sample_stacked(int batch, int depth, Rng& rng, StackedBatch& out) const;
+  void sample_stacked(int batch, int depth, Rng& rng, StackedBatch& out, int window = 2) const;
 
   struct Episode {
     std::vector<uint8_t> frames;

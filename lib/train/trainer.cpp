@@ -166,10 +166,10 @@ void Trainer::train_round(Metrics& metrics) {
     auto t = std::chrono::steady_clock::now();
     if (on_frames_) {
       // Transitions of frame stacks for a pixel learner with its own encoder.
-      replay_.sample_stacked(B, nets_->frames(), replay_rng_, stacked_);
+      replay_.sample_stacked(B, nets_->frames(), replay_rng_, stacked_, L);
       time_.replay += seconds_since(t);
       t = std::chrono::steady_clock::now();
-      const agent::PolicyBatch policy_batch{2, B, nullptr, stacked_.actions.data(), stacked_.rewards.data(), stacked_.pixels.data()};
+      const agent::PolicyBatch policy_batch{L, B, nullptr, stacked_.actions.data(), stacked_.rewards.data(), stacked_.pixels.data()};
       accumulate(policy_sum, nets_->policy->update(tape_, policy_batch, noise_rng_));
       time_.policy_update += seconds_since(t);
       ++updates_;

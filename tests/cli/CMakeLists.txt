@@ -13,6 +13,6 @@ add_test(NAME cli_paper_sweep
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/sweep_test.sh $<TARGET_FILE:denoise_cli> ${PROJECT_SOURCE_DIR})
 set_tests_properties(cli_paper_sweep PROPERTIES SKIP_RETURN_CODE 77)
 
-# The model-free pixel baselines (CURL, DBC) through the CLI: train, resume, eval, probe (debug sizes).
+# The model-free pixel baselines (CURL, DBC, PI-SAC) through the CLI: train, resume, eval, probe (debug sizes).
 add_test(NAME cli_pixel_baselines COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/baselines_test.sh $<TARGET_FILE:denoise_cli>
                                           ${CMAKE_CURRENT_BINARY_DIR})

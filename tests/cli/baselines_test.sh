@@ -8,7 +8,7 @@ work=$2/baselines_cli
 rm -rf "$work"
 mkdir -p "$work"
 fail() { echo "FAILED: $*"; exit 1; }
-for model in curl dbc; do
+for model in curl dbc pisac; do
   run=$work/$model
   "$denoise" train --model $model --preset debug --steps 1000 --threads 1 --out "$run" 2> "$run.train.log" ||
     { cat "$run.train.log"; fail "$model: train"; }

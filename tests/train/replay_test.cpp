@@ -212,11 +212,12 @@ TEST_CASE("replay: stacked transitions (o_j, a_j, r_{j+1}, o_{j+1}), frames befo
   std::map<int, int> starts;
   REQUIRE(b.pixels.size() == 2 * 500 * stacked);
   for (int i = 0; i < 500; ++i) {
-    CHECK(b.actions[2 * i] == 0.0f);  // row 0 holds no action or reward
-    CHECK(b.rewards[i] == 0.0f);
     const int episode = static_cast<int>(b.actions[2 * (500 + i)]);
     const int next = static_cast<int>(b.actions[2 * (500 + i) + 1]);  // a_j is stored with entry j + 1
     const int j = next - 1;
+    // Row 0 is entry j's own: a_{j-1} and r_j (zero at the episode start).
+    CHECK(b.actions[2 * i + 1] == static_cast<float>(j));
+    CHECK(b.rewards[i] == (j == 0 ? 0.0f : static_cast<float>(episode * 1000 + j)));
     CHECK(b.rewards[500 + i] == static_cast<float>(episode * 1000 + j + 1));
     for (int k = 0; k < 3; ++k) {
       const int entry = std::max(0, j - 2 + k), next_entry = std::max(0, j + 1 - 2 + k);

@@ -223,19 +223,27 @@ TEST_CASE("trainer: latent SAC and state SAC train, name their tensors by compon
   }
 }
 
-TEST_CASE("trainer: CURL and DBC train on frame stacks, name their tensors by component and resume bit-exactly") {
+TEST_CASE("trainer: CURL, DBC and PI-SAC train on frame stacks, name their tensors by component and resume bit-exactly") {
   struct Case {
     const char* kind;
-    int64_t repeat, iterations, updates, frames;
+    int64_t repeat, iterations, updates, actor_steps, frames;
+    const char* first_conv;
     std::vector<const char*> tensors;
   };
   const std::vector<Case> cases{
-      // CURL: action repeat 4 on reacher (0 resolved per env), one update per agent step (100 env steps / 4).
-      {"curl", 4, 25, 500, 251, {"policy.curl.encoder.0.weight", "policy.curl.critic_head.ln.weight", "policy.curl.actor.net.0.weight",
-                                 "policy.curl.encoder_target.1.bias", "policy.curl.bilinear.value", "policy.curl.q2_target.0.weight"}},
+      // CURL: action repeat 4 on reacher (0 resolved per env), one update per agent step (100 env steps / 4),
+      // the actor every second update.
+      {"curl", 4, 25, 500, 250, 251, "encoder.0.weight",
+       {"policy.curl.encoder.0.weight", "policy.curl.critic_head.ln.weight", "policy.curl.actor.net.0.weight",
+        "policy.curl.encoder_target.1.bias", "policy.curl.bilinear.value", "policy.curl.q2_target.0.weight"}},
       // DBC: action repeat 2 on every task.
-      {"dbc", 2, 50, 1000, 501, {"policy.dbc.encoder.0.weight", "policy.dbc.transition.fc_sigma.weight",
-                                 "policy.dbc.reward_decoder.out.bias", "policy.dbc.actor_head.fc.weight"}}};
+      {"dbc", 2, 50, 1000, 500, 501, "encoder.0.weight",
+       {"policy.dbc.encoder.0.weight", "policy.dbc.transition.fc_sigma.weight", "policy.dbc.reward_decoder.out.bias",
+        "policy.dbc.actor_head.fc.weight"}},
+      // PI-SAC: repeat 4, windows of 5 steps, 10 CEB-only updates (debug) before SAC, the actor every SAC update.
+      {"pisac", 4, 25, 500, 490, 251, "encoder.conv0.weight",
+       {"policy.pisac.encoder.conv0.weight", "policy.pisac.encoder.frn1.tau", "policy.pisac.forward_head.bn.gamma",
+        "policy.pisac.backward_head.net.4.weight", "policy.pisac.encoder_backward.ln.bias", "policy.pisac.q1_target.0.weight"}}};
   for (const Case& k : cases) {
     CAPTURE(k.kind);
     Config config = debug_config();
@@ -264,10 +272,11 @@ TEST_CASE("trainer: CURL and DBC train on frame stacks, name their tensors by co
       INFO(tensor);
       CHECK(weights.tensors.count(tensor) == 1);
     }
-    CHECK(weights.tensors.at(std::string("policy.") + k.kind + ".encoder.0.weight").shape() == dn::nn::Shape{4, 9, 3, 3});  // 3 RGB frames
+    CHECK(weights.tensors.at(std::string("policy.") + k.kind + "." + k.first_conv).shape() == dn::nn::Shape{4, 9, 3, 3});  // 3 RGB frames
     const auto moments = dn::nn::load_safetensors((fs::path(whole) / "ckpt/3000/optim.safetensors").string());
-    CHECK(moments.metadata.at(std::string("policy.") + k.kind + ".q1_opt.step") == std::to_string(k.updates));
-    CHECK(moments.metadata.at(std::string("policy.") + k.kind + ".actor_opt.step") == std::to_string(k.updates / 2));  // every second
+    const std::string every_update = k.kind == std::string("pisac") ? ".ceb_forward_head_opt.step" : ".q1_opt.step";
+    CHECK(moments.metadata.at(std::string("policy.") + k.kind + every_update) == std::to_string(k.updates));
+    CHECK(moments.metadata.at(std::string("policy.") + k.kind + ".actor_opt.step") == std::to_string(k.actor_steps));
     // The replay keeps single frames at the render size; the learner stacks them.
     const auto episode = dn::nn::load_safetensors((fs::path(whole) / "replay/episode-000000.safetensors").string());
     CHECK(episode.byte_tensors.at("frames").shape == dn::nn::Shape{k.frames, 24, 24, 3});
