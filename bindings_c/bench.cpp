@@ -84,6 +84,7 @@ dn::bench::TrainBenchOptions train_options(const dn_bench_train_params* params) 
   o.state_sac_update = (p.rows & DN_BENCH_TRAIN_STATE_SAC) != 0;
   o.curl_update = (p.rows & DN_BENCH_TRAIN_CURL) != 0;
   o.dbc_update = (p.rows & DN_BENCH_TRAIN_DBC) != 0;
+  o.pisac_update = (p.rows & DN_BENCH_TRAIN_PISAC) != 0;
   o.state_dim = p.state_dim;
   o.seed = p.seed;
   o.release_grads = p.release_grads != 0;

@@ -459,7 +459,9 @@ uint32_t train_row_bit(const std::string& name) {
   if (name == "state_sac_update") return DN_BENCH_TRAIN_STATE_SAC;
   if (name == "curl_update") return DN_BENCH_TRAIN_CURL;
   if (name == "dbc_update") return DN_BENCH_TRAIN_DBC;
-  throw CliError("unknown row '" + name + "' (model_update, policy_update, latent_sac_update, state_sac_update, curl_update, dbc_update)");
+  if (name == "pisac_update") return DN_BENCH_TRAIN_PISAC;
+  throw CliError("unknown row '" + name +
+                 "' (model_update, policy_update, latent_sac_update, state_sac_update, curl_update, dbc_update, pisac_update)");
 }
 
 constexpr uint32_t kSacRows = DN_BENCH_TRAIN_LATENT_SAC | DN_BENCH_TRAIN_STATE_SAC;
@@ -631,9 +633,10 @@ void run_train_bench(const TrainBenchOptions& o) {
   for (int threads : o.threads)
     for (size_t shape = 0; shape < shapes.size(); ++shape)
       for (const auto& r : o.rows) {
-        const bool pixel = r == "curl_update" || r == "dbc_update";
+        const bool pixel = r == "curl_update" || r == "dbc_update" || r == "pisac_update";
+        const int window = r == "pisac_update" ? 5 : 2;
         if (pixel && given_shape)
-          rows.emplace_back(r, int64_t{shapes[shape].first} * 2, threads, shapes[shape].first, 2);
+          rows.emplace_back(r, int64_t{shapes[shape].first} * window, threads, shapes[shape].first, window);
         else if ((r != "state_sac_update" && !pixel) || given_shape)
           rows.emplace_back(r, int64_t{shapes[shape].first} * shapes[shape].second, threads, shapes[shape].first,
                             shapes[shape].second);
@@ -755,8 +758,8 @@ void add_bench_command(CLI::App& app) {
   train->add_option("--rows", train_opts->rows,
                     "Rows to run: model_update, policy_update, latent_sac_update (policy.kind=sac on the preset's "
                     "world model, batch x chunk signal features), state_sac_update (the preset's --model state SAC "
-                    "and its batch unless --batch/--chunk), curl_update, dbc_update (the preset's --model curl / dbc "
-                    "on random 3-frame stacks)")
+                    "and its batch unless --batch/--chunk), curl_update, dbc_update, pisac_update (the preset's --model "
+                    "curl / dbc / pisac on random 3-frame stacks)")
       ->delimiter(',')
       ->capture_default_str();
   train->add_option("--state-dim", train_opts->state_dim, "state_sac_update: env state length (17: cheetah)")

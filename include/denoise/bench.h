@@ -108,6 +108,7 @@ DN_API dn_status dn_bench_nn_run(const dn_bench_nn_params* params, dn_bench_row_
  * preset; batch overrides B) on B transitions of random 3-frame stacks at its render size. */
 #define DN_BENCH_TRAIN_CURL 16u /* "curl_update": CURL (100x100 stacks cropped to 84, contrastive step) */
 #define DN_BENCH_TRAIN_DBC 32u  /* "dbc_update": DBC (84x84 stacks, transition, reward and bisimulation losses) */
+#define DN_BENCH_TRAIN_PISAC 64u /* "pisac_update": PI-SAC (windows of 5 84x84 stacks, SAC and CEB steps) */
 
 /* Options of dn_bench_train_run. Initialise with dn_bench_train_params_init, then change fields. */
 typedef struct dn_bench_train_params {

@@ -146,7 +146,7 @@ struct SacCase {
 struct PixelCase {
   std::string kind;
   Config config;
-  int64_t B = 0, A = 0, S = 0;
+  int64_t B = 0, L = 0, A = 0, S = 0;  // L: the window of stacked steps (2: a transition; PI-SAC 5)
   std::unique_ptr<Networks> nets;
   std::vector<uint8_t> pixels;
   std::vector<float> actions, rewards;
@@ -156,20 +156,21 @@ struct PixelCase {
     config = bench_config(o, method, {});
     const train::RunSettings s = train::run_settings(config);
     B = s.train.batch_size;
+    L = s.train.chunk_length;
     S = s.env.image_size;
     nets = std::make_unique<Networks>(config, A, static_cast<int>(S), 0);
     Rng data_rng(derive_seed(o.seed, 103));
     noise_rng.reseed(derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise)));
-    pixels.resize(static_cast<size_t>(2 * B * 3 * nets->frames() * S * S));
+    pixels.resize(static_cast<size_t>(L * B * 3 * nets->frames() * S * S));
     for (auto& p : pixels) p = static_cast<uint8_t>(data_rng.below(256));
-    actions.assign(static_cast<size_t>(2 * B * A), 0.0f);
-    rewards.assign(static_cast<size_t>(2 * B), 0.0f);
-    for (int64_t i = B * A; i < 2 * B * A; ++i) actions[static_cast<size_t>(i)] = static_cast<float>(data_rng.uniform(-1.0, 1.0));
-    for (int64_t i = B; i < 2 * B; ++i) rewards[static_cast<size_t>(i)] = static_cast<float>(data_rng.uniform());
+    actions.assign(static_cast<size_t>(L * B * A), 0.0f);
+    rewards.assign(static_cast<size_t>(L * B), 0.0f);
+    for (int64_t i = B * A; i < L * B * A; ++i) actions[static_cast<size_t>(i)] = static_cast<float>(data_rng.uniform(-1.0, 1.0));
+    for (int64_t i = B; i < L * B; ++i) rewards[static_cast<size_t>(i)] = static_cast<float>(data_rng.uniform());
   }
   std::string name() const { return kind + "_update"; }
   model::Metrics update(nn::Tape& tape) {
-    return nets->policy->update(tape, agent::PolicyBatch{2, B, nullptr, actions.data(), rewards.data(), pixels.data()}, noise_rng);
+    return nets->policy->update(tape, agent::PolicyBatch{L, B, nullptr, actions.data(), rewards.data(), pixels.data()}, noise_rng);
   }
 };
 
@@ -290,6 +291,7 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
   if (o.state_sac_update) sac_config(o, true);
   if (o.curl_update) bench_config(o, "curl", {});
   if (o.dbc_update) bench_config(o, "dbc", {});
+  if (o.pisac_update) bench_config(o, "pisac", {});
   const double peak = nn::measure_gemm_peak_gflops(o.threads);
   reset_peak_rss();  // the peak's matrices are not the rows' memory
   nn::set_num_threads(o.threads);
@@ -305,18 +307,18 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
     SacCase c(o, state);
     if (!emit(c.name(), c.B, c.L, nn::time_runs(o.repeats, [&] { c.update(tape); }))) return false;
   }
-  for (const char* method : {"curl", "dbc"}) {
-    if (!(std::string(method) == "curl" ? o.curl_update : o.dbc_update)) continue;
+  for (const auto& [method, on] : {std::pair{"curl", o.curl_update}, {"dbc", o.dbc_update}, {"pisac", o.pisac_update}}) {
+    if (!on) continue;
     reset_peak_rss();
     PixelCase c(o, method);
     const std::string name = c.name();
-    if (!emit(name.c_str(), c.B, 2, nn::time_runs(o.repeats, [&] { c.update(tape); }))) return false;
+    if (!emit(name.c_str(), c.B, c.L, nn::time_runs(o.repeats, [&] { c.update(tape); }))) return false;
   }
   return true;
 }
 
 void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
-  if (o.curl_update || o.dbc_update) fail(DN_EINVAL, "bench train: the pixel baselines have no PyTorch case yet");
+  if (o.curl_update || o.dbc_update || o.pisac_update) fail(DN_EINVAL, "bench train: the pixel baselines have no PyTorch case yet");
   if (o.latent_sac_update || o.state_sac_update) {
     if (o.model_update || o.policy_update || (o.latent_sac_update && o.state_sac_update))
       fail(DN_EINVAL, "bench train: a PyTorch case is of one SAC row alone, or of the model and policy updates");

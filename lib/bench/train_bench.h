@@ -8,9 +8,10 @@
 //                      r_x head (its forward is part of the update, as in training)
 //   state_sac_update   one state-SAC update (the config of apply_model_variant("state", preset): default 2 x 256
 //                      and batch 256, paper 2 x 1024 and batch 1024) on a fixed batch of env states
-//   curl_update, dbc_update  one update of the model-free pixel baselines (the config of
-//                      apply_model_variant("curl" or "dbc", preset)) on B transitions of random 3-frame stacks
-//                      at the variant's render size (CURL 100, cropped to 84; DBC 84)
+//   curl_update, dbc_update, pisac_update  one update of the model-free pixel baselines (the config of
+//                      apply_model_variant("curl", "dbc" or "pisac", preset)) on B windows of random 3-frame
+//                      stacks at the variant's render size (CURL 100, cropped to 84; DBC and PI-SAC 84; windows
+//                      of 2 steps, PI-SAC's of 5)
 // and this process's peak resident set (/proc/self/status).
 #pragma once
 
@@ -31,7 +32,7 @@ struct TrainBenchOptions {
   int repeats = 3;
   bool model_update = true, policy_update = true;
   bool latent_sac_update = false, state_sac_update = false;
-  bool curl_update = false, dbc_update = false;
+  bool curl_update = false, dbc_update = false, pisac_update = false;
   int64_t state_dim = 17;  // state_sac_update: the env state's length (17: cheetah; action_dim 6)
   uint64_t seed = 0;
   bool release_grads = true;  // nn::Tape::set_release_grads on the update tape
