@@ -52,13 +52,6 @@ Var pairwise_squared(Var a, Var b) {
 
 Var half_squared_rows(Var a, Var b) { return nn::sum(nn::square(a - b), 1) * 0.5f; }  // [B]
 
-std::vector<nn::Parameter*> joined(std::initializer_list<const nn::Module*> modules) {
-  std::vector<nn::Parameter*> out;
-  for (const nn::Module* m : modules)
-    for (nn::Parameter* p : m->parameters()) out.push_back(p);
-  return out;
-}
-
 }  // namespace
 
 FilterResponseNorm::FilterResponseNorm(int64_t channels, float eps)
@@ -275,7 +268,7 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
     const Var a = nn::tanh(u);
     Var a_loss;
     {
-      const std::vector<nn::Parameter*> q = joined({q1_.get(), q2_.get()});
+      const std::vector<nn::Parameter*> q = parameters_of({q1_.get(), q2_.get()});
       const nn::FreezeGuard freeze(q);
       a_loss = nn::mean(log_pi * alpha - minimum(q_value(*q1_, f0_before, a), q_value(*q2_, f0_before, a)));
       actor_opt_->zero_grad();

@@ -38,13 +38,6 @@ SacConfig head_config(const PixelSacConfig& c) {
   return s;
 }
 
-std::vector<nn::Parameter*> joined(std::initializer_list<const nn::Module*> modules) {
-  std::vector<nn::Parameter*> out;
-  for (const nn::Module* m : modules)
-    for (nn::Parameter* p : m->parameters()) out.push_back(p);
-  return out;
-}
-
 }  // namespace
 
 PixelConvTrunk::PixelConvTrunk(int64_t in_channels, int64_t filters, int64_t layers, Rng& init) {
@@ -127,7 +120,7 @@ PixelSac::PixelSac(int64_t action_dim, const PixelSacConfig& c, Rng& init) : con
   q1_opt_ = adam(q1_->parameters(), c.critic_lr);
   q2_opt_ = adam(q2_->parameters(), c.critic_lr);
   critic_encoder_opt_ = adam(encoder_parameters(), c.critic_lr);
-  actor_opt_ = adam(joined({actor_head_.get(), actor_.get()}), c.actor_lr);
+  actor_opt_ = adam(parameters_of({actor_head_.get(), actor_.get()}), c.actor_lr);
   alpha_opt_ = adam({log_alpha_.get()}, c.alpha_lr, c.alpha_beta1);
 }
 
@@ -138,7 +131,7 @@ std::unique_ptr<nn::Adam> PixelSac::adam(std::vector<nn::Parameter*> params, dou
                                     nn::AdamOptions{.lr = lr, .beta1 = beta1, .eps = config_.adam_eps, .weight_decay = weight_decay});
 }
 
-std::vector<nn::Parameter*> PixelSac::encoder_parameters() const { return joined({conv_.get(), critic_head_.get()}); }
+std::vector<nn::Parameter*> PixelSac::encoder_parameters() const { return parameters_of({conv_.get(), critic_head_.get()}); }
 
 float PixelSac::alpha() const { return static_cast<float>(std::exp(static_cast<double>(log_alpha_->value[0]))); }
 
@@ -246,7 +239,7 @@ void PixelSac::actor_step(bool due, nn::Tape& tape, Var obs, float alpha, Rng& r
   const Var f = tape.detach((*critic_head_)(conv));
   Var loss;
   {
-    const std::vector<nn::Parameter*> q = joined({q1_.get(), q2_.get()});
+    const std::vector<nn::Parameter*> q = parameters_of({q1_.get(), q2_.get()});
     const nn::FreezeGuard freeze(q);
     loss = nn::mean(log_pi * alpha - minimum(q_value(*q1_, f, a), q_value(*q2_, f, a)));
     actor_opt_->zero_grad();

@@ -49,6 +49,13 @@ std::unique_ptr<nn::MLP> make_mlp(int64_t in, const std::vector<int64_t>& hidden
   return net;
 }
 
+std::vector<nn::Parameter*> parameters_of(std::initializer_list<const nn::Module*> modules) {
+  std::vector<nn::Parameter*> out;
+  for (const nn::Module* m : modules)
+    for (nn::Parameter* p : m->parameters()) out.push_back(p);
+  return out;
+}
+
 std::unique_ptr<nn::Parameter> make_log_alpha(double init_alpha) {
   auto p = std::make_unique<nn::Parameter>();
   p->name = "value";

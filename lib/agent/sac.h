@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <initializer_list>
 #include <limits>
 #include <memory>
 #include <string>
@@ -182,6 +183,8 @@ void copy_values(const nn::Module& from, const nn::Module& to);  // same structu
 // target <- (1 - tau) target + tau online, as std::fma(tau, online, (1 - tau) * target) per element.
 void polyak_update(const nn::Module& online, const nn::Module& target, double tau);
 nn::Var minimum(nn::Var a, nn::Var b);  // torch.min(a, b) (ties send the gradient to a)
+// Every parameter of the modules, in order (one optimiser over several modules).
+std::vector<nn::Parameter*> parameters_of(std::initializer_list<const nn::Module*> modules);
 // The temperature's parameter: log(init_alpha), shape [] (one value), named "value".
 std::unique_ptr<nn::Parameter> make_log_alpha(double init_alpha);
 double mean_of(nn::Var x);             // in double

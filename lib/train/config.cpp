@@ -432,95 +432,38 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
     return;
   }
-  if (variant == "dbc") {
-    // DBC (baselines.md §3): 84x84 renders of 3 stacked frames, no crops, action repeat 2 on every task,
-    // one update per agent step after 1000 random agent steps. paper: the official run scripts' sizes
-    // (batch 128 as run_local's, hidden 1024); quick: batch 64, hidden 256; debug: 24-pixel renders.
+  if (variant == "curl" || variant == "dbc" || variant == "pisac") {
+    // The model-free pixel baselines (baselines.md §3-5): no world model; renders of 3 stacked frames at the
+    // method's size (CURL 100, cropped to 84; DBC and PI-SAC 84); action repeat 2 for DBC, 0 for the others
+    // (resolved per env: 4, 2 on walker); one update per agent step (train.iterations 0) after 1000 random
+    // agent steps; SAC's own exploration; a test round of 10 mean-action episodes every 10k env steps (paper
+    // CURL: every 10k agent steps). paper: the official sizes (batch CURL 512, DBC 128 as its run_local,
+    // PI-SAC 256; hidden 1024, PI-SAC 256); quick: batch 64, hidden 256; debug: 24-pixel renders, tiny nets.
     const bool paper = preset == "paper", tiny = preset == "debug";
-    const auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, "--model dbc"); };
-    set("model.kind", std::string("dbc"));
-    set("policy.kind", std::string("dbc"));
-    set("env.image_size", int64_t{tiny ? 24 : 84});
-    set("env.action_repeat", int64_t{2});
-    set("policy.pixel.crop_size", int64_t{tiny ? 24 : 84});
-    set("policy.pixel.hidden", int64_t{paper ? 1024 : tiny ? 16 : 256});
+    const bool curl = variant == "curl", dbc = variant == "dbc", pisac = variant == "pisac";
+    const std::string source = "--model " + variant;
+    const auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, source); };
+    set("model.kind", variant);
+    set("policy.kind", variant);
+    set("env.image_size", int64_t{tiny ? 24 : curl ? 100 : 84});
+    set("env.action_repeat", int64_t{dbc ? 2 : 0});
+    set("policy.pixel.crop_size", int64_t{curl ? (tiny ? 20 : 84) : tiny ? 24 : 84});
+    set("policy.pixel.hidden", int64_t{paper && !pisac ? 1024 : tiny ? 16 : 256});
     if (tiny) {
       set("policy.pixel.conv_filters", int64_t{4});
       set("policy.pixel.conv_layers", int64_t{2});
       set("policy.pixel.feature_dim", int64_t{6});
       set("policy.dbc.transition_hidden", int64_t{16});
     }
-    set("train.batch_size", int64_t{paper ? 128 : tiny ? 4 : 64});
-    set("train.chunk_length", int64_t{2});
-    set("train.prefill_steps", int64_t{tiny ? 200 : 2000});
-    set("train.interval", int64_t{tiny ? 100 : 200});
-    set("train.iterations", int64_t{0});
-    set("train.exploration_noise", 0.0);
-    set("train.episode_length", int64_t{0});
-    set("test.interval", int64_t{tiny ? 500 : 10000});
-    set("test.episodes", int64_t{tiny ? 1 : 10});
-    set("test.policy", std::string("mean"));
-    set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
-    return;
-  }
-  if (variant == "pisac") {
-    // PI-SAC without augmentation (baselines.md §5): 84x84 renders of 3 stacked frames, windows of 5 agent
-    // steps, action repeat 4 (2 on walker), one update per agent step after 1000 random agent steps and
-    // the CEB-only warm-up. paper: batch 256 (the gin's); quick: batch 64; debug: 24-pixel renders.
-    const bool tiny = preset == "debug";
-    const auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, "--model pisac"); };
-    set("model.kind", std::string("pisac"));
-    set("policy.kind", std::string("pisac"));
-    set("env.image_size", int64_t{tiny ? 24 : 84});
-    set("env.action_repeat", int64_t{0});
-    set("policy.pixel.hidden", int64_t{tiny ? 16 : 256});
-    if (tiny) {
-      set("policy.pixel.conv_filters", int64_t{4});
-      set("policy.pixel.conv_layers", int64_t{2});
-      set("policy.pixel.feature_dim", int64_t{6});
-      set("policy.pisac.initial_feature_steps", int64_t{10});
-    } else if (preset != "paper") {
-      set("policy.pisac.initial_feature_steps", int64_t{1000});
-    }
-    set("train.batch_size", int64_t{preset == "paper" ? 256 : tiny ? 4 : 64});
-    set("train.chunk_length", int64_t{5});  // a window of 5 agent steps per sample
-    set("train.prefill_steps", int64_t{tiny ? 200 : 4000});
-    set("train.interval", int64_t{tiny ? 100 : 200});
-    set("train.iterations", int64_t{0});
-    set("train.exploration_noise", 0.0);
-    set("train.episode_length", int64_t{0});
-    set("test.interval", int64_t{tiny ? 500 : 10000});
-    set("test.episodes", int64_t{tiny ? 1 : 10});
-    set("test.policy", std::string("mean"));
-    set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
-    return;
-  }
-  if (variant == "curl") {
-    // CURL (baselines.md §4): 100x100 renders of 3 stacked frames cropped to 84, action repeat 4 (2 on
-    // walker: env.action_repeat 0 resolves it), one update per agent step after 1000 random agent steps,
-    // a test round every 10k agent steps. paper: the official sizes (batch 512, hidden 1024); quick: a
-    // batch of 64 and hidden 256 for 100k env steps on 2 cores; debug: 24-pixel renders, tiny nets.
-    const bool paper = preset == "paper", tiny = preset == "debug";
-    const auto set = [&](const char* key, const ConfigValue& v) { assign(key, v, "--model curl"); };
-    set("model.kind", std::string("curl"));
-    set("policy.kind", std::string("curl"));
-    set("env.image_size", int64_t{tiny ? 24 : 100});
-    set("env.action_repeat", int64_t{0});
-    set("policy.pixel.crop_size", int64_t{tiny ? 20 : 84});
-    set("policy.pixel.hidden", int64_t{paper ? 1024 : tiny ? 16 : 256});
-    if (tiny) {
-      set("policy.pixel.conv_filters", int64_t{4});
-      set("policy.pixel.conv_layers", int64_t{2});
-      set("policy.pixel.feature_dim", int64_t{6});
-    }
-    set("train.batch_size", int64_t{paper ? 512 : tiny ? 4 : 64});
-    set("train.chunk_length", int64_t{2});  // one transition per sampled chunk
-    set("train.prefill_steps", int64_t{tiny ? 200 : 4000});
+    if (pisac && !paper) set("policy.pisac.initial_feature_steps", int64_t{tiny ? 10 : 1000});
+    set("train.batch_size", int64_t{paper ? (curl ? 512 : dbc ? 128 : 256) : tiny ? 4 : 64});
+    set("train.chunk_length", int64_t{pisac ? 5 : 2});  // a window of 5 agent steps (PI-SAC) or a transition
+    set("train.prefill_steps", int64_t{tiny ? 200 : dbc ? 2000 : 4000});
     set("train.interval", int64_t{tiny ? 100 : 200});
     set("train.iterations", int64_t{0});  // one update per agent step
     set("train.exploration_noise", 0.0);  // SAC explores with its own policy samples
     set("train.episode_length", int64_t{0});
-    set("test.interval", int64_t{paper ? 40000 : tiny ? 500 : 10000});
+    set("test.interval", int64_t{paper && curl ? 40000 : tiny ? 500 : 10000});
     set("test.episodes", int64_t{tiny ? 1 : 10});
     set("test.policy", std::string("mean"));
     set("checkpoint.interval", int64_t{tiny ? 500 : 10000});
