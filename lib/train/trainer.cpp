@@ -103,6 +103,9 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads, 
       load_checkpoint(latest.string());
       resumed_ = true;
     } else if (comm_->rank() == 0) {
+      // A run killed before its first checkpoint left lines that no checkpoint accounts for: the fresh
+      // start logs them again, so they go (each logged step once).
+      trim_metrics(0);
       write_file_atomic((fs::path(run_dir_) / "config.toml").string(), config_.to_toml());
     }
   }

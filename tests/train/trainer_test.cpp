@@ -530,6 +530,24 @@ TEST_CASE("trainer: video-background runs log the per-region reconstruction erro
   }
 }
 
+TEST_CASE("trainer: a fresh start drops the lines of a run killed before its first checkpoint") {
+  const std::string run = fresh_dir("stale_metrics");
+  fs::create_directories(run);
+  {
+    std::ofstream stale(fs::path(run) / "metrics.jsonl");
+    stale << "{\"env_steps\":100.0,\"episode/return\":7.0}\n";  // a killed attempt's, with no checkpoint
+  }
+  {
+    Trainer t(debug_config(), run, 1);
+    CHECK_FALSE(t.resumed());
+    CHECK(t.run(1000, {}));
+  }
+  const std::string metrics = read_bytes(fs::path(run) / "metrics.jsonl");
+  CHECK(metrics.find("\"episode/return\":7.0") == std::string::npos);
+  CHECK(metrics.find("\"env_steps\":1000.0") != std::string::npos);
+  fs::remove_all(run);
+}
+
 TEST_CASE("trainer: a run directory in use by another trainer is refused") {
   const std::string run = fresh_dir("lock");
   const Config config = debug_config();
