@@ -1,5 +1,6 @@
 #include "agent/pisac.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -193,8 +194,6 @@ Pisac::Pisac(int64_t action_dim, const PisacConfig& c, Rng& init) : config_(c), 
 
 Pisac::~Pisac() = default;
 
-Var Pisac::encode(const Encoder& e, Var pixels) const { return e(pixels); }
-
 model::Gaussian Pisac::policy(Var features) const {
   const auto halves = nn::chunk((*actor_)(features), 2, 1);
   return {halves[0], nn::exp(halves[1])};  // std = exp(raw), not clipped (PI-SAC's actor)
@@ -210,7 +209,7 @@ Var Pisac::observation_features(Var observation) const {
   const int64_t N = observation.shape()[0], C = 3 * config_.frames, S = config_.image_size;
   if (observation.numel() != N * C * S * S)
     fail(DN_EINVAL, "pisac acts on stacks of " + std::to_string(C) + "x" + std::to_string(S) + "x" + std::to_string(S));
-  return encode(*encoder_, nn::reshape(observation, nn::Shape{N, C, S, S}));
+  return (*encoder_)(nn::reshape(observation, nn::Shape{N, C, S, S}));
 }
 
 model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) {
@@ -223,7 +222,10 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
   const double inf = std::numeric_limits<double>::infinity();
   // Rows 0 .. 4 of the window as floats; the forward encoder's actions a0 a1 a2 (rows 1 .. 3) and the
   // backward one's rewards r1 r2 r3 (rows 1 .. 3) and r2 r3 r4 (rows 2 .. 4), per sample.
-  pixels_.assign(batch.pixels, batch.pixels + 5 * B * stack);
+  // Rows 0, 1, 3 and 4 are read (x0, x1, y0, y1); row 2 only supplies its action and reward.
+  pixels_.resize(5 * B * stack);
+  for (const int row : {0, 1, 3, 4})
+    std::copy_n(batch.pixels + row * B * stack, B * stack, pixels_.begin() + row * B * stack);
   const auto frames = [&](int row) {
     return tape.external(nn::Shape{B, C, S, S}, std::span<const float>(pixels_.data() + row * B * stack, B * stack));
   };
@@ -243,15 +245,15 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
     const Var x0 = frames(0), x1 = frames(1);
     const Var action = tape.external(nn::Shape{B, A}, std::span<const float>(batch.actions + B * A, B * A));
     const Var reward = tape.external(nn::Shape{B}, std::span<const float>(batch.rewards + B, B));
-    const Var f0 = encode(*encoder_, x0);
+    const Var f0 = (*encoder_)(x0);
     const Var f0_before = tape.detach(f0);  // the actor's input: features from before the critic step
     Var target;
     {
-      const model::Gaussian next = policy(tape.detach(encode(*encoder_, x1)));
+      const model::Gaussian next = policy(tape.detach((*encoder_)(x1)));
       const Var u = nn::normal_rsample(next.mean, next.std, rng);
       const Var log_pi = nn::tanh_normal_log_prob_sum(u, next.mean, next.std);
       const Var a = nn::tanh(u);
-      const Var f = encode(*encoder_target_, x1);
+      const Var f = (*encoder_target_)(x1);
       target = tape.detach(reward + (minimum(q_value(*q1_target_, f, a), q_value(*q2_target_, f, a)) - log_pi * alpha) *
                                         static_cast<float>(c.discount));
     }
@@ -297,10 +299,10 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
   const Var a0 = tape.external(nn::Shape{B, 3 * A}, window_actions_);
   const Var r0 = tape.external(nn::Shape{B, 3}, std::span<const float>(window_rewards_.data(), B * 3));
   const Var r1 = tape.external(nn::Shape{B, 3}, std::span<const float>(window_rewards_.data() + B * 3, B * 3));
-  const Var loc_e = forward_head_->loc(nn::concat({encode(*encoder_, frames(0)), a0}, 1));
+  const Var loc_e = forward_head_->loc(nn::concat({(*encoder_)(frames(0)), a0}, 1));
   const Var z = loc_e + nn::standard_normal(tape, loc_e.shape(), rng);
-  const Var loc_b = backward_head_->loc(nn::concat({tape.detach(encode(*encoder_backward_, frames(3))), r0}, 1));
-  const Var loc_b1 = backward_head_->loc(nn::concat({tape.detach(encode(*encoder_backward_, frames(4))), r1}, 1));
+  const Var loc_b = backward_head_->loc(nn::concat({tape.detach((*encoder_backward_)(frames(3))), r0}, 1));
+  const Var loc_b1 = backward_head_->loc(nn::concat({tape.detach((*encoder_backward_)(frames(4))), r1}, 1));
   const Var loss = ceb_loss(z, loc_e, loc_b, loc_b1, c.beta, c.smoothing);
   for (nn::Adam* o : {ceb_encoder_opt_.get(), ceb_heads_opt_.get(), ceb_backward_head_opt_.get()}) o->zero_grad();
   tape.backward(loss);

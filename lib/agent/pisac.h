@@ -81,7 +81,6 @@ class Pisac final : public PolicyLearner {
  private:
   class Encoder;
   class Head;
-  nn::Var encode(const Encoder& e, nn::Var pixels) const;
   model::Gaussian policy(nn::Var features) const;
   nn::Var q_value(const nn::MLP& q, nn::Var features, nn::Var action) const;
 

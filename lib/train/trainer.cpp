@@ -52,7 +52,8 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads, 
   settings_ = run_settings(config_);
   if (threads < 1) fail(DN_EINVAL, "threads must be >= 1");
   comm_ = dist::connect(launch);
-  batch_rows_ = static_cast<int>(dist::rank_rows(settings_.train.batch_size, comm_->rank(), comm_->size(), "train.batch_size").count);
+  const dist::RowRange rows = dist::rank_rows(settings_.train.batch_size, comm_->rank(), comm_->size(), "train.batch_size");
+  batch_rows_ = static_cast<int>(rows.count);
   nn::set_num_threads(threads);
   // Intermediate gradients are recycled during backward (parameter gradients are bitwise the same):
   // it lowers peak memory by about a quarter (bench train).
@@ -72,7 +73,6 @@ Trainer::Trainer(const Config& config, const std::string& run_dir, int threads, 
   // The same noise stream on every rank: each keeps its rows of the one-process batch's draws.
   noise_rng_.reseed(derive_seed(root, static_cast<uint64_t>(RunStream::TrainNoise)));
   if (comm_->size() > 1) {
-    const dist::RowRange rows = dist::rank_rows(settings_.train.batch_size, comm_->rank(), comm_->size(), "train.batch_size");
     noise_rng_.set_batch_shard({settings_.train.batch_size, rows.begin, rows.count});
     model_sync_ = std::make_unique<dist::AveragingSync>(comm_);
     policy_sync_ = std::make_unique<dist::AveragingSync>(comm_);
@@ -268,11 +268,11 @@ void Trainer::check_parameters_agree() {
   if (comm_->size() == 1) return;
   const uint64_t mine = parameter_hash();
   const std::vector<uint8_t> all = comm_->all_gather(&mine, sizeof(mine));
+  uint64_t first;
+  std::memcpy(&first, all.data(), sizeof(first));
   for (int r = 1; r < comm_->size(); ++r) {
     uint64_t theirs;
     std::memcpy(&theirs, all.data() + static_cast<size_t>(r) * sizeof(theirs), sizeof(theirs));
-    uint64_t first;
-    std::memcpy(&first, all.data(), sizeof(first));
     if (theirs != first)
       fail(DN_ESTATE, "the parameters of rank " + std::to_string(r) + " differ from rank 0's after " + std::to_string(updates_) +
                           " updates (every rank must run the same build with the same threads per rank): the run stops");
