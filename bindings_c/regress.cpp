@@ -6,6 +6,7 @@
 
 #include "bindings_c/guard.h"
 #include "bindings_c/struct_abi.h"
+#include "regress/align_uniform.h"
 #include "regress/regress.h"
 
 using dn::capi::check_buffer;
@@ -52,11 +53,64 @@ size_t curve_points(const dn_regress_params& p) {
   return dn::analysis::regression_eval_steps(p.steps, p.eval_every).size();
 }
 
+dn_pretrain_params read_pretrain_params(const dn_pretrain_params* params) {
+  dn_pretrain_params p;
+  dn_pretrain_params_init(&p);
+  if (params) p = dn::capi::read_struct(params, p);
+  return p;
+}
+
+dn::analysis::PretrainOptions to_options(const dn_pretrain_params& p) {
+  dn::analysis::PretrainOptions o;
+  o.method = p.method ? p.method : "align_uniform";
+  o.env_id = p.env_id ? p.env_id : dn::analysis::kRegressDefaultEnv;
+  o.out_dir = p.out_dir ? p.out_dir : "";
+  o.preset = p.preset ? p.preset : "paper";
+  o.samples = p.samples;
+  o.frame_stride = p.frame_stride;
+  o.batch = p.batch;
+  o.steps = p.steps;
+  o.lr = p.lr;
+  o.momentum = p.momentum;
+  o.weight_decay = p.weight_decay;
+  o.log_every = p.log_every;
+  o.seed = p.seed;
+  o.threads = p.threads;
+  return o;
+}
+
+size_t pretrain_points(const dn_pretrain_params& p) {
+  if (p.steps < 1) dn::fail(DN_EINVAL, "dn_pretrain_params.steps must be >= 1");
+  if (p.log_every < 1) dn::fail(DN_EINVAL, "dn_pretrain_params.log_every must be >= 1");
+  return dn::analysis::pretrain_log_steps(p.steps, p.log_every).size();
+}
+
 }  // namespace
 
 extern "C" {
 
 namespace {
+
+dn_pretrain_params pretrain_defaults() {
+  dn_pretrain_params d{};
+  d.struct_size = sizeof(dn_pretrain_params);
+  const dn::analysis::PretrainOptions o;
+  d.method = nullptr;
+  d.env_id = nullptr;
+  d.out_dir = nullptr;
+  d.preset = nullptr;
+  d.samples = o.samples;
+  d.frame_stride = o.frame_stride;
+  d.batch = o.batch;
+  d.steps = o.steps;
+  d.lr = o.lr;
+  d.momentum = o.momentum;
+  d.weight_decay = o.weight_decay;
+  d.log_every = o.log_every;
+  d.seed = o.seed;
+  d.threads = o.threads;
+  return d;
+}
 
 dn_regress_params regress_defaults() {
   dn_regress_params d{};
@@ -141,6 +195,66 @@ DN_API dn_status dn_regress_run(const dn_regress_params* params, dn_regress_prog
       if (train_mse) train_mse[i] = r.curve[i].train_mse;
     }
     if (test_mse_per_dim) std::copy(r.final_test_mse_per_dim.begin(), r.final_test_mse_per_dim.end(), test_mse_per_dim);
+    dn::capi::write_struct(out, res);
+  });
+}
+
+DN_API dn_status dn_pretrain_params_init_size(dn_pretrain_params* p, uint32_t struct_size) {
+  return dn::capi::init_size(__func__, p, struct_size, pretrain_defaults());
+}
+
+DN_API dn_status dn_pretrain_curve_points(const dn_pretrain_params* params, size_t* points) {
+  return guard(__func__, [&] {
+    require(params, "params");
+    require(points, "points");
+    *points = pretrain_points(read_pretrain_params(params));
+  });
+}
+
+DN_API dn_status dn_pretrain_run(const dn_pretrain_params* params, dn_pretrain_progress_fn progress, void* user_data,
+                                 dn_pretrain_result* out, int64_t* steps, double* loss, double* align,
+                                 double* uniform, size_t curve_n) {
+  return guard(__func__, [&] {
+    require(params, "params");
+    if (out) dn::capi::struct_bytes<dn_pretrain_result>(out->struct_size);
+    const dn_pretrain_params p = read_pretrain_params(params);
+    const size_t points = pretrain_points(p);
+    if (steps) check_buffer(curve_n, points, "steps (entries)");
+    if (loss) check_buffer(curve_n, points, "loss (entries)");
+    if (align) check_buffer(curve_n, points, "align (entries)");
+    if (uniform) check_buffer(curve_n, points, "uniform (entries)");
+    dn::analysis::PretrainProgressFn fn;
+    if (progress)
+      fn = [&](const dn::analysis::PretrainProgress& q) {
+        const dn_pretrain_progress c{sizeof(dn_pretrain_progress), q.phase, q.frames, q.frames_total, q.step,
+                                     q.steps_total, q.loss, q.align, q.uniform, q.lr};
+        return progress(&c, user_data) == 0;
+      };
+    const dn::analysis::PretrainResult r = dn::analysis::run_pretrain(to_options(p), fn);
+    for (size_t i = 0; i < r.curve.size(); ++i) {
+      if (steps) steps[i] = r.curve[i].step;
+      if (loss) loss[i] = r.curve[i].loss;
+      if (align) align[i] = r.curve[i].align;
+      if (uniform) uniform[i] = r.curve[i].uniform;
+    }
+    if (!out) return;
+    dn_pretrain_result res{};
+    res.struct_size = sizeof(dn_pretrain_result);
+    res.image_size = r.image_size;
+    res.frames = r.frames;
+    res.steps = r.steps;
+    res.cnn_depth = r.architecture.cnn_depth;
+    res.embedding_size = r.architecture.embedding_size;
+    res.encoder_parameters = r.encoder_parameters;
+    res.projection_parameters = r.projection_parameters;
+    res.lr = r.lr;
+    if (!r.curve.empty()) {
+      res.final_loss = r.curve.back().loss;
+      res.final_align = r.curve.back().align;
+      res.final_uniform = r.curve.back().uniform;
+    }
+    res.collect_seconds = r.collect_seconds;
+    res.train_seconds = r.train_seconds;
     dn::capi::write_struct(out, res);
   });
 }

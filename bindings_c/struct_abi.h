@@ -47,6 +47,9 @@ DN_STRUCT_SIZES(dn_bench_train_params, 80, 88);   // 0.1; 0.4 appended state_dim
 DN_STRUCT_SIZES(dn_regress_params, 128);          // 0.1
 DN_STRUCT_SIZES(dn_regress_result, 120);          // 0.1
 DN_STRUCT_SIZES(dn_regress_progress, 64);         // 0.1
+DN_STRUCT_SIZES(dn_pretrain_params, 112);         // 0.9
+DN_STRUCT_SIZES(dn_pretrain_result, 104);         // 0.9
+DN_STRUCT_SIZES(dn_pretrain_progress, 72);        // 0.9
 
 // An older size must end where the first appended field starts (no padding of the old struct may overlap it).
 static_assert(offsetof(dn_env_params, action_repeat) == 24);

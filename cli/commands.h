@@ -14,5 +14,6 @@ void add_visualize_command(CLI::App& app);
 void add_plot_command(CLI::App& app);
 void add_probe_command(CLI::App& app);
 void add_regress_command(CLI::App& app);
+void add_pretrain_command(CLI::App& app);
 
 }  // namespace dn::cli

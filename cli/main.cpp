@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   dn::cli::add_plot_command(app);
   dn::cli::add_probe_command(app);
   dn::cli::add_regress_command(app);
+  dn::cli::add_pretrain_command(app);
   dn::cli::add_bench_command(app);
   try {
     app.parse(argc, argv);

@@ -210,7 +210,8 @@ void add_regress_command(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "regress", "Joint-position regression (paper Fig. 5): fine-tune a run's encoder or train from scratch, test MSE");
   cmd->add_option("--env", o->env_id, "Env id whose frames are labelled")->capture_default_str();
-  auto* enc = cmd->add_option("--encoder", o->encoder, "Run or checkpoint directory whose encoder is fine-tuned");
+  auto* enc = cmd->add_option("--encoder", o->encoder,
+                              "Run, checkpoint or encoder-run (`denoise pretrain`) directory whose encoder is fine-tuned");
   auto* scratch = cmd->add_flag("--scratch", o->scratch, "Train the encoder from random weights");
   enc->excludes(scratch);
   scratch->excludes(enc);

@@ -1,7 +1,7 @@
 # Dependencies between the folders of lib/ point one way (a folder includes headers only of the folders
 # to its left; envs/ sits beside lib/ and is used from train on):
 #   core <- nn <- dist (data-parallel processes: the communicator, gradient averaging; MPI inside only)
-#   core <- nn <- model <- agent    <- train <- regress (the joint-position regression: runs and envs)
+#   core <- nn <- model <- agent    <- train <- regress (the joint-position regression: runs and envs; its contrastive encoder)
 #                       <- analysis <-       <- bench   (`denoise bench train`, /proc reads)
 #   analysis: encode, region_error, plot, probe (core, nn, model only); train uses plot, region_error, encode.
 # Targets: dn_core, dn_nn, dn_model (lib/model and lib/agent), dn_analysis, dn_train, dn_regress, dn_bench.
@@ -56,8 +56,8 @@ target_link_libraries(dn_analysis PUBLIC dn_core dn_model PRIVATE nlohmann_json:
 target_link_libraries(dn_train PRIVATE dn_analysis)
 
 # lib/regress: the joint-position regression experiment (needs runs and envs, so above dn_train).
-add_library(dn_regress STATIC regress/regress.cpp)
-target_link_libraries(dn_regress PUBLIC dn_analysis dn_train dn_envs)
+add_library(dn_regress STATIC regress/regress.cpp regress/encoder_run.cpp regress/contrastive_augment.cpp regress/align_uniform.cpp)
+target_link_libraries(dn_regress PUBLIC dn_analysis dn_train dn_envs PRIVATE nlohmann_json::nlohmann_json opencv_core opencv_imgproc)
 
 # lib/bench: the training benchmarks of `denoise bench train` and the PyTorch reference's case files.
 add_library(dn_bench STATIC bench/train_bench.cpp)

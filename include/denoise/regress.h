@@ -2,8 +2,8 @@
  *
  * Labelled frames are collected from an env (label = the first label_dims values of dn_env_get_state,
  * the joint positions, or label_dims values from label_offset), and a conv encoder plus a 3-layer MLP head is trained to predict them from single
- * frames: either fine-tuning a trained run's encoder or from random weights. The test MSE over training
- * shows how much a representation helps a non-control task.
+ * frames: either fine-tuning a trained run's encoder (or a pretrained encoder run of dn_pretrain_run, below)
+ * or from random weights. The test MSE over training shows how much a representation helps a non-control task.
  *
  * Protocol:
  * - Data: episodes played in turn by a mix of policies, each contributing an equal share: uniform random
@@ -50,8 +50,8 @@ DN_BEGIN_DECL
 typedef struct dn_regress_params {
   uint32_t struct_size;      /* sizeof(dn_regress_params) */
   const char* env_id;        /* Nullable: the env to label frames of; NULL means "desk_tv_green_hue_noisy" */
-  const char* encoder_run;   /* Nullable: a run or checkpoint directory; its encoder is fine-tuned (or, with
-                                scratch, only its architecture is used) */
+  const char* encoder_run;   /* Nullable: a run, checkpoint or encoder-run (dn_pretrain_run) directory; its
+                                encoder is fine-tuned (or, with scratch, only its architecture is used) */
   int32_t scratch;           /* 1: random encoder weights; 0 (default): fine-tune encoder_run's encoder.
                                 One of encoder_run or scratch is required. */
   const char* preset;        /* Nullable: the architecture preset ("paper", "quick", "debug") of a scratch
@@ -131,6 +131,88 @@ DN_API dn_status dn_regress_curve_points(const dn_regress_params* params, size_t
 DN_API dn_status dn_regress_run(const dn_regress_params* params, dn_regress_progress_fn progress, void* user_data,
                                 dn_regress_result* out, int64_t* steps, double* test_mse, double* train_mse,
                                 size_t curve_n, double* test_mse_per_dim, size_t per_dim_n);
+
+/* ---- Contrastive pretraining (since 0.9): the regression's general image-representation row ----
+ *
+ * dn_pretrain_run trains the world-model conv encoder of a preset with the Alignment + Uniformity loss
+ * (Wang & Isola 2020: L_align(alpha = 2) + (L_uniform(t = 2)(f(x)) + L_uniform(t = 2)(f(y))) / 2 on
+ * L2-normalised 128-d projections of two augmented views x, y of each frame, the STL-10 augmentations:
+ * random resized crop (area 0.08-1, aspect 3/4-4/3, resized back to the frame size), horizontal flip,
+ * colour jitter 0.4/0.4/0.4/0.4, grayscale p 0.2), by SGD (momentum, weight decay, lr x 0.1 at 155/200,
+ * 170/200 and 185/200 of the steps), on frames of env_id collected as the regression's training sets are
+ * (its two random policies, on env seeds of their own). It writes an encoder run into out_dir:
+ * out_dir/pretrain.json (options, loss curve, timings) and out_dir/encoder.safetensors (written last, by a
+ * rename: its presence marks a finished run), which dn_regress_params.encoder_run accepts like a trained
+ * run (fine-tuned with weight decay 3e-5; the data mix has no agent policy). lib/regress/align_uniform.h
+ * gives the details and our choices where the paper gives none. Deterministic for a seed and a thread
+ * count. Thread-safety: as dn_regress_run.
+ */
+typedef struct dn_pretrain_params {
+  uint32_t struct_size;   /* sizeof(dn_pretrain_params) */
+  const char* method;     /* Nullable: NULL means "align_uniform", the only method */
+  const char* env_id;     /* Nullable: NULL means "desk_tv_green_hue_noisy" */
+  const char* out_dir;    /* required: created if absent; must not hold an encoder run already */
+  const char* preset;     /* Nullable: the encoder's sizes, this preset's conv encoder for env_id ("paper",
+                             "quick", "debug"); NULL means "paper" */
+  int64_t samples;        /* frames collected; default 10000 (the paper: 10^6) */
+  int32_t frame_stride;   /* keep every this-many-th frame of an episode; default 5 */
+  int32_t batch;          /* frames per minibatch (2 views each); default 128 (the recipe: 768) */
+  int64_t steps;          /* SGD steps; default 1000 */
+  double lr;              /* SGD learning rate; < 0 (default -1): 0.12 x batch / 256, the recipe's scaling */
+  double momentum;        /* default 0.9 */
+  double weight_decay;    /* default 1e-4 */
+  int64_t log_every;      /* a curve point (mean loss terms since the last) every this many steps; default 50 */
+  uint64_t seed;          /* root of every random choice; default 0 */
+  int32_t threads;        /* worker threads of the training (collection uses one); default 1 */
+  int32_t reserved_0_9;   /* 0 */
+} dn_pretrain_params;
+
+/* The defaults for a struct of struct_size bytes (see dn_regress_params_init_size). Errors: DN_EINVAL
+ * (NULL), DN_EVERSION (a size no release had). */
+DN_API dn_status dn_pretrain_params_init_size(dn_pretrain_params* params, uint32_t struct_size);
+#define dn_pretrain_params_init(params) ((void)dn_pretrain_params_init_size((params), (uint32_t)sizeof(dn_pretrain_params)))
+
+/* What dn_pretrain_run reports. Set struct_size (DN_PRETRAIN_RESULT_INIT); the call fills the rest. */
+typedef struct dn_pretrain_result {
+  uint32_t struct_size;        /* sizeof(dn_pretrain_result), set by the caller */
+  int32_t image_size;          /* frame side in pixels */
+  int64_t frames, steps;
+  int64_t cnn_depth, embedding_size;           /* the encoder's sizes */
+  int64_t encoder_parameters, projection_parameters;
+  double lr;                   /* the initial learning rate */
+  double final_loss, final_align, final_uniform; /* the last curve point's */
+  double collect_seconds, train_seconds;       /* wall clock */
+} dn_pretrain_result;
+#define DN_PRETRAIN_RESULT_INIT {sizeof(dn_pretrain_result), 0, 0, 0, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}
+
+#define DN_PRETRAIN_COLLECT 0 /* collecting frames: frames of frames_total */
+#define DN_PRETRAIN_TRAIN 1   /* a curve point: step of steps_total, the loss terms, lr */
+typedef struct dn_pretrain_progress {
+  uint32_t struct_size;
+  int32_t phase;          /* DN_PRETRAIN_COLLECT or DN_PRETRAIN_TRAIN */
+  int64_t frames, frames_total;
+  int64_t step, steps_total;
+  double loss, align, uniform; /* means over the minibatches since the previous point */
+  double lr;              /* the last step's learning rate */
+} dn_pretrain_progress;
+
+/* Called after every collected episode and at every curve point. Return 0 to continue, non-zero to stop
+ * (dn_pretrain_run then returns DN_EABORTED and writes no encoder run). Must not throw or longjmp. */
+typedef int32_t (*dn_pretrain_progress_fn)(const dn_pretrain_progress* progress, void* user_data);
+
+/* The number of curve points a run with these options reports: every log_every steps and the last.
+ * Errors: DN_EINVAL (NULL, steps < 1, log_every < 1), DN_EVERSION. */
+DN_API dn_status dn_pretrain_curve_points(const dn_pretrain_params* params, size_t* points);
+
+/* Run the pretraining and write the encoder run. The curve goes into caller arrays of curve_n entries each
+ * (any may be NULL): steps, loss, align, uniform. progress and out may be NULL.
+ * Errors: DN_EINVAL (NULL params, no out_dir, bad options, an unknown method, out_dir already an encoder
+ * run, batch > samples, non-square frames), DN_ENOTFOUND (env id), DN_EIO (out_dir not writable),
+ * DN_EBUFSIZE (curve_n too small; checked before any work), DN_EVERSION, DN_EABORTED, DN_EINTERNAL (the loss
+ * became non-finite: the message suggests a smaller lr). */
+DN_API dn_status dn_pretrain_run(const dn_pretrain_params* params, dn_pretrain_progress_fn progress, void* user_data,
+                                 dn_pretrain_result* out, int64_t* steps, double* loss, double* align,
+                                 double* uniform, size_t curve_n);
 
 DN_END_DECL
 

@@ -73,20 +73,6 @@ Var FilterResponseNorm::operator()(Var x) const {
   return nn::maximum(y, nn::reshape(t.param(tau_), per_channel));
 }
 
-BatchNormTrain::BatchNormTrain(int64_t features, float eps)
-    : gamma_(register_parameter("gamma", nn::Shape{features})), beta_(register_parameter("beta", nn::Shape{features})), eps_(eps) {
-  gamma_.value.fill(1.0f);
-}
-
-Var BatchNormTrain::operator()(Var x) const {
-  nn::Tape& t = *x.tape;
-  const int64_t C = x.shape()[1];
-  const Var mean = nn::mean(x, 0, true);
-  const Var centred = x - mean;
-  const Var var = nn::mean(nn::square(centred), 0, true);
-  return centred / nn::sqrt(var + eps_) * nn::reshape(t.param(gamma_), nn::Shape{1, C}) + nn::reshape(t.param(beta_), nn::Shape{1, C});
-}
-
 Var ceb_loss(Var z, Var loc_e, Var loc_b, Var loc_b1, double beta, double smoothing) {
   nn::Tape& tape = *z.tape;
   const int64_t B = z.shape()[0];
@@ -146,7 +132,7 @@ class Pisac::Head : public nn::Module {
   Head(int64_t in, const PisacConfig& c, Rng& init) : feature_dim_(c.feature_dim) {
     net_ = glorot_mlp(in, {c.head_hidden, c.head_hidden}, 2 * c.feature_dim, init);
     variance_scaling(*net_->layers().back(), 1e-4, init);
-    norm_ = std::make_unique<BatchNormTrain>(2 * c.feature_dim);
+    norm_ = std::make_unique<nn::BatchNormTrain>(2 * c.feature_dim);
     register_module("net", *net_);
     register_module("bn", *norm_);
   }
@@ -155,7 +141,7 @@ class Pisac::Head : public nn::Module {
  private:
   int64_t feature_dim_;
   std::unique_ptr<nn::MLP> net_;
-  std::unique_ptr<BatchNormTrain> norm_;
+  std::unique_ptr<nn::BatchNormTrain> norm_;
 };
 
 Pisac::Pisac(int64_t action_dim, const PisacConfig& c, Rng& init) : config_(c), action_dim_(action_dim) {
@@ -239,7 +225,7 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
     }
   model::Metrics m;
   const float alpha = static_cast<float>(std::exp(static_cast<double>(log_alpha_->value[0])));
-  double q_loss = 0, actor_loss = 0, alpha_loss = 0;
+  double q_loss = 0, actor_loss = 0, alpha_loss = 0, critic_norm = 0, actor_norm = 0;
   if (k >= c.initial_feature_steps) {
     tape.clear();
     const Var x0 = frames(0), x1 = frames(1);
@@ -260,7 +246,12 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
     const Var loss = (nn::mean(nn::square(q_value(*q1_, f0, action) - target)) + nn::mean(nn::square(q_value(*q2_, f0, action) - target))) * 0.5f;
     for (nn::Adam* o : {q1_opt_.get(), q2_opt_.get(), critic_encoder_opt_.get()}) o->zero_grad();
     tape.backward(loss);
-    for (nn::Adam* o : {q1_opt_.get(), q2_opt_.get(), critic_encoder_opt_.get()}) nn::clip_grad_norm(o->parameters(), inf, gradient_sync_);
+    double sq = 0;
+    for (nn::Adam* o : {q1_opt_.get(), q2_opt_.get(), critic_encoder_opt_.get()}) {
+      const double n = nn::clip_grad_norm(o->parameters(), inf, gradient_sync_);
+      sq += n * n;
+    }
+    critic_norm = std::sqrt(sq);
     for (nn::Adam* o : {q1_opt_.get(), q2_opt_.get(), critic_encoder_opt_.get()}) o->step();
     q_loss = loss.item();
     // Actor (its variables only) through the updated Q nets, on the features from before the critic step.
@@ -276,7 +267,7 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
       actor_opt_->zero_grad();
       tape.backward(a_loss);
     }
-    nn::clip_grad_norm(actor_opt_->parameters(), inf, gradient_sync_);
+    actor_norm = nn::clip_grad_norm(actor_opt_->parameters(), inf, gradient_sync_);
     actor_opt_->step();
     actor_loss = a_loss.item();
     const Var t_loss = nn::mean(tape.param(*log_alpha_) * tape.detach(-log_pi - static_cast<float>(target_entropy_)));
@@ -293,6 +284,8 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
   m.push_back({"policy/actor_loss", actor_loss});
   m.push_back({"policy/alpha_loss", alpha_loss});
   m.push_back({"policy/alpha", alpha});
+  m.push_back({"grad_norm/critic", critic_norm});
+  m.push_back({"grad_norm/actor", actor_norm});
 
   // CEB.
   tape.clear();
@@ -306,12 +299,15 @@ model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng)
   const Var loss = ceb_loss(z, loc_e, loc_b, loc_b1, c.beta, c.smoothing);
   for (nn::Adam* o : {ceb_encoder_opt_.get(), ceb_heads_opt_.get(), ceb_backward_head_opt_.get()}) o->zero_grad();
   tape.backward(loss);
+  double ceb_sq = 0;
   for (nn::Adam* o : {ceb_encoder_opt_.get(), ceb_heads_opt_.get(), ceb_backward_head_opt_.get()}) {
-    nn::clip_grad_norm(o->parameters(), inf, gradient_sync_);
+    const double n = nn::clip_grad_norm(o->parameters(), inf, gradient_sync_);
+    ceb_sq += n * n;
     o->step();
   }
   polyak_update(*encoder_, *encoder_backward_, c.tau_backward);
   m.push_back({"policy/ceb_loss", loss.item()});
+  m.push_back({"grad_norm/ceb", std::sqrt(ceb_sq)});
   tape.clear();
   return m;
 }

@@ -45,18 +45,6 @@ class FilterResponseNorm : public nn::Module {
   float eps_;
 };
 
-// BatchNorm in training mode over the rows of [N, C]: (x - mean) / sqrt(var + eps) gamma + beta, the batch's
-// mean and (biased) variance per column; eps 1e-3 (Keras).
-class BatchNormTrain : public nn::Module {
- public:
-  explicit BatchNormTrain(int64_t features, float eps = 1e-3f);
-  nn::Var operator()(nn::Var x) const;
-
- private:
-  nn::Parameter &gamma_, &beta_;
-  float eps_;
-};
-
 // The contrastive CEB loss above for z, loc_e, loc_b, loc_b1 [B, D].
 nn::Var ceb_loss(nn::Var z, nn::Var loc_e, nn::Var loc_b, nn::Var loc_b1, double beta, double smoothing);
 
@@ -67,7 +55,9 @@ class Pisac final : public PolicyLearner {
   const char* kind() const override { return "pisac"; }
   int64_t action_dim() const override { return action_dim_; }
   // batch: windows of 5 ([5, B, 3F, S, S] pixels, [5, B, A] actions with row t = a_{t-1}, [5, B] rewards
-  // with row t = r_t). `rng` draws the SAC samples, then the CEB sample.
+  // with row t = r_t). `rng` draws the SAC samples, then the CEB sample. Metrics "policy/q_loss",
+  // "policy/actor_loss", "policy/alpha_loss", "policy/alpha", "grad_norm/critic", "grad_norm/actor" (0 in a
+  // CEB-only update), "policy/ceb_loss", "grad_norm/ceb" (the measured norms; nothing is clipped).
   model::Metrics update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) override;
   model::Gaussian action_distribution(nn::Var observation) const override;  // [N, 3F * S * S] stacks
   int64_t observation_feature_size() const override { return config_.feature_dim; }

@@ -16,6 +16,7 @@ add_library(dn_nn STATIC
   ops_norm.cpp
   ops_shape.cpp
   safetensors.cpp
+  sgd.cpp
   tape.cpp
   tensor.cpp
   threads.cpp)

@@ -97,6 +97,20 @@ Var GRUCell::operator()(Var x, Var h) const {
   return gru_cell(x, h, t.param(weight_ih), t.param(weight_hh), t.param(bias_ih), t.param(bias_hh));
 }
 
+BatchNormTrain::BatchNormTrain(int64_t features, float eps)
+    : gamma_(register_parameter("gamma", Shape{features})), beta_(register_parameter("beta", Shape{features})), eps_(eps) {
+  gamma_.value.fill(1.0f);
+}
+
+Var BatchNormTrain::operator()(Var x) const {
+  Tape& t = *x.tape;
+  const int64_t C = x.shape()[1];
+  const Var mean = nn::mean(x, 0, true);
+  const Var centred = x - mean;
+  const Var var = nn::mean(square(centred), 0, true);
+  return centred / nn::sqrt(var + eps_) * reshape(t.param(gamma_), Shape{1, C}) + reshape(t.param(beta_), Shape{1, C});
+}
+
 ChannelNorm::ChannelNorm(int64_t channels, float eps_)
     : weight(register_parameter("weight", Shape{channels})), bias(register_parameter("bias", Shape{channels})), eps(eps_) {
   weight.value.fill(1.0f);

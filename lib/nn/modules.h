@@ -84,6 +84,19 @@ class ChannelNorm : public Module {
   float eps;
 };
 
+// BatchNorm in training mode over the rows of [N, C]: (x - mean) / sqrt(var + eps) gamma + beta with the
+// batch's mean and (biased) variance per column; gamma init 1, beta 0; no running statistics (every
+// user normalises its training batches only). PI-SAC's heads take eps 1e-3 (Keras), torch's is 1e-5.
+class BatchNormTrain : public Module {
+ public:
+  explicit BatchNormTrain(int64_t features, float eps = 1e-3f);
+  Var operator()(Var x) const;
+
+ private:
+  Parameter &gamma_, &beta_;
+  float eps_;
+};
+
 enum class MlpActivation { elu, relu, tanh };
 
 // Linear layers with an activation between them (none after the last), named like torch.nn.Sequential

@@ -24,7 +24,7 @@ namespace {
 
 // Random streams of the experiment (derive_seed(seed, id)); see regress.h.
 constexpr uint64_t kTrainEnvStream = 11, kTestEnvStream = 12, kTrainActionStream = 13, kTestActionStream = 14,
-                   kInitStream = 15, kBatchStream = 16;
+                   kInitStream = 15, kBatchStream = 16, kPretrainEnvStream = 17, kPretrainActionStream = 18;
 constexpr int64_t kEvalChunk = 100;  // frames per forward pass when evaluating
 constexpr double kFineTuneWeightDecay = 3e-5;
 
@@ -90,11 +90,6 @@ void check_state_size(const std::string& env_id, int state_dim, int offset, int 
                                 : std::string()));
 }
 
-struct Architecture {
-  int image_size = 64;
-  int64_t cnn_depth = 32, embedding_size = 1024;
-};
-
 }  // namespace
 
 RegressionNet::RegressionNet(int image_size, int64_t cnn_depth, int64_t embedding_size, int64_t hidden, int64_t outputs,
@@ -104,6 +99,21 @@ RegressionNet::RegressionNet(int image_size, int64_t cnn_depth, int64_t embeddin
                                     nn::MlpActivation::elu);
   register_module("encoder", *encoder_);
   register_module("head", *head_);
+}
+
+void copy_encoder_weights(const EncoderRun& run, RegressionNet& net) {
+  nn::SafetensorsContent encoder;
+  for (const auto& [name, tensor] : run.content.tensors)
+    if (name.rfind("encoder.", 0) == 0) encoder.tensors.emplace(name, tensor);
+  const std::vector<nn::Parameter*> to = net.encoder().parameters();
+  if (encoder.tensors.size() != to.size())
+    fail(DN_EINVAL, "regress: the encoder run " + run.dir + " has " + std::to_string(encoder.tensors.size()) +
+                        " encoder tensors, the regression encoder " + std::to_string(to.size()));
+  try {
+    nn::load_parameters(encoder, to);
+  } catch (const Error& e) {
+    fail(DN_EINVAL, "regress: the encoder run " + run.dir + " does not fit the regression encoder: " + e.what());
+  }
 }
 
 void copy_encoder_weights(const train::LoadedAgent& agent, RegressionNet& net) {
@@ -135,8 +145,10 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
   if (count < 1) fail(DN_EINVAL, "regress: the set size must be >= 1");
   if (label_dims < 1) fail(DN_EINVAL, "regress: label_dims must be >= 1");
   if (frame_stride < 1) fail(DN_EINVAL, "regress: frame_stride must be >= 1");
-  const uint64_t env_root = derive_seed(seed, set == 0 ? kTrainEnvStream : kTestEnvStream);
-  const uint64_t action_root = derive_seed(seed, set == 0 ? kTrainActionStream : kTestActionStream);
+  if (set < 0 || set > 2) fail(DN_EINVAL, "regress: frame set must be 0 (train), 1 (test) or 2 (pretraining)");
+  const uint64_t env_root = derive_seed(seed, set == 0 ? kTrainEnvStream : set == 1 ? kTestEnvStream : kPretrainEnvStream);
+  const uint64_t action_root =
+      derive_seed(seed, set == 0 ? kTrainActionStream : set == 1 ? kTestActionStream : kPretrainActionStream);
   LabelledFrames d;
   d.label_dims = label_dims;
   const int policies = agent ? 3 : 2;
@@ -241,34 +253,45 @@ void validate(const RegressOptions& o) {
 
 }  // namespace
 
+EncoderArchitecture preset_encoder_architecture(const std::string& preset, const std::string& env_id, int image_size) {
+  if (image_size != 64 && image_size != 96)
+    fail(DN_EINVAL, "regress: " + env_id + " gives " + std::to_string(image_size) + "x" + std::to_string(image_size) +
+                        " images; the encoder takes 64x64 or 96x96");
+  train::Config c = train::Config::preset(preset);
+  c.set("env.id", env_id);
+  c.resolve_network_defaults();
+  // The image size of family_config is the env's; the conv sizes are the preset's for this env.
+  const model::WorldModelConfig w = train::family_config(c, 1, image_size).network;
+  return {image_size, w.cnn_depth, w.embedding_size};
+}
+
 std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& o, const train::LoadedAgent* agent,
-                                                   int image_size) {
-  Architecture arch;
+                                                   int image_size, const EncoderRun* encoder_run) {
+  EncoderArchitecture arch;
   if (agent && !agent->nets->model)
     fail(DN_EINVAL, "regress: " + o.encoder_run + " has no world model (model.kind = state): no pixel encoder to start from");
-  if (agent) {
-    const model::WorldModelConfig c =
-        train::family_config(agent->config, agent->env_info.action_dim, agent->env_info.obs_height).network;
-    arch = {c.image_size, c.cnn_depth, c.embedding_size};
-    if (c.image_size != image_size)
+  if (agent || encoder_run) {
+    if (agent) {
+      const model::WorldModelConfig c =
+          train::family_config(agent->config, agent->env_info.action_dim, agent->env_info.obs_height).network;
+      arch = {c.image_size, c.cnn_depth, c.embedding_size};
+    } else {
+      arch = encoder_run->architecture;
+    }
+    if (arch.image_size != image_size)
       fail(DN_EINVAL, "regress: " + o.env_id + " gives " + std::to_string(image_size) + "x" +
                           std::to_string(image_size) + " images, the encoder of " + o.encoder_run + " takes " +
-                          std::to_string(c.image_size) + "x" + std::to_string(c.image_size));
+                          std::to_string(arch.image_size) + "x" + std::to_string(arch.image_size));
   } else {
-    train::Config c = train::Config::preset(o.preset);
-    c.set("env.id", o.env_id);
-    c.resolve_network_defaults();
-    // The image size of family_config is the env's; the conv sizes are the preset's for this env.
-    const model::WorldModelConfig w = train::family_config(c, 1, image_size).network;
-    arch = {image_size, w.cnn_depth, w.embedding_size};
-    if (image_size != 64 && image_size != 96)
-      fail(DN_EINVAL, "regress: " + o.env_id + " gives " + std::to_string(image_size) + "x" + std::to_string(image_size) +
-                          " images; the encoder takes 64x64 or 96x96");
+    arch = preset_encoder_architecture(o.preset, o.env_id, image_size);
   }
   Rng init(derive_seed(o.seed, kInitStream));
   auto net = std::make_unique<RegressionNet>(arch.image_size, arch.cnn_depth, arch.embedding_size, o.hidden,
                                              o.label_dims, init);
-  if (agent && !o.scratch) copy_encoder_weights(*agent, *net);
+  if (!o.scratch) {
+    if (agent) copy_encoder_weights(*agent, *net);
+    if (encoder_run) copy_encoder_weights(*encoder_run, *net);
+  }
   return net;
 }
 
@@ -278,14 +301,18 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
   // there (3x slower measured with 2 threads on a loaded machine), so it runs on one.
   nn::set_num_threads(1);
   std::unique_ptr<train::LoadedAgent> agent;
-  if (!o.encoder_run.empty()) agent = train::LoadedAgent::load(o.encoder_run);
+  std::unique_ptr<EncoderRun> encoder_run;  // a pretrained encoder (no policy, no world model)
+  if (is_encoder_run(o.encoder_run))
+    encoder_run = std::make_unique<EncoderRun>(load_encoder_run(o.encoder_run));
+  else if (!o.encoder_run.empty())
+    agent = train::LoadedAgent::load(o.encoder_run);
   // Check the env and the encoder agree before collecting anything.
   {
     const envs::EnvInfo info = envs::make_env(o.env_id, 0)->info();
     check_state_size(o.env_id, info.state_dim, o.label_offset, o.label_dims);
     if (info.obs_height != info.obs_width)
       fail(DN_EINVAL, "regress: " + o.env_id + " gives non-square images");
-    (void)make_regression_net(o, agent.get(), info.obs_height);
+    (void)make_regression_net(o, agent.get(), info.obs_height, encoder_run.get());
   }
   const bool agent_policy = agent && o.use_agent_policy && agent->settings.env.id == o.env_id;
   const train::LoadedAgent* policy_agent = agent_policy ? agent.get() : nullptr;
@@ -306,8 +333,8 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
   const auto t_train = std::chrono::steady_clock::now();
   nn::set_num_threads(o.threads);
   const int S = train_set.height, K = o.label_dims;
-  std::unique_ptr<RegressionNet> net = make_regression_net(o, agent.get(), S);
-  r.fine_tuned = agent && !o.scratch;
+  std::unique_ptr<RegressionNet> net = make_regression_net(o, agent.get(), S, encoder_run.get());
+  r.fine_tuned = (agent || encoder_run) && !o.scratch;
   r.weight_decay = o.weight_decay >= 0 ? o.weight_decay : r.fine_tuned ? kFineTuneWeightDecay : 0.0;
   r.train_rows = train_set.count;
   r.test_rows = test_set.count;

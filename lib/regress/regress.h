@@ -40,6 +40,7 @@
 
 #include "model/conv_nets.h"
 #include "nn/modules.h"
+#include "regress/encoder_run.h"
 
 namespace dn::train {
 struct LoadedAgent;
@@ -51,7 +52,7 @@ inline constexpr const char* kRegressDefaultEnv = "desk_tv_green_hue_noisy";
 
 struct RegressOptions {
   std::string env_id = kRegressDefaultEnv;
-  std::string encoder_run;     // run or checkpoint directory; empty: none
+  std::string encoder_run;     // run, checkpoint or encoder-run directory (regress/encoder_run.h); empty: none
   bool scratch = false;        // random encoder weights (the architecture of encoder_run if given, else preset)
   std::string preset = "paper";  // architecture preset for scratch without encoder_run
   int64_t train_size = 5000, test_size = 1000;
@@ -129,17 +130,24 @@ class RegressionNet : public nn::Module {
   std::unique_ptr<nn::MLP> head_;
 };
 
-// Copy the encoder weights of a loaded run into net's encoder (every tensor checked). Throws DN_EINVAL
-// if the architectures differ.
+// Copy the encoder weights of a loaded run (or of an encoder run) into net's encoder (every tensor
+// checked). Throws DN_EINVAL if the architectures differ.
 void copy_encoder_weights(const train::LoadedAgent& agent, RegressionNet& net);
+void copy_encoder_weights(const EncoderRun& run, RegressionNet& net);
 
-// The net run_regression trains: the encoder architecture of agent (NULL: of options.preset) for
-// image_size frames, with agent's encoder weights unless options.scratch; the rest initialised from
-// derive_seed(options.seed, 15). Throws DN_EINVAL if image_size differs from agent's.
+// The net run_regression trains: the encoder architecture of agent or encoder_run (both NULL: of
+// options.preset) for image_size frames, with their encoder weights unless options.scratch; the rest
+// initialised from derive_seed(options.seed, 15). Throws DN_EINVAL if image_size differs from theirs.
 std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& options, const train::LoadedAgent* agent,
-                                                   int image_size);
+                                                   int image_size, const EncoderRun* encoder_run = nullptr);
 
-// Play episodes of env_id and keep `count` labelled frames (set 0: training seeds, 1: test seeds).
+// The conv encoder's sizes of a preset's world model for env_id's frames of image_size (64 or 96).
+// Throws DN_EINVAL (an unknown preset, another image size).
+EncoderArchitecture preset_encoder_architecture(const std::string& preset, const std::string& env_id, int image_size);
+
+// Play episodes of env_id and keep `count` labelled frames (set 0: training seeds, 1: test seeds, 2: the
+// contrastive pretraining's, align_uniform.h; env seeds from derive_seed(seed, 11 | 12 | 17), action
+// streams from 13 | 14 | 18).
 // Labels are state[label_offset, label_offset + label_dims). agent may be NULL (no agent policy).
 // Throws DN_EINVAL (state_dim < label_offset + label_dims, bad sizes), DN_ENOTFOUND (env id), DN_EABORTED.
 LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count, int label_offset, int label_dims,

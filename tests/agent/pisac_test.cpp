@@ -27,7 +27,7 @@ TEST_CASE("FRN + TLU: x / sqrt(mean over H, W of x^2 + eps), then max(gamma x + 
 }
 
 TEST_CASE("BatchNorm in training mode: each column standardised by the batch's statistics; finite differences") {
-  dn::agent::BatchNormTrain bn(2);
+  dn::nn::BatchNormTrain bn(2);
   dn::nn::Tape tape;
   const Var x = tape.constant(dn::nn::Shape{4, 2}, std::vector<float>{1, 10, 2, 20, 3, 30, 4, 40});
   const Var y = bn(x);
@@ -40,7 +40,7 @@ TEST_CASE("BatchNorm in training mode: each column standardised by the batch's s
   }
   dn::Rng rng(4);
   auto in = dn::nn::test::random_param(dn::nn::Shape{5, 3}, rng, -2, 2, "x");
-  dn::agent::BatchNormTrain bn3(3);
+  dn::nn::BatchNormTrain bn3(3);
   dn::nn::test::check_gradients({in.get()}, [&](dn::nn::Tape& t) { return bn3(t.param(*in)); });
 }
 

@@ -1,5 +1,5 @@
 # lib/analysis (probes, plots) and the visualize command's panel layout.
-dn_add_test(analysis_test SOURCES probe_test.cpp plot_test.cpp panels_test.cpp regress_test.cpp region_error_test.cpp ${PROJECT_SOURCE_DIR}/cli/panels.cpp
+dn_add_test(analysis_test SOURCES probe_test.cpp plot_test.cpp panels_test.cpp regress_test.cpp region_error_test.cpp align_uniform_test.cpp ${PROJECT_SOURCE_DIR}/cli/panels.cpp
             LIBS dn_analysis dn_regress opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(analysis_test PRIVATE ${PROJECT_SOURCE_DIR})
 

@@ -1,9 +1,10 @@
-// Modules (names, parameter counts of algorithm.md §1.10, initialisation, gradients), Adam, clipping.
+// Modules (names, parameter counts of algorithm.md §1.10, initialisation, gradients), Adam, SGD, clipping.
 #include <cmath>
 
 #include "gradcheck.h"
 #include "nn/adam.h"
 #include "nn/modules.h"
+#include "nn/sgd.h"
 
 using namespace dn;
 using namespace dn::nn;
@@ -184,6 +185,32 @@ TEST_CASE("Adam weight decay is torch.optim.Adam's L2 term (grad += wd * param);
   Adam decayed({&c}, AdamOptions{.lr = 0.05, .weight_decay = 0.5});
   decayed.step();
   CHECK(c.value[1] == doctest::Approx(-2.0 + 0.05).epsilon(1e-6));
+}
+
+TEST_CASE("SGD with momentum and weight decay matches torch.optim.SGD by hand") {
+  // w = 1, lr 0.1, momentum 0.9, wd 0.01.
+  // step 1: g' = 0.5 + 0.01 * 1 = 0.51; buf = 0.51 (the first step takes g' itself); w = 1 - 0.051 = 0.949
+  // step 2: g' = -0.2 + 0.01 * 0.949 = -0.19051; buf = 0.9 * 0.51 - 0.19051 = 0.26849; w = 0.949 - 0.026849
+  Parameter w{"w", Tensor(Shape{1}, {1.0f}), Tensor(Shape{1})};
+  Sgd sgd({&w}, SgdOptions{.lr = 0.1, .momentum = 0.9, .weight_decay = 0.01});
+  w.grad[0] = 0.5f;
+  sgd.step();
+  CHECK(w.value[0] == doctest::Approx(0.949).epsilon(1e-6));
+  w.grad[0] = -0.2f;
+  sgd.step();
+  CHECK(w.value[0] == doctest::Approx(0.949 - 0.026849).epsilon(1e-6));
+  CHECK(sgd.steps() == 2);
+  sgd.zero_grad();
+  CHECK(w.grad[0] == 0.0f);
+  // no momentum: plain steps; a new lr takes effect at once
+  Parameter v{"v", Tensor(Shape{2}, {1.0f, -1.0f}), Tensor(Shape{2}, {0.5f, 0.25f})};
+  Sgd plain({&v}, SgdOptions{.lr = 0.2});
+  plain.step();
+  CHECK(v.value[0] == doctest::Approx(0.9).epsilon(1e-7));
+  CHECK(v.value[1] == doctest::Approx(-1.05).epsilon(1e-7));
+  plain.set_lr(0.02);
+  plain.step();
+  CHECK(v.value[0] == doctest::Approx(0.89).epsilon(1e-7));
 }
 
 TEST_CASE("global-norm gradient clipping") {
