@@ -33,7 +33,11 @@ set -e
 cat "$tmp/report"
 # abidiff's exit bits: 1 error, 2 usage, 4 an ABI change, 8 an incompatible one.
 if [ $((rc & 3)) -ne 0 ]; then echo "abi_check: abidiff failed ($rc)"; exit 1; fi
-if [ $((rc & 12)) -ne 0 ]; then
+# Symbols only added (nothing removed or changed) are compatible: abidiff flags them as a change (bit 4) all the same.
+only_added=no
+if [ $((rc & 8)) -eq 0 ] && grep -q "^Functions changes summary: 0 Removed, 0 Changed" "$tmp/report" &&
+   grep -q "^Variables changes summary: 0 Removed, 0 Changed" "$tmp/report"; then only_added=yes; fi
+if [ $((rc & 12)) -ne 0 ] && [ $only_added = no ]; then
   echo "abi_check: the ABI changed in a way older callers cannot follow (above). Undo it, or bump the" \
        "major version (the SONAME) and write the baseline with '$0 $lib --update' together."
   exit 1
