@@ -166,7 +166,8 @@ std::string executable_dir() {
 }
 
 // How the PyTorch reference is run: Debian's python3-torch with OpenBLAS, `threads` threads. The scripts
-// (bench/torch/denoise_torch.py, bench/nn/encdec_torch.py, bench/nn/gru_mlp.py) sit in share/denoise/torch
+// (bench/torch/denoise_torch.py, sac_torch.py, tia_torch.py, pixel_torch.py, bench/nn/encdec_torch.py,
+// bench/nn/gru_mlp.py) sit in share/denoise/torch
 // beside bin/, in the build tree as in an install.
 struct TorchRef {
   bool enabled = false;
@@ -465,6 +466,9 @@ uint32_t train_row_bit(const std::string& name) {
 }
 
 constexpr uint32_t kSacRows = DN_BENCH_TRAIN_LATENT_SAC | DN_BENCH_TRAIN_STATE_SAC;
+constexpr uint32_t kPixelRows = DN_BENCH_TRAIN_CURL | DN_BENCH_TRAIN_DBC | DN_BENCH_TRAIN_PISAC;
+// Rows with a case of their own (one row alone): the SAC and pixel-baseline rows.
+constexpr uint32_t kOwnCaseRows = kSacRows | kPixelRows;
 
 // The world-model kind the options select: the last --set model.kind=K, else --model (the presets' is
 // denoised).
@@ -479,10 +483,12 @@ std::string model_kind(const TrainBenchOptions& o) {
   return kind;
 }
 
-// The PyTorch reference script of a row's case: SAC rows have theirs; the model and policy updates of TIA
-// theirs (tia_torch.py), of the rssm family (denoised, dreamer) denoise_torch.py.
+// The PyTorch reference script of a row's case: SAC rows have theirs, the pixel baselines theirs
+// (pixel_torch.py); the model and policy updates of TIA theirs (tia_torch.py), of the rssm family
+// (denoised, dreamer) denoise_torch.py.
 const char* torch_script(uint32_t bit, const TrainBenchOptions& o) {
   if (bit & kSacRows) return "sac_torch.py";
+  if (bit & kPixelRows) return "pixel_torch.py";
   return model_kind(o) == "tia" ? "tia_torch.py" : "denoise_torch.py";
 }
 
@@ -582,8 +588,10 @@ struct TempDir {
   TempDir& operator=(const TempDir&) = delete;
 };
 
-// The reference's input for `rows`: one SAC row's bit alone, or the model and policy updates' case.
+// The reference's input for `rows`: one SAC or pixel-baseline row's bit alone, or the model and policy updates'
+// case. A pixel row's chunk is always its method's window (2, PI-SAC 5).
 void write_case(const TrainBenchOptions& o, int threads, int batch, int chunk, uint32_t rows, const std::string& path) {
+  if (rows & kPixelRows) chunk = 0;
   std::vector<const char*> settings;
   const dn_bench_train_params p = train_params(o, threads, batch, chunk, rows, settings);
   check(dn_bench_train_write_case(&p, path.c_str()));
@@ -593,18 +601,19 @@ void run_train_bench(const TrainBenchOptions& o) {
   uint32_t bits = 0;
   for (const auto& r : o.rows) bits |= train_row_bit(r);
   if (!o.write_case.empty()) {
-    // One SAC row selected alone: its case; otherwise the model and policy updates' (C API errors on a mix).
+    // One SAC or pixel row selected alone: its case; otherwise the model and policy updates' (C API errors on a mix).
     write_case(o, o.threads.front(), o.batch, o.chunk, bits, o.write_case);
     std::fprintf(stderr, "wrote %s\n", o.write_case.c_str());
     return;
   }
   if (o.torch_check) {
     // Our losses, gradient norms and updated parameters against the PyTorch reference's, one case per
-    // selected kind: the model and policy updates together, each SAC row alone.
+    // selected kind: the model and policy updates together, each SAC and pixel-baseline row alone.
     TempDir dir;
     std::vector<uint32_t> cases;
     if (bits & (DN_BENCH_TRAIN_MODEL | DN_BENCH_TRAIN_POLICY)) cases.push_back(DN_BENCH_TRAIN_ALL);
-    for (uint32_t bit : {DN_BENCH_TRAIN_LATENT_SAC, DN_BENCH_TRAIN_STATE_SAC})
+    for (uint32_t bit : {DN_BENCH_TRAIN_LATENT_SAC, DN_BENCH_TRAIN_STATE_SAC, DN_BENCH_TRAIN_CURL, DN_BENCH_TRAIN_DBC,
+                         DN_BENCH_TRAIN_PISAC})
       if (bits & bit) cases.push_back(bit);
     for (uint32_t rows : cases) {
       const std::string path = dir.path + "/case-" + std::to_string(rows) + ".safetensors";
@@ -674,14 +683,16 @@ void run_train_bench(const TrainBenchOptions& o) {
         continue;
       }
       // The reference runs the same networks, settings and batch: the case our side writes for the shape.
-      // The model and policy rows share one case per shape; a SAC row has its own.
+      // The model and policy rows share one case per shape; a SAC or pixel-baseline row has its own.
       const uint32_t bit = train_row_bit(c.name);
-      const uint32_t case_rows = (bit & kSacRows) ? bit : DN_BENCH_TRAIN_ALL;
+      const uint32_t case_rows = (bit & kOwnCaseRows) ? bit : DN_BENCH_TRAIN_ALL;
       const char* script = torch_script(bit, o);
       const std::string case_path = cases.path + "/case-" + std::to_string(case_rows) + "-" + std::to_string(c.batch) + "x" +
                                     std::to_string(c.chunk) + ".safetensors";
       if (access(case_path.c_str(), R_OK) != 0) write_case(o, c.threads, c.batch, c.chunk, case_rows, case_path);
-      const std::string mode = c.name == "model_update" ? "model" : c.name == "policy_update" ? "policy" : "sac";
+      const std::string mode = c.name == "model_update" ? "model" : c.name == "policy_update" ? "policy"
+                               : (bit & kPixelRows)       ? "pixel"
+                                                          : "sac";
       const auto ms = [script](const std::string& out) {
         return 1000.0 * json_number(last_line_with(out, "RESULT ", script), "median_s");
       };

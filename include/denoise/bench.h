@@ -158,10 +158,12 @@ DN_API dn_status dn_bench_train_run(const dn_bench_train_params* params, dn_benc
  * on the same case. Added in 0.3.0. Since 0.4.0, rows with one SAC bit alone (DN_BENCH_TRAIN_LATENT_SAC or
  * DN_BENCH_TRAIN_STATE_SAC) writes that row's case instead, for bench/torch/sac_torch.py: the networks
  * before and after one SAC update, its batch and our SAC losses (metadata "case" is the row's name); other
- * rows values write the case above. The model-update case also records every loss term of the family's
+ * rows values write the case above. Since 0.8.0, one pixel-baseline bit alone (DN_BENCH_TRAIN_CURL,
+ * DN_BENCH_TRAIN_DBC or DN_BENCH_TRAIN_PISAC) writes that row's case, for bench/torch/pixel_torch.py: the
+ * networks before and after one update, its batch (the stacks as uint8) and every metric of the update. The model-update case also records every loss term of the family's
  * update as metadata "model.terms.<name>" and the family as "model.family"; a TIA case ("tia") is the input
- * of bench/torch/tia_torch.py. Errors: as dn_bench_train_run, DN_EINVAL for a SAC bit together with
- * another bit, and DN_EIO when the file cannot be written. Not thread-safe with other benchmark calls (it
+ * of bench/torch/tia_torch.py. Errors: as dn_bench_train_run, DN_EINVAL for a SAC or pixel-baseline bit
+ * together with another bit, and DN_EIO when the file cannot be written. Not thread-safe with other benchmark calls (it
  * sets the worker-thread count). */
 DN_API dn_status dn_bench_train_write_case(const dn_bench_train_params* params, const char* path);
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/file_io.h"
 #include "nn/bench.h"
 #include "nn/safetensors.h"
 #include "nn/threads.h"
@@ -153,7 +154,10 @@ struct PixelCase {
   Rng noise_rng;
 
   PixelCase(const TrainBenchOptions& o, const std::string& method) : kind(method), A(o.action_dim) {
-    config = bench_config(o, method, {});
+    // PI-SAC: a whole update (SAC, then CEB), not one of the CEB-only warm-up updates (--set
+    // policy.pisac.initial_feature_steps=N > 0 times those).
+    config = bench_config(o, method, method == "pisac" ? std::vector<std::string>{"policy.pisac.initial_feature_steps=0"}
+                                                        : std::vector<std::string>{});
     const train::RunSettings s = train::run_settings(config);
     B = s.train.batch_size;
     L = s.train.chunk_length;
@@ -218,6 +222,44 @@ void write_sac_case(const TrainBenchOptions& o, bool state, const std::string& p
   meta.emplace("sac.actor_grad_norm", number(term(m, "grad_norm/actor")));
   meta.emplace("sac.q_grad_norm", number(term(m, "grad_norm/q")));
   nn::save_safetensors(path, tensors, meta);
+}
+
+// A pixel baseline's case (bench/torch/pixel_torch.py): see write_torch_case.
+void write_pixel_case(const TrainBenchOptions& o, const std::string& method, const std::string& path) {
+  PixelCase c(o, method);
+  nn::set_num_threads(o.threads);
+  const auto before = parameters_before(*c.nets);
+  const uint64_t noise_seed = derive_seed(o.seed, static_cast<uint64_t>(RunStream::TrainNoise));
+  nn::Tape tape;
+  tape.set_release_grads(o.release_grads);
+  const model::Metrics m = c.update(tape);
+  const int64_t C = 3 * c.nets->frames();
+  const nn::ByteTensor pixels{nn::Shape{c.L, c.B, C, c.S, c.S}, c.pixels};
+  const nn::Tensor actions(nn::Shape{c.L, c.B, c.A}, c.actions), rewards(nn::Shape{c.L, c.B}, c.rewards);
+  nn::TensorRefs tensors{{"batch.actions", &actions}, {"batch.rewards", &rewards}};
+  for (const auto& [name, t] : before) tensors.emplace_back(name, &t);
+  // After the update: every parameter, and the gradient it holds (that of its last step in the update; the
+  // targets' stay zero), under "grad.<name>".
+  std::vector<nn::Parameter*> params;
+  for (const auto& [group, ps] : c.nets->policy->parameter_groups()) params.insert(params.end(), ps.begin(), ps.end());
+  const nn::TensorRefs after = c.nets->parameter_tensors();
+  if (after.size() != params.size()) fail(DN_ESTATE, "bench train: the pixel learner's parameters are not its groups'");
+  std::vector<std::string> grad_names;
+  for (size_t i = 0; i < after.size(); ++i) {
+    if (after[i].second != &params[i]->value) fail(DN_ESTATE, "bench train: the pixel learner's parameters are not its groups'");
+    tensors.emplace_back("after." + after[i].first, after[i].second);
+    grad_names.push_back("grad." + after[i].first);
+  }
+  for (size_t i = 0; i < after.size(); ++i) tensors.emplace_back(grad_names[i], &params[i]->grad);
+  nn::Metadata meta{{"case", c.name()},
+                    {"config", c.config.to_toml()},
+                    {"action_dim", std::to_string(c.A)},
+                    {"image_size", std::to_string(c.S)},
+                    {"frames", std::to_string(c.nets->frames())},
+                    {"noise_seed", std::to_string(noise_seed)}};
+  // Every metric of the update, under its own name ("pixel.policy/q_loss", "pixel.grad_norm/critic", ...).
+  for (const auto& [name, v] : m) meta.emplace("pixel." + name, number(v));
+  write_file(path, nn::encode_safetensors(tensors, meta, {{"batch.pixels", &pixels}}));
 }
 
 // The model_update and policy_update rows of one BenchCase.
@@ -318,7 +360,13 @@ bool run_train_benchmarks(const TrainBenchOptions& o, const std::function<bool(c
 }
 
 void write_torch_case(const TrainBenchOptions& o, const std::string& path) {
-  if (o.curl_update || o.dbc_update || o.pisac_update) fail(DN_EINVAL, "bench train: the pixel baselines have no PyTorch case yet");
+  const int pixel_rows = int{o.curl_update} + int{o.dbc_update} + int{o.pisac_update};
+  if (pixel_rows > 0) {
+    if (pixel_rows > 1 || o.model_update || o.policy_update || o.latent_sac_update || o.state_sac_update)
+      fail(DN_EINVAL, "bench train: a PyTorch case is of one pixel-baseline row alone");
+    write_pixel_case(o, o.curl_update ? "curl" : o.dbc_update ? "dbc" : "pisac", path);
+    return;
+  }
   if (o.latent_sac_update || o.state_sac_update) {
     if (o.model_update || o.policy_update || (o.latent_sac_update && o.state_sac_update))
       fail(DN_EINVAL, "bench train: a PyTorch case is of one SAC row alone, or of the model and policy updates");

@@ -11,7 +11,8 @@
 //   curl_update, dbc_update, pisac_update  one update of the model-free pixel baselines (the config of
 //                      apply_model_variant("curl", "dbc" or "pisac", preset)) on B windows of random 3-frame
 //                      stacks at the variant's render size (CURL 100, cropped to 84; DBC and PI-SAC 84; windows
-//                      of 2 steps, PI-SAC's of 5)
+//                      of 2 steps, PI-SAC's of 5; PI-SAC with initial_feature_steps 0, so that every update
+//                      is a whole one: SAC, then CEB)
 // and this process's peak resident set (/proc/self/status).
 #pragma once
 
@@ -62,7 +63,12 @@ bool run_train_benchmarks(const TrainBenchOptions& options, const std::function<
 // state_sac_update alone (bench/torch/sac_torch.py; metadata "case" = the row's name): the networks
 // before and after one SAC update, its batch ("sac.signal" [L * B, F], "batch.actions" [L, B, A],
 // "batch.rewards" [L, B]), and our SacTerms ("sac.q_loss", ...). Runs the updates exactly as
-// run_train_benchmarks times them. DN_EINVAL when a SAC row is selected with another row.
+// run_train_benchmarks times them. With one of curl_update, dbc_update or pisac_update alone
+// (bench/torch/pixel_torch.py; metadata "case" = the row's name): the networks before and after one update,
+// its batch ("batch.pixels" [L, B, 3F, S, S] uint8, "batch.actions" [L, B, A], "batch.rewards" [L, B]; the
+// crops, samples and pairings are drawn inside the update from the noise stream, whose seed is recorded)
+// and every metric of the update as "pixel.<name>". DN_EINVAL when a SAC or pixel row is selected with
+// another row.
 void write_torch_case(const TrainBenchOptions& options, const std::string& path);
 
 // Peak resident set (VmHWM) of this process in MiB, or 0 when /proc is not available.
