@@ -72,7 +72,7 @@ add_subdirectory(cli)
 
 # The PyTorch references of `denoise bench ... --torch`: copied next to the build's bin/ as they are
 # installed (share/denoise/torch), so the CLI finds them from a build tree and from an install alike.
-set(DENOISE_TORCH_SCRIPTS bench/torch/denoise_torch.py bench/torch/sac_torch.py bench/torch/tia_torch.py bench/nn/encdec_torch.py bench/nn/gru_mlp.py)
+set(DENOISE_TORCH_SCRIPTS bench/torch/denoise_torch.py bench/torch/sac_torch.py bench/torch/tia_torch.py bench/torch/pixel_torch.py bench/nn/encdec_torch.py bench/nn/gru_mlp.py)
 foreach(script IN LISTS DENOISE_TORCH_SCRIPTS)
   get_filename_component(script_name ${script} NAME)
   configure_file(${script} ${PROJECT_BINARY_DIR}/share/denoise/torch/${script_name} COPYONLY)

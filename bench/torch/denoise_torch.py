@@ -114,10 +114,11 @@ def load_safetensors(path, keep=lambda name: True):
     for name, info in header.items():
         if not keep(name):
             continue
-        if info['dtype'] != 'F32':
-            raise SystemExit(f'{path}: tensor {name} is {info["dtype"]}, expected F32')
+        dtype, size = {'F32': (torch.float32, 4), 'U8': (torch.uint8, 1)}.get(info['dtype'], (None, 0))  # U8: frames
+        if dtype is None:
+            raise SystemExit(f'{path}: tensor {name} is {info["dtype"]}, expected F32 or U8')
         a, b = info['data_offsets']
-        t = torch.frombuffer(data, dtype=torch.float32, count=(b - a) // 4, offset=base + a)
+        t = torch.frombuffer(data, dtype=dtype, count=(b - a) // size, offset=base + a)
         tensors[name] = t.reshape(info['shape'])
     return tensors, meta
 
