@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The PyTorch references (bench/torch/denoise_torch.py for the model and policy updates, tia_torch.py for
-# TIA's, sac_torch.py for the latent and state SAC updates; found by the CLI in share/denoise/torch beside bin/) compute our losses,
+# TIA's, sac_torch.py for the latent and state SAC updates, pixel_torch.py for the CURL, DBC and PI-SAC updates;
+# found by the CLI in share/denoise/torch beside bin/) compute our losses,
 # gradient norms and updated parameters on the same case, for every network variant and SAC loss the configs
 # reach. Skipped (exit 77) where Debian's python3-torch is absent: it is a yardstick, not a dependency.
 # Usage: torch_reference_test.sh DENOISE
@@ -39,6 +40,17 @@ check_sac() {
   [ "$(echo "$out" | grep -c "sac_torch check: losses, gradient norms and updated parameters agree")" = "$n" ] ||
     { echo "$out"; echo "mismatch with the SAC reference: $*"; exit 1; }
 }
+# The pixel baselines: one case per row (their window: 2 stacks, PI-SAC 5), each must agree ($1: how many rows).
+check_pixel() {
+  local n=$1
+  shift
+  echo "== $*"
+  out=$("$denoise" bench train --threads 1 "$@" --torch-check 2>&1) ||
+    { echo "$out"; echo "mismatch with the pixel reference: $*"; exit 1; }
+  echo "$out" | grep -E "FAIL|check:|==|max abs|max rel|small gradient" || true
+  [ "$(echo "$out" | grep -c "pixel_torch check: losses, gradient norms and updated parameters agree")" = "$n" ] ||
+    { echo "$out"; echo "mismatch with the pixel reference: $*"; exit 1; }
+}
 check --preset debug
 check --preset quick
 check --preset quick --set model.cnn_activation=elu --set model.cnn_norm=channel --set policy.actor_entropy=0.01
@@ -64,6 +76,22 @@ check_sac 1 --preset paper --rows state_sac_update
 check_sac 1 --preset debug --rows state_sac_update --set policy.sac.actor=scaled --set policy.sac.activation=elu \
   --set policy.sac.q_loss=half --set policy.sac.alpha_loss=log_alpha --set policy.sac.official_target_logprob=true \
   --set policy.sac.init_alpha=2 --set policy.sac.target_update_interval=3
+# CURL, DBC and PI-SAC (one whole update each: crops, critic, actor, alpha, targets, then the method's own step):
+# debug; the quick networks (CURL 100 -> 84 crops, DBC and PI-SAC 84, 4 convs of 32, hidden 256) on 4 windows;
+# CURL with the critic's learning rate 0 and DBC with the critic's and its encoder's 0 (their later steps then
+# do not follow an Adam step of the encoder, and are compared as tightly as the critic's: PixelSac.chained in
+# pixel_torch.py);
+# CURL without the double contrastive step and another alpha; DBC with other loss weights and a visible weight
+# decay; PI-SAC's CEB-only warm-up update with another beta.
+check_pixel 3 --preset debug --batch 4 --rows curl_update,dbc_update,pisac_update
+check_pixel 3 --preset quick --batch 4 --rows curl_update,dbc_update,pisac_update
+check_pixel 1 --preset quick --batch 4 --rows curl_update --set policy.pixel.critic_lr=0
+check_pixel 1 --preset quick --batch 8 --rows dbc_update --set policy.pixel.critic_lr=0 --set policy.dbc.encoder_lr=0
+check_pixel 1 --preset debug --batch 6 --rows curl_update --set policy.curl.double_step=false --set policy.pixel.init_alpha=0.5 \
+  --set policy.pixel.tau_encoder=0.3 --set policy.curl.encoder_lr=3e-3
+check_pixel 1 --preset debug --batch 6 --rows dbc_update --set policy.dbc.bisim_coef=2 --set policy.dbc.decoder_weight_decay=0.05 \
+  --set policy.pixel.critic_lr=3e-4 --set policy.discount=0.9
+check_pixel 1 --preset debug --batch 6 --rows pisac_update --set policy.pisac.initial_feature_steps=1 --set policy.pisac.beta=0.5
 # A broken reference is caught: a 1% change of the latent min std fails the check.
 case=$(mktemp -d)
 trap 'rm -rf "$case"' EXIT
@@ -93,4 +121,22 @@ cmp -s "$(dirname "$ref")/tia_torch.py" "$case/badtia/tia_torch.py" && { echo "t
 if /usr/bin/python3 "$case/badtia/tia_torch.py" check "$case/tia.safetensors" > "$case/out" 2>&1; then
   cat "$case/out"; echo "the TIA check passed a reference without the half-gradient decoder inputs"; exit 1
 fi
-echo "torch_reference_test: the PyTorch references agree on 5 model/policy, 4 TIA and 5 SAC configurations and catch changed ones"
+# ... and broken pixel references: CURL without its second contrastive Adam, DBC's Huber scaled by 0.99, PI-SAC's
+# smoothing term 0.5 instead of 0.6.
+mkdir "$case/badpixel"
+cp "$(dirname "$ref")/denoise_torch.py" "$case/badpixel/"
+bad_pixel() {
+  local row=$1 expr=$2
+  shift 2
+  "$denoise" bench train --preset debug --threads 1 --batch 4 --rows "$row" "$@" --write-case "$case/$row.safetensors" 2>/dev/null
+  sed "$expr" "$(dirname "$ref")/pixel_torch.py" > "$case/badpixel/pixel_torch.py"
+  cmp -s "$(dirname "$ref")/pixel_torch.py" "$case/badpixel/pixel_torch.py" && { echo "the $row sed did not apply"; exit 1; }
+  if /usr/bin/python3 "$case/badpixel/pixel_torch.py" check "$case/$row.safetensors" > "$case/out" 2>&1; then
+    cat "$case/out"; echo "the $row check passed a broken reference ($expr)"; exit 1
+  fi
+}
+bad_pixel curl_update 's/        if self.double_step:/        if False:/'
+bad_pixel dbc_update 's/    return c \* c \* 0.5 + (x - c) \* c$/    return (c * c * 0.5 + (x - c) * c) * 0.99/' \
+  --set policy.pixel.critic_lr=0
+bad_pixel pisac_update "s/self.beta, self.smoothing = c\['policy.pisac.beta'\], 0.6/self.beta, self.smoothing = c['policy.pisac.beta'], 0.5/"
+echo "torch_reference_test: the PyTorch references agree on 5 model/policy, 4 TIA, 5 SAC and 11 pixel-baseline configurations and catch changed ones"
