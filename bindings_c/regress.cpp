@@ -44,6 +44,7 @@ dn::analysis::RegressOptions to_options(const dn_regress_params& p) {
   o.use_agent_policy = p.use_agent_policy != 0;
   o.seed = p.seed;
   o.threads = p.threads;
+  o.frames = p.frames;
   return o;
 }
 
@@ -134,6 +135,7 @@ dn_regress_params regress_defaults() {
   p->use_agent_policy = 1;
   p->seed = 0;
   p->threads = 1;
+  p->frames = 1;
   return d;
 }
 

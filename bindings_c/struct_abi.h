@@ -44,7 +44,7 @@ DN_STRUCT_SIZES(dn_plot_curve, 40);               // 0.1
 DN_STRUCT_SIZES(dn_bench_row, 72, 104);           // 0.1; 0.3 appended flops, peak_gflops, peak_fraction, cpu_model
 DN_STRUCT_SIZES(dn_bench_nn_params, 40);          // 0.1
 DN_STRUCT_SIZES(dn_bench_train_params, 80, 88);   // 0.1; 0.4 appended state_dim
-DN_STRUCT_SIZES(dn_regress_params, 128);          // 0.1
+DN_STRUCT_SIZES(dn_regress_params, 128, 136);     // 0.1; 0.9 appended frames
 DN_STRUCT_SIZES(dn_regress_result, 120);          // 0.1
 DN_STRUCT_SIZES(dn_regress_progress, 64);         // 0.1
 DN_STRUCT_SIZES(dn_pretrain_params, 112);         // 0.9
@@ -58,6 +58,7 @@ static_assert(offsetof(dn_agent_info, state_dim) == 48);
 static_assert(offsetof(dn_bench_row, flops) == 72);
 static_assert(offsetof(dn_bench_train_params, state_dim) == 80);
 static_assert(offsetof(dn_trainer_params, distributed) == 80);
+static_assert(offsetof(dn_regress_params, frames) == 128);
 
 namespace detail {
 std::string known_sizes(const char* type, const uint32_t* sizes, size_t count);

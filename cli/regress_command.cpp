@@ -22,7 +22,7 @@ struct RegressOptions {
   int64_t train_size = 0, test_size = 0;
   int label_dims = 9, label_offset = 0;
   int64_t steps = 5000, eval_every = 250;
-  int batch = 32, hidden = 256, frame_stride = 5, threads = 1;
+  int batch = 32, hidden = 256, frame_stride = 5, threads = 1, frames = 1;
   double lr = 8e-5, weight_decay = -1;
   bool no_agent_policy = false;
   uint64_t seed = 0;
@@ -86,6 +86,7 @@ std::string to_json(const RegressOptions& o, const dn_regress_params& p, const d
   field("lr", num(p.lr));
   field("weight_decay", num(r.weight_decay));
   field("frame_stride", std::to_string(p.frame_stride));
+  field("frames", std::to_string(p.frames));
   field("seed", std::to_string(p.seed));
   field("threads", std::to_string(p.threads));
   field("encoder_parameters", std::to_string(r.encoder_parameters));
@@ -142,6 +143,7 @@ void run_regress(const RegressOptions& o) {
   p.use_agent_policy = o.no_agent_policy ? 0 : 1;
   p.seed = o.seed;
   p.threads = o.threads;
+  p.frames = o.frames;
   size_t points = 0;
   check(dn_regress_curve_points(&p, &points));
   std::vector<int64_t> steps(points);
@@ -240,6 +242,11 @@ void add_regress_command(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--frame-stride", o->frame_stride, "Keep every n-th frame of an episode")
       ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  cmd->add_option("--frames", o->frames,
+                  "Frames per sample: 1, or 3 for a pixel baseline's stack encoder (a single-frame encoder then sees "
+                  "each frame, its features concatenated)")
+      ->check(CLI::Range(1, 16))
       ->capture_default_str();
   cmd->add_flag("--no-agent-policy", o->no_agent_policy, "Collect with the two random policies only");
   cmd->add_option("--seed", o->seed, "Seed of the data, the initialisation and the minibatches")->capture_default_str();

@@ -72,6 +72,12 @@ typedef struct dn_regress_params {
                                 env_id; 0: the two random policies only */
   uint64_t seed;             /* root of every random choice; default 0 */
   int32_t threads;           /* worker threads; default 1 */
+  int32_t padding_0_1;       /* the 0.1 struct's tail padding, never read (0.9 names it) */
+  /* Since 0.9. */
+  int32_t frames;            /* frames per sample, default 1: a single-frame encoder sees each of them (its
+                                features concatenated); 3: the stacks of a pixel baseline's run (CURL, DBC,
+                                PI-SAC; required for them, whose stack encoder reads its own render size) */
+  int32_t reserved_0_9;      /* 0 */
 } dn_regress_params;
 
 /* The defaults for a struct of struct_size bytes (that many are written, struct_size set to it): a

@@ -198,6 +198,8 @@ Var Pisac::observation_features(Var observation) const {
   return (*encoder_)(nn::reshape(observation, nn::Shape{N, C, S, S}));
 }
 
+std::vector<nn::Parameter*> Pisac::observation_feature_parameters() const { return encoder_->parameters(); }
+
 model::Metrics Pisac::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) {
   if (!batch.pixels || batch.time != 5 || !batch.actions || !batch.rewards || batch.batch < 2)
     fail(DN_EINVAL, "PI-SAC trains on windows of 5 stacked steps (train.chunk_length = 5) of at least 2 samples");

@@ -62,6 +62,7 @@ class Pisac final : public PolicyLearner {
   model::Gaussian action_distribution(nn::Var observation) const override;  // [N, 3F * S * S] stacks
   int64_t observation_feature_size() const override { return config_.feature_dim; }
   nn::Var observation_features(nn::Var observation) const override;
+  std::vector<nn::Parameter*> observation_feature_parameters() const override;  // the online encoder
   std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const override;
   std::vector<std::pair<std::string, nn::Adam*>> optimizers() override;
 

@@ -166,6 +166,12 @@ model::Gaussian PixelSac::action_distribution(Var observation) const {
 
 Var PixelSac::observation_features(Var observation) const { return critic_features(centre_crops(observation), false); }
 
+std::vector<nn::Parameter*> PixelSac::observation_feature_parameters() const {
+  std::vector<nn::Parameter*> p = conv_->parameters();
+  for (nn::Parameter* q : critic_head_->parameters()) p.push_back(q);
+  return p;
+}
+
 void PixelSac::check_batch(const PolicyBatch& batch, const char* method) const {
   if (!batch.pixels || batch.time != 2 || !batch.actions || !batch.rewards || batch.batch < 1)
     fail(DN_EINVAL, std::string(method) + " trains on stacked transitions (pixels, time 2, actions, rewards)");

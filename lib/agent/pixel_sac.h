@@ -73,6 +73,7 @@ class PixelSac : public PolicyLearner {
   // The critic encoder's features (the representation the method learns) of the centre crops.
   int64_t observation_feature_size() const override { return config_.feature_dim; }
   nn::Var observation_features(nn::Var observation) const override;
+  std::vector<nn::Parameter*> observation_feature_parameters() const override;  // the conv trunk and critic head
 
   int64_t observation_size() const { return 3 * config_.frames * config_.image_size * config_.image_size; }
   int64_t updates() const { return q1_opt_->steps(); }  // Q1's Adam steps once per update

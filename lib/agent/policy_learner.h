@@ -46,6 +46,8 @@ class PolicyLearner {
   // DN_EINVAL.
   virtual int64_t observation_feature_size() const { return 0; }
   virtual nn::Var observation_features(nn::Var observation) const;
+  // The parameters observation_features reads (what fine-tuning that representation trains); none by default.
+  virtual std::vector<nn::Parameter*> observation_feature_parameters() const { return {}; }
 
   // Checkpoints: parameters in named groups ("actor", "value", ...) and optimisers by name.
   virtual std::vector<std::pair<std::string, std::vector<nn::Parameter*>>> parameter_groups() const = 0;

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "agent/acting.h"
+#include "agent/frame_stack.h"
 #include "core/error.h"
 #include "core/rng.h"
 #include "envs/registry.h"
@@ -15,6 +16,7 @@
 #include "nn/threads.h"
 #include "train/config.h"
 #include "train/loaded_agent.h"
+#include "train/networks.h"
 
 namespace dn::analysis {
 
@@ -54,16 +56,16 @@ void label_stats(const LabelledFrames& d, std::vector<double>& mean, std::vector
 // Per-dim MSE in label units of the net on a whole set.
 std::vector<double> evaluate(const RegressionNet& net, const LabelledFrames& d, const std::vector<double>& mean,
                              const std::vector<double>& std_dev, nn::Tape& tape) {
-  const int K = d.label_dims, S = d.height;
-  const int64_t frame_bytes = int64_t{3} * S * S;
+  const int K = d.label_dims;
+  const int64_t sample_bytes = net.input_size();
   std::vector<double> sse(K, 0.0);
   std::vector<float> images;
   for (int64_t r0 = 0; r0 < d.count; r0 += kEvalChunk) {
     const int64_t n = std::min(kEvalChunk, d.count - r0);
-    images.resize(static_cast<size_t>(n * frame_bytes));
-    model::frames_to_model_input(d.frames.data() + r0 * frame_bytes, n, S, images.data());
+    images.resize(static_cast<size_t>(n * sample_bytes));
+    net.to_input(d.frames.data() + r0 * sample_bytes, n, images.data());
     tape.clear();
-    const Var pred = net(tape.constant(nn::Shape{n, 3, S, S}, images));
+    const Var pred = net(tape.constant(net.input_shape(n), images));
     const float* p = pred.data();
     for (int64_t i = 0; i < n; ++i)
       for (int k = 0; k < K; ++k) {
@@ -92,20 +94,77 @@ void check_state_size(const std::string& env_id, int state_dim, int offset, int 
 
 }  // namespace
 
-RegressionNet::RegressionNet(int image_size, int64_t cnn_depth, int64_t embedding_size, int64_t hidden, int64_t outputs,
-                             Rng& init) {
-  encoder_ = std::make_unique<model::Encoder>(image_size, cnn_depth, embedding_size, init);
-  head_ = std::make_unique<nn::MLP>(embedding_size, std::vector<int64_t>{hidden, hidden}, outputs, init,
+RegressionNet::RegressionNet(const EncoderArchitecture& a, int frames, int64_t hidden, int64_t outputs, Rng& init)
+    : frames_(frames), image_size_(a.image_size) {
+  if (frames < 1) fail(DN_EINVAL, "regress: frames must be >= 1");
+  encoder_ = std::make_unique<model::Encoder>(a.image_size, a.cnn_depth, a.embedding_size, init);
+  head_ = std::make_unique<nn::MLP>(frames * a.embedding_size, std::vector<int64_t>{hidden, hidden}, outputs, init,
                                     nn::MlpActivation::elu);
   register_module("encoder", *encoder_);
   register_module("head", *head_);
+}
+
+RegressionNet::RegressionNet(std::unique_ptr<train::Networks> pixel_learner, int frames, int image_size, int64_t hidden,
+                             int64_t outputs, Rng& init)
+    : frames_(frames), image_size_(image_size), pixel_(std::move(pixel_learner)) {
+  if (!pixel_ || !pixel_->acts_on_frames()) fail(DN_EINTERNAL, "regress: not a pixel learner");
+  head_ = std::make_unique<nn::MLP>(pixel_->policy->observation_feature_size(), std::vector<int64_t>{hidden, hidden},
+                                    outputs, init, nn::MlpActivation::elu);
+  register_module("head", *head_);
+}
+
+RegressionNet::~RegressionNet() = default;
+
+int64_t RegressionNet::input_size() const { return int64_t{3} * frames_ * image_size_ * image_size_; }
+
+nn::Shape RegressionNet::input_shape(int64_t n) const {
+  const int64_t S = image_size_;
+  return encoder_ ? nn::Shape{n * frames_, 3, S, S} : nn::Shape{n, input_size()};
+}
+
+void RegressionNet::to_input(const uint8_t* samples, int64_t n, float* out) const {
+  const int S = image_size_;
+  const int64_t frame_bytes = int64_t{3} * S * S, sample_bytes = frame_bytes * frames_;
+  if (encoder_) {  // [n, F] frames, each CHW in [-0.5, 0.5]: the same layout as the bytes
+    model::frames_to_model_input(samples, n * frames_, S, out);
+    return;
+  }
+  std::vector<uint8_t> stack(static_cast<size_t>(sample_bytes));
+  std::vector<const uint8_t*> frames(static_cast<size_t>(frames_));
+  for (int64_t i = 0; i < n; ++i) {
+    for (int f = 0; f < frames_; ++f) frames[static_cast<size_t>(f)] = samples + i * sample_bytes + f * frame_bytes;
+    agent::stack_frames(frames.data(), frames_, S, S, stack.data());
+    float* o = out + i * sample_bytes;
+    for (int64_t k = 0; k < sample_bytes; ++k) o[k] = static_cast<float>(stack[static_cast<size_t>(k)]);
+  }
+}
+
+Var RegressionNet::features(Var input) const {
+  if (!encoder_) return pixel_->policy->observation_features(input);
+  const Var e = (*encoder_)(input);  // [n F, E]
+  return nn::reshape(e, nn::Shape{e.shape()[0] / frames_, frames_ * e.shape()[1]});
+}
+
+std::vector<nn::Parameter*> RegressionNet::encoder_parameters() const {
+  return encoder_ ? encoder_->parameters() : pixel_->policy->observation_feature_parameters();
+}
+
+std::vector<nn::Parameter*> RegressionNet::trainable_parameters() const {
+  std::vector<nn::Parameter*> p = encoder_parameters();
+  for (nn::Parameter* q : head_->parameters()) p.push_back(q);
+  return p;
+}
+
+int64_t RegressionNet::embedding_size() const {
+  return encoder_ ? frames_ * encoder_->embedding_size() : pixel_->policy->observation_feature_size();
 }
 
 void copy_encoder_weights(const EncoderRun& run, RegressionNet& net) {
   nn::SafetensorsContent encoder;
   for (const auto& [name, tensor] : run.content.tensors)
     if (name.rfind("encoder.", 0) == 0) encoder.tensors.emplace(name, tensor);
-  const std::vector<nn::Parameter*> to = net.encoder().parameters();
+  if (!net.encoder()) fail(DN_EINTERNAL, "regress: no world-model encoder to copy into");
+  const std::vector<nn::Parameter*> to = net.encoder()->parameters();
   if (encoder.tensors.size() != to.size())
     fail(DN_EINVAL, "regress: the encoder run " + run.dir + " has " + std::to_string(encoder.tensors.size()) +
                         " encoder tensors, the regression encoder " + std::to_string(to.size()));
@@ -118,8 +177,9 @@ void copy_encoder_weights(const EncoderRun& run, RegressionNet& net) {
 
 void copy_encoder_weights(const train::LoadedAgent& agent, RegressionNet& net) {
   if (!agent.nets->model) fail(DN_EINVAL, "regress: the run has no world model (model.kind = state): no encoder to copy");
+  if (!net.encoder()) fail(DN_EINTERNAL, "regress: no world-model encoder to copy into");
   const std::vector<nn::Parameter*> from = agent.nets->model->encoder().parameters();
-  const std::vector<nn::Parameter*> to = net.encoder().parameters();
+  const std::vector<nn::Parameter*> to = net.encoder()->parameters();
   if (from.size() != to.size())
     fail(DN_EINVAL, "regress: the run's encoder has " + std::to_string(from.size()) + " tensors, the regression encoder " +
                         std::to_string(to.size()));
@@ -141,8 +201,9 @@ std::vector<int64_t> regression_eval_steps(int64_t steps, int64_t eval_every) {
 
 LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count, int label_offset, int label_dims,
                                        int frame_stride, int set, uint64_t seed, const train::LoadedAgent* agent,
-                                       const RegressProgressFn& progress) {
+                                       const RegressProgressFn& progress, FrameSampling sampling) {
   if (count < 1) fail(DN_EINVAL, "regress: the set size must be >= 1");
+  if (sampling.frames < 1) fail(DN_EINVAL, "regress: frames per sample must be >= 1");
   if (label_dims < 1) fail(DN_EINVAL, "regress: label_dims must be >= 1");
   if (frame_stride < 1) fail(DN_EINVAL, "regress: frame_stride must be >= 1");
   if (set < 0 || set > 2) fail(DN_EINVAL, "regress: frame set must be 0 (train), 1 (test) or 2 (pretraining)");
@@ -151,6 +212,7 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
       derive_seed(seed, set == 0 ? kTrainActionStream : set == 1 ? kTestActionStream : kPretrainActionStream);
   LabelledFrames d;
   d.label_dims = label_dims;
+  d.stack = sampling.frames;
   const int policies = agent ? 3 : 2;
   std::vector<double> state;
   std::vector<float> action, previous;
@@ -160,6 +222,7 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
     const uint64_t env_seed = derive_seed(env_root, static_cast<uint64_t>(e));
     envs::EnvParams params;  // the agent's policy acts at the action repeat it was trained with
     if (agent) params.action_repeat = agent->env_info.action_repeat;
+    params.image_size = sampling.image_size;
     auto env = envs::make_env(env_id, env_seed, params);
     const envs::EnvInfo info = env->info();
     if (e == 0) {
@@ -172,7 +235,7 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
         fail(DN_EINVAL, "regress: the agent policy was trained for other image or action sizes than " + env_id + "'s");
       d.height = info.obs_height;
       d.width = info.obs_width;
-      d.frames.reserve(static_cast<size_t>(count * info.obs_height * info.obs_width * 3));
+      d.frames.reserve(static_cast<size_t>(count * d.stack * info.obs_height * info.obs_width * 3));
       d.labels.reserve(static_cast<size_t>(count * label_dims));
       state.resize(static_cast<size_t>(info.state_dim));
       action.resize(static_cast<size_t>(info.action_dim));
@@ -184,14 +247,17 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
     if (policy == RegressPolicy::Agent) acting.reset(*agent->nets->model);
     const size_t frame_bytes = env->observation_size();
     std::vector<uint8_t> obs(frame_bytes);
+    std::vector<std::vector<uint8_t>> history;  // the last d.stack frames, oldest first
     const auto keep = [&] {
-      d.frames.insert(d.frames.end(), obs.begin(), obs.end());
+      if (d.stack == 1) d.frames.insert(d.frames.end(), obs.begin(), obs.end());
+      for (const auto& f : history) d.frames.insert(d.frames.end(), f.begin(), f.end());
       env->state(state.data(), state.size());
       for (int k = 0; k < label_dims; ++k) d.labels.push_back(static_cast<float>(state[static_cast<size_t>(label_offset + k)]));
       d.policy.push_back(static_cast<int32_t>(policy));
       ++d.count;
     };
     env->reset(obs.data(), obs.size());
+    if (d.stack > 1) history.assign(static_cast<size_t>(d.stack), obs);
     keep();
     for (auto& a : previous) a = static_cast<float>(rng.uniform(-1.0, 1.0));
     for (int64_t t = 1; d.count < count; ++t) {
@@ -210,9 +276,13 @@ LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count,
           break;
       }
       const bool kept = t % frame_stride == 0;
-      const bool render = kept || policy == RegressPolicy::Agent;
+      const bool render = kept || policy == RegressPolicy::Agent || d.stack > 1;
       const envs::StepOutcome out =
           env->step(action.data(), action.size(), render ? obs.data() : nullptr, render ? obs.size() : 0);
+      if (d.stack > 1) {
+        std::rotate(history.begin(), history.begin() + 1, history.end());
+        history.back() = obs;
+      }
       if (kept) keep();
       if (out.terminated || out.truncated) break;
     }
@@ -248,6 +318,7 @@ void validate(const RegressOptions& o) {
   if (!(o.lr > 0) || !std::isfinite(o.lr)) fail(DN_EINVAL, "regress: lr must be finite and > 0");
   if (!std::isfinite(o.weight_decay)) fail(DN_EINVAL, "regress: weight_decay must be finite");
   if (o.frame_stride < 1) fail(DN_EINVAL, "regress: frame_stride must be >= 1");
+  if (o.frames < 1 || o.frames > 16) fail(DN_EINVAL, "regress: frames must be in [1, 16] (got " + std::to_string(o.frames) + ")");
   if (o.threads < 1) fail(DN_EINVAL, "regress: threads must be >= 1");
 }
 
@@ -265,9 +336,38 @@ EncoderArchitecture preset_encoder_architecture(const std::string& preset, const
   return {image_size, w.cnn_depth, w.embedding_size};
 }
 
+namespace {
+
+// A pixel baseline's stack encoder: a fresh copy of the run's learner, with its weights unless scratch.
+std::unique_ptr<RegressionNet> make_pixel_regression_net(const RegressOptions& o, const train::LoadedAgent& agent,
+                                                         int image_size) {
+  const int depth = agent.nets->frames();
+  if (o.frames != depth)
+    fail(DN_EINVAL, "regress: the encoder of " + o.encoder_run + " (model.kind = " + agent.settings.model_kind +
+                        ") takes stacks of " + std::to_string(depth) + " frames; give frames = " + std::to_string(depth) +
+                        " (got " + std::to_string(o.frames) + ")");
+  if (image_size != agent.env_info.obs_height)
+    fail(DN_EINVAL, "regress: the encoder of " + o.encoder_run + " takes " + std::to_string(agent.env_info.obs_height) +
+                        "-pixel renders, the frames are " + std::to_string(image_size));
+  train::Config config = agent.config;
+  if (o.scratch)  // another initialisation: the learner's, from the regression's seed
+    config.set("train.seed", std::to_string(derive_seed(o.seed, kInitStream) >> 2));
+  auto nets = std::make_unique<train::Networks>(config, agent.env_info.action_dim, image_size);
+  if (!o.scratch) {
+    nn::SafetensorsContent weights;
+    for (const auto& [name, tensor] : agent.nets->parameter_tensors()) weights.tensors.emplace(name, *tensor);
+    nets->load_parameters(weights);
+  }
+  Rng init(derive_seed(o.seed, kInitStream));
+  return std::make_unique<RegressionNet>(std::move(nets), depth, image_size, o.hidden, o.label_dims, init);
+}
+
+}  // namespace
+
 std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& o, const train::LoadedAgent* agent,
                                                    int image_size, const EncoderRun* encoder_run) {
   EncoderArchitecture arch;
+  if (agent && agent->nets->acts_on_frames()) return make_pixel_regression_net(o, *agent, image_size);
   if (agent && !agent->nets->model)
     fail(DN_EINVAL, "regress: " + o.encoder_run + " has no world model (model.kind = state): no pixel encoder to start from");
   if (agent || encoder_run) {
@@ -286,8 +386,7 @@ std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& o, cons
     arch = preset_encoder_architecture(o.preset, o.env_id, image_size);
   }
   Rng init(derive_seed(o.seed, kInitStream));
-  auto net = std::make_unique<RegressionNet>(arch.image_size, arch.cnn_depth, arch.embedding_size, o.hidden,
-                                             o.label_dims, init);
+  auto net = std::make_unique<RegressionNet>(arch, o.frames, o.hidden, o.label_dims, init);
   if (!o.scratch) {
     if (agent) copy_encoder_weights(*agent, *net);
     if (encoder_run) copy_encoder_weights(*encoder_run, *net);
@@ -306,25 +405,32 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
     encoder_run = std::make_unique<EncoderRun>(load_encoder_run(o.encoder_run));
   else if (!o.encoder_run.empty())
     agent = train::LoadedAgent::load(o.encoder_run);
+  // A pixel baseline's encoder reads stacks at its own render size.
+  FrameSampling sampling;
+  sampling.frames = o.frames;
+  if (agent && agent->nets->acts_on_frames()) sampling.image_size = agent->env_info.obs_height;
   // Check the env and the encoder agree before collecting anything.
   {
-    const envs::EnvInfo info = envs::make_env(o.env_id, 0)->info();
+    envs::EnvParams params;
+    params.image_size = sampling.image_size;
+    const envs::EnvInfo info = envs::make_env(o.env_id, 0, params)->info();
     check_state_size(o.env_id, info.state_dim, o.label_offset, o.label_dims);
     if (info.obs_height != info.obs_width)
       fail(DN_EINVAL, "regress: " + o.env_id + " gives non-square images");
     (void)make_regression_net(o, agent.get(), info.obs_height, encoder_run.get());
   }
-  const bool agent_policy = agent && o.use_agent_policy && agent->settings.env.id == o.env_id;
+  // The agent's policy joins the mix when it acts on world-model features (a pixel baseline's acts on stacks).
+  const bool agent_policy = agent && agent->nets->model && o.use_agent_policy && agent->settings.env.id == o.env_id;
   const train::LoadedAgent* policy_agent = agent_policy ? agent.get() : nullptr;
 
   RegressResult r;
   const auto t_collect = std::chrono::steady_clock::now();
   const LabelledFrames train_set =
       collect_labelled_frames(o.env_id, o.train_size, o.label_offset, o.label_dims, o.frame_stride, 0, o.seed,
-                              policy_agent, progress);
+                              policy_agent, progress, sampling);
   const LabelledFrames test_set =
       collect_labelled_frames(o.env_id, o.test_size, o.label_offset, o.label_dims, o.frame_stride, 1, o.seed,
-                              policy_agent, progress);
+                              policy_agent, progress, sampling);
   for (uint64_t a : train_set.env_seeds)
     for (uint64_t b : test_set.env_seeds)
       if (a == b) fail(DN_EINTERNAL, "regress: a training and a test episode share an env seed");
@@ -341,9 +447,9 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
   r.label_dims = K;
   r.policies = policy_agent ? 3 : 2;
   r.image_size = S;
-  r.encoder_parameters = net->encoder().parameter_count();
+  for (const nn::Parameter* p : net->encoder_parameters()) r.encoder_parameters += p->value.numel();
   r.head_parameters = net->head().parameter_count();
-  r.embedding_size = net->encoder().embedding_size();
+  r.embedding_size = net->embedding_size();
 
   std::vector<double> mean, std_dev;
   label_stats(train_set, mean, std_dev);
@@ -362,7 +468,7 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
     for (int k = 0; k < K; ++k)
       targets[i * K + k] = static_cast<float>((train_set.labels[i * K + k] - mean[k]) / std_dev[k]);
 
-  const std::vector<nn::Parameter*> params = net->parameters();
+  const std::vector<nn::Parameter*> params = net->trainable_parameters();
   nn::Adam adam(params, nn::AdamOptions{.lr = o.lr, .beta1 = 0.9, .beta2 = 0.999, .eps = 1e-8,
                                         .weight_decay = r.weight_decay});
   nn::Tape tape, eval_tape;
@@ -371,8 +477,8 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
   std::vector<int64_t> order(static_cast<size_t>(train_set.count));
   for (int64_t i = 0; i < train_set.count; ++i) order[i] = i;
   size_t position = order.size();  // reshuffle before the first batch
-  const int64_t B = o.batch, frame_bytes = int64_t{3} * S * S;
-  std::vector<float> images(static_cast<size_t>(B * frame_bytes)), batch_targets(static_cast<size_t>(B * K));
+  const int64_t B = o.batch, sample_bytes = net->input_size();
+  std::vector<float> images(static_cast<size_t>(B * sample_bytes)), batch_targets(static_cast<size_t>(B * K));
   const std::vector<int64_t> eval_steps = regression_eval_steps(o.steps, o.eval_every);
   size_t next_eval = 0;
   double train_sum = 0;
@@ -405,12 +511,12 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
     }
     for (int64_t b = 0; b < B; ++b) {
       const int64_t idx = order[position + static_cast<size_t>(b)];
-      model::frames_to_model_input(train_set.frames.data() + idx * frame_bytes, 1, S, images.data() + b * frame_bytes);
+      net->to_input(train_set.frames.data() + idx * sample_bytes, 1, images.data() + b * sample_bytes);
       std::copy_n(targets.data() + idx * K, K, batch_targets.data() + b * K);
     }
     position += static_cast<size_t>(B);
     tape.clear();
-    const Var pred = (*net)(tape.constant(nn::Shape{B, 3, S, S}, images));
+    const Var pred = (*net)(tape.constant(net->input_shape(B), images));
     const Var loss = nn::mean(nn::square(pred - tape.constant(nn::Shape{B, K}, batch_targets)));
     if (!std::isfinite(loss.item())) fail(DN_EINTERNAL, "regress: the loss is not finite at step " + std::to_string(step));
     {

@@ -15,11 +15,16 @@
 //   not render the frames they skip (the env's dynamics and noise processes advance the same either way).
 //   Training and test sets come from disjoint env seeds: episode e of the training set runs on env seed
 //   derive_seed(derive_seed(seed, 11), e), of the test set derive_seed(derive_seed(seed, 12), e); the
-//   policies' action streams use the streams 13 (train) and 14 (test) the same way.
-// - Model. The world model's conv encoder (lib/model/conv_nets.h) on frames scaled to [-0.5, 0.5], then
-//   an MLP head Linear(E, 256) ELU Linear(256, 256) ELU Linear(256, K). Fine-tuning copies the run's
-//   encoder weights; from scratch the same architecture is initialised from derive_seed(seed, 15) (the
-//   head always is). Both encoder and head are trained.
+//   policies' action streams use the streams 13 (train) and 14 (test) the same way. With frames = F > 1
+//   a sample is the kept frame and the F - 1 frames before it (the reset frame repeated before the start;
+//   every frame rendered), labelled with the last frame's state; frames come at the env's action repeat.
+// - Model. The world model's conv encoder (lib/model/conv_nets.h) on frames scaled to [-0.5, 0.5] (each of
+//   F frames, features concatenated: F x E), then an MLP head Linear(F E, 256) ELU Linear(256, 256) ELU
+//   Linear(256, K). Fine-tuning copies the run's encoder weights; from scratch the same architecture is
+//   initialised from derive_seed(seed, 15) (the head always is). A pixel baseline's run (CURL, DBC, PI-SAC;
+//   F must be its stack depth, the env rendered at its size) brings its stack encoder instead: its
+//   observation_features (CURL and DBC: after the LayerNorm; PI-SAC: its encoder's output) of the centre
+//   crop, 0..255 inputs. Both encoder and head are trained.
 // - Loss: MSE over the batch and the K dims of the standardized labels ((label - mean) / std with the
 //   training set's per-dim mean and std; std below 1e-6 is taken as 1). Reported MSEs are in label units,
 //   averaged over the K dims.
@@ -44,6 +49,7 @@
 
 namespace dn::train {
 struct LoadedAgent;
+class Networks;
 }
 
 namespace dn::analysis {
@@ -64,6 +70,7 @@ struct RegressOptions {
   double lr = 8e-5;
   double weight_decay = -1;  // < 0: 3e-5 when fine-tuning, 0 from scratch
   int frame_stride = 5;
+  int frames = 1;  // frames per sample: 1, or a stack (3: the pixel baselines' depth)
   bool use_agent_policy = true;
   uint64_t seed = 0;
   int threads = 1;
@@ -72,10 +79,12 @@ struct RegressOptions {
 // Policies of the data mix.
 enum class RegressPolicy : int32_t { Uniform = 0, Correlated = 1, Agent = 2 };
 
-// Frames (uint8 HWC) with labels [count, label_dims] and the policy that produced each.
+// Samples of `stack` frames each (uint8 HWC, oldest first; [count, stack, H, W, 3]) with labels [count,
+// label_dims] (of each sample's last frame) and the policy that produced each.
 struct LabelledFrames {
   int64_t count = 0;
   int height = 0, width = 0, channels = 3, label_dims = 0;
+  int stack = 1;  // frames per sample
   std::vector<uint8_t> frames;
   std::vector<float> labels;
   std::vector<int32_t> policy;
@@ -114,19 +123,35 @@ struct RegressResult {
   double collect_seconds = 0, train_seconds = 0;  // wall clock
 };
 
-// The encoder + MLP head.
+// The encoder + MLP head. A sample is `frames` consecutive frames (uint8 HWC, oldest first); the encoder is
+// either a world-model conv encoder applied to each frame, the features concatenated (frames x E: the
+// paper's way to compare single-frame encoders with stack encoders), or a pixel learner's encoder of the
+// whole stack (CURL, DBC, PI-SAC: its observation_features, the representation `denoise probe` reads).
 class RegressionNet : public nn::Module {
  public:
-  RegressionNet(int image_size, int64_t cnn_depth, int64_t embedding_size, int64_t hidden, int64_t outputs, Rng& init);
-  // images [N, 3, S, S] in [-0.5, 0.5] -> [N, E] and -> [N, K]
-  nn::Var features(nn::Var images) const { return (*encoder_)(images); }
-  nn::Var operator()(nn::Var images) const { return (*head_)(features(images)); }
-  const model::Encoder& encoder() const { return *encoder_; }
-  model::Encoder& encoder() { return *encoder_; }
+  RegressionNet(const EncoderArchitecture& a, int frames, int64_t hidden, int64_t outputs, Rng& init);
+  RegressionNet(std::unique_ptr<train::Networks> pixel_learner, int frames, int image_size, int64_t hidden,
+                int64_t outputs, Rng& init);
+  ~RegressionNet() override;
+
+  // n samples [n, frames, S, S, 3] uint8 -> the input floats of input_shape(n).
+  void to_input(const uint8_t* samples, int64_t n, float* out) const;
+  nn::Shape input_shape(int64_t n) const;
+  int64_t input_size() const;  // floats per sample
+  nn::Var features(nn::Var input) const;  // [n, embedding_size()]
+  nn::Var operator()(nn::Var input) const { return (*head_)(features(input)); }
+  // Parameter names: "encoder.*" (a world-model encoder) or the learner's own, and "head.*".
+  std::vector<nn::Parameter*> encoder_parameters() const;
+  std::vector<nn::Parameter*> trainable_parameters() const;  // the encoder's, then the head's
+  int64_t embedding_size() const;
+  int frames() const { return frames_; }
+  model::Encoder* encoder() const { return encoder_.get(); }  // the world-model encoder, or null
   const nn::MLP& head() const { return *head_; }
 
  private:
+  int frames_ = 1, image_size_ = 0;
   std::unique_ptr<model::Encoder> encoder_;
+  std::unique_ptr<train::Networks> pixel_;
   std::unique_ptr<nn::MLP> head_;
 };
 
@@ -135,9 +160,11 @@ class RegressionNet : public nn::Module {
 void copy_encoder_weights(const train::LoadedAgent& agent, RegressionNet& net);
 void copy_encoder_weights(const EncoderRun& run, RegressionNet& net);
 
-// The net run_regression trains: the encoder architecture of agent or encoder_run (both NULL: of
-// options.preset) for image_size frames, with their encoder weights unless options.scratch; the rest
-// initialised from derive_seed(options.seed, 15). Throws DN_EINVAL if image_size differs from theirs.
+// The net run_regression trains for options.frames frames per sample: the encoder architecture of agent or
+// encoder_run (both NULL: of options.preset) for image_size frames, with their encoder weights unless
+// options.scratch; the rest initialised from derive_seed(options.seed, 15) (a pixel learner from scratch:
+// its config with that seed). Throws DN_EINVAL if image_size differs from theirs, or a pixel learner's
+// stack depth from options.frames.
 std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& options, const train::LoadedAgent* agent,
                                                    int image_size, const EncoderRun* encoder_run = nullptr);
 
@@ -150,9 +177,15 @@ EncoderArchitecture preset_encoder_architecture(const std::string& preset, const
 // streams from 13 | 14 | 18).
 // Labels are state[label_offset, label_offset + label_dims). agent may be NULL (no agent policy).
 // Throws DN_EINVAL (state_dim < label_offset + label_dims, bad sizes), DN_ENOTFOUND (env id), DN_EABORTED.
+// sampling.frames > 1 keeps each sample with the frames before it (the reset frame repeated before an
+// episode's start; every step is then rendered); sampling.image_size renders at that size (0: the env's).
+struct FrameSampling {
+  int frames = 1;
+  int image_size = 0;
+};
 LabelledFrames collect_labelled_frames(const std::string& env_id, int64_t count, int label_offset, int label_dims,
                                        int frame_stride, int set, uint64_t seed, const train::LoadedAgent* agent,
-                                       const RegressProgressFn& progress = {});
+                                       const RegressProgressFn& progress = {}, FrameSampling sampling = {});
 
 // The whole experiment. Throws dn::Error: DN_EINVAL (bad options; the image size or action dim of the
 // env differs from the encoder's; state_dim < label_offset + label_dims), DN_ENOTFOUND (env id, run), DN_EABORTED.

@@ -267,7 +267,7 @@ TEST_CASE("align_uniform: a tiny pretraining spreads the features, writes an enc
   ro.label_dims = 2;
   ro.encoder_run = dir.path.string();
   const auto net = make_regression_net(ro, nullptr, 64, &run);
-  for (const dn::nn::Parameter* p : net->encoder().parameters()) {
+  for (const dn::nn::Parameter* p : net->encoder()->parameters()) {
     REQUIRE(run.content.tensors.count(p->name) == 1);
     const Tensor& want = run.content.tensors.at(p->name);
     CHECK(std::memcmp(want.data(), p->value.data(), sizeof(float) * static_cast<size_t>(want.numel())) == 0);

@@ -134,6 +134,7 @@ int main(void) {
   EXPECT(p.train_size == 5000 && p.test_size == 1000 && p.label_dims == 9 && p.label_offset == 0);
   EXPECT(p.batch == 32 && p.hidden == 256);
   EXPECT(p.lr == 8e-5 && p.weight_decay < 0 && p.frame_stride == 5 && p.use_agent_policy == 1 && p.threads == 1);
+  EXPECT(p.frames == 1 && p.reserved_0_9 == 0);
   EXPECT(dn_regress_curve_points(&p, &points) == DN_OK && points == 21); /* 0, 250, ..., 5000 */
   p.steps = 25;
   p.eval_every = 10;

@@ -13,6 +13,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "agent/frame_stack.h"
+#include "agent/policy_learner.h"
 #include "analysis/plot.h"
 #include "core/error.h"
 #include "envs/registry.h"
@@ -20,6 +22,7 @@
 #include "regress/regress.h"
 #include "train/config.h"
 #include "train/loaded_agent.h"
+#include "train/networks.h"
 #include "train/trainer.h"
 #include "tests/common/status_of.h"
 
@@ -140,7 +143,7 @@ TEST_CASE("regress: fine-tuning starts from the run's encoder weights; scratch d
   const auto tuned = make_regression_net(o, agent.get(), 64);
   o.scratch = true;
   const auto scratch = make_regression_net(o, agent.get(), 64);
-  CHECK(scratch->encoder().parameter_count() == agent->nets->model->encoder().parameter_count());
+  CHECK(scratch->encoder()->parameter_count() == agent->nets->model->encoder().parameter_count());
 
   const LabelledFrames d = collect_labelled_frames("reacher_easy", 8, 0, 2, 5, 1, 1, nullptr);
   std::vector<float> images(static_cast<size_t>(8 * 3 * 64 * 64));
@@ -288,4 +291,125 @@ TEST_CASE("plot: a panel of named curves, on a log axis with non-positive points
   CHECK(status_of([&] { write_curves_plot({{"bad", {0, 1}, {1}}}, "t", "x", false, out); }) == DN_EINVAL);
   CHECK(status_of([&] { write_curves_plot(curves, "t", "x", false, "/nonexistent/dir/x.png"); }) == DN_EIO);
   fs::remove_all(dir);
+}
+
+TEST_CASE("regress: samples of 3 frames hold the frames before each kept one, the reset frame repeated") {
+  const LabelledFrames one = collect_labelled_frames("reacher_easy", 12, 0, 2, 1, 0, 4, nullptr);
+  dn::analysis::FrameSampling sampling;
+  sampling.frames = 3;
+  const LabelledFrames three = collect_labelled_frames("reacher_easy", 12, 0, 2, 1, 0, 4, nullptr, {}, sampling);
+  REQUIRE(three.stack == 3);
+  REQUIRE(three.frames.size() == 3 * one.frames.size());
+  const size_t F = 64 * 64 * 3;
+  const auto frame = [&](const LabelledFrames& d, int64_t sample, int k) { return d.frames.data() + (sample * d.stack + k) * F; };
+  CHECK(three.labels == one.labels);  // the labels of the last frame
+  for (int64_t i = 0; i < 12; ++i) {
+    CHECK(std::memcmp(frame(three, i, 2), frame(one, i, 0), F) == 0);  // the last frame is the kept one
+    if (i == 0) {
+      CHECK(std::memcmp(frame(three, 0, 0), frame(one, 0, 0), F) == 0);  // the reset frame fills the stack
+      CHECK(std::memcmp(frame(three, 0, 1), frame(one, 0, 0), F) == 0);
+    } else {
+      CHECK(std::memcmp(frame(three, i, 1), frame(one, i - 1, 0), F) == 0);  // stride 1: the previous step
+      CHECK(std::memcmp(frame(three, i, 0), frame(one, std::max<int64_t>(i - 2, 0), 0), F) == 0);
+    }
+  }
+  // a stride of 5: the frames before a kept frame are rendered too, the kept frames the same as with 1
+  const LabelledFrames strided1 = collect_labelled_frames("reacher_easy", 4, 0, 2, 5, 0, 4, nullptr);
+  const LabelledFrames strided3 = collect_labelled_frames("reacher_easy", 4, 0, 2, 5, 0, 4, nullptr, {}, sampling);
+  for (int64_t i = 0; i < 4; ++i) CHECK(std::memcmp(frame(strided3, i, 2), frame(strided1, i, 0), F) == 0);
+  CHECK(std::memcmp(frame(strided3, 1, 1), frame(strided3, 1, 2), F) != 0);  // the arm moved in between
+}
+
+TEST_CASE("regress: a single-frame encoder on 3 frames concatenates its features of each") {
+  RegressOptions o = tiny();
+  o.frames = 3;
+  const auto net = make_regression_net(o, nullptr, 64);
+  REQUIRE(net->encoder() != nullptr);
+  CHECK(net->embedding_size() == 3 * 32);
+  CHECK(net->head().parameter_count() == (96 * 256 + 256) + (256 * 256 + 256) + (256 * 2 + 2));
+  dn::analysis::FrameSampling sampling;
+  sampling.frames = 3;
+  const LabelledFrames d = collect_labelled_frames("reacher_easy", 4, 0, 2, 1, 0, 4, nullptr, {}, sampling);
+  std::vector<float> input(static_cast<size_t>(4 * net->input_size())), frame(3 * 64 * 64);
+  net->to_input(d.frames.data(), 4, input.data());
+  dn::nn::Tape tape;
+  const dn::nn::Var f = net->features(tape.constant(net->input_shape(4), input));
+  REQUIRE(f.shape() == dn::nn::Shape{4, 96});
+  for (int64_t i = 0; i < 4; ++i)
+    for (int k = 0; k < 3; ++k) {
+      dn::model::frames_to_model_input(d.frames.data() + (i * 3 + k) * 64 * 64 * 3, 1, 64, frame.data());
+      const dn::nn::Var e = (*net->encoder())(tape.constant(dn::nn::Shape{1, 3, 64, 64}, frame));
+      for (int j = 0; j < 32; ++j)  // a batch of 12 frames against one: other GEMM blockings, equal to rounding
+        CHECK(f.data()[i * 96 + k * 32 + j] == doctest::Approx(e.data()[j]).epsilon(1e-4).scale(1.0));
+    }
+  o.steps = 10;
+  o.eval_every = 5;
+  const RegressResult r = run_regression(o);
+  CHECK(r.embedding_size == 96);
+  CHECK(std::isfinite(r.final_test_mse));
+}
+
+TEST_CASE("regress: a pixel baseline's stack encoder is fine-tuned from its run, on its renders") {
+  const fs::path dir = fs::temp_directory_path() / ("denoise_regress_curl_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  {
+    dn::train::Config c = dn::train::Config::preset("debug");
+    c.set("env.id=reacher_easy");
+    c.apply_model_variant("curl", "debug");
+    dn::train::Trainer t(c, dir.string(), 1);
+    t.run(1001, {});
+    REQUIRE(t.updates() > 0);
+  }
+  const auto agent = dn::train::LoadedAgent::load(dir.string());
+  RegressOptions o = tiny();
+  o.scratch = false;
+  o.encoder_run = dir.string();
+  o.frames = 3;
+  const int S = agent->env_info.obs_height;  // the run's render size (its crops are smaller)
+  const auto tuned = make_regression_net(o, agent.get(), S);
+  CHECK(tuned->encoder() == nullptr);
+  CHECK(tuned->embedding_size() == agent->nets->policy->observation_feature_size());
+  o.scratch = true;
+  const auto scratch = make_regression_net(o, agent.get(), S);
+  dn::analysis::FrameSampling sampling;
+  sampling.frames = 3;
+  sampling.image_size = S;
+  const LabelledFrames d = collect_labelled_frames("reacher_easy", 4, 0, 2, 5, 1, 1, nullptr, {}, sampling);
+  REQUIRE(d.height == S);
+  std::vector<float> input(static_cast<size_t>(4 * tuned->input_size()));
+  tuned->to_input(d.frames.data(), 4, input.data());
+  // the input is the acting side's stack: frames oldest first, channel-major
+  std::vector<uint8_t> stack(static_cast<size_t>(9 * S * S));
+  dn::agent::stack_episode_frames(d.frames.data(), 2, 3, S, S, stack.data());  // sample 0: frames 0..2
+  for (size_t k = 0; k < stack.size(); ++k) REQUIRE(input[k] == static_cast<float>(stack[k]));
+  dn::nn::Tape tape;
+  const dn::nn::Var reference = agent->nets->policy->observation_features(tape.constant(tuned->input_shape(4), input));
+  const dn::nn::Var ours = tuned->features(tape.constant(tuned->input_shape(4), input));
+  const dn::nn::Var random = scratch->features(tape.constant(scratch->input_shape(4), input));
+  REQUIRE(ours.numel() == reference.numel());
+  CHECK(std::memcmp(ours.data(), reference.data(), sizeof(float) * static_cast<size_t>(reference.numel())) == 0);
+  CHECK(std::memcmp(random.data(), reference.data(), sizeof(float) * static_cast<size_t>(reference.numel())) != 0);
+  // the stack depth must be the run's
+  o.frames = 1;
+  CHECK(status_of([&] { make_regression_net(o, agent.get(), S); }) == DN_EINVAL);
+  o.frames = 3;
+  o.scratch = false;
+  o.steps = 6;
+  o.eval_every = 3;
+  o.train_size = 24;
+  o.test_size = 12;
+  o.batch = 8;
+  const RegressResult r = run_regression(o);
+  CHECK(r.fine_tuned);
+  CHECK(r.policies == 2);  // a pixel learner's policy does not join the mix
+  CHECK(r.image_size == S);
+  CHECK(r.embedding_size == agent->nets->policy->observation_feature_size());
+  CHECK(r.encoder_parameters == [&] {
+    int64_t n = 0;
+    for (const auto* p : agent->nets->policy->observation_feature_parameters()) n += p->value.numel();
+    return n;
+  }());
+  CHECK(std::isfinite(r.final_test_mse));
+  std::error_code ec;
+  fs::remove_all(dir, ec);
 }

@@ -31,7 +31,7 @@
   X(dn_plot_params, 24, 24, 0, 0)                             \
   X(dn_bench_nn_params, 40, 40, 0, 0)                         \
   X(dn_bench_train_params, 80, 80, 88, 0)                     \
-  X(dn_regress_params, 128, 128, 0, 0)
+  X(dn_regress_params, 128, 128, 136, 0)
 
 /* X(type, size the pre-0.7 symbol writes, release sizes (0-terminated, up to 3)) */
 #define DECLARE(T, legacy, s0, s1, s2)                                                       \

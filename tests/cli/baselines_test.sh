@@ -1,6 +1,6 @@
 #!/bin/sh
-# The model-free pixel baselines through the CLI, as a user runs them (debug sizes): train, resume, eval and
-# probe on the encoder's features.
+# The model-free pixel baselines through the CLI, as a user runs them (debug sizes): train, resume, eval,
+# probe on the encoder's features, and the joint-position regression on their stack encoders.
 #   baselines_test.sh DENOISE WORKDIR
 set -eu
 denoise=$1
@@ -21,6 +21,15 @@ for model in curl dbc pisac; do
   grep -q '"episodes": 2' "$run.eval.json" || fail "$model: eval json: $(cat "$run.eval.json")"
   "$denoise" probe --run "$run" --episodes 3 --split episodes > "$run.probe.txt" 2>&1 || { cat "$run.probe.txt"; fail "$model: probe"; }
   grep -q "^encoder (6)" "$run.probe.txt" || { cat "$run.probe.txt"; fail "$model: the probe has no encoder row"; }
+  # The joint-position regression fine-tunes its stack encoder (3 frames; 1 is refused).
+  "$denoise" regress --env reacher_easy --label-dims 2 --encoder "$run" --frames 3 --train-size 16 --test-size 8 \
+    --batch 4 --steps 2 --eval-every 2 --json > "$run.regress.json" 2> "$run.regress.err" ||
+    { cat "$run.regress.err"; fail "$model: regress --frames 3"; }
+  grep -q '"fine_tuned": true' "$run.regress.json" && grep -q '"frames": 3' "$run.regress.json" ||
+    fail "$model: regress json: $(cat "$run.regress.json")"
+  if "$denoise" regress --env reacher_easy --label-dims 2 --encoder "$run" --train-size 16 --test-size 8 --batch 4 \
+    --steps 2 > /dev/null 2> "$run.regress1.err"; then fail "$model: regress with single frames was accepted"; fi
+  grep -q "stacks of 3 frames" "$run.regress1.err" || { cat "$run.regress1.err"; fail "$model: unclear regress error"; }
   # A learner does not go with these models.
   if "$denoise" train --model $model --learner sac --preset debug --steps 1000 --out "$work/bad" 2> "$work/bad.log"; then
     fail "$model with --learner sac was accepted"
