@@ -17,14 +17,16 @@ Adam::Adam(std::vector<Parameter*> params, AdamOptions options) : params_(std::m
   }
 }
 
-void Adam::zero_grad() {
-  for (Parameter* p : params_) {
+void zero_grads(std::span<Parameter* const> params) {
+  for (Parameter* p : params) {
     float* g = p->grad.data();
     const int64_t n = p->grad.numel();
 #pragma omp parallel for schedule(static) if (n >= kParallelGrain)
     for (int64_t i = 0; i < n; ++i) g[i] = 0.0f;
   }
 }
+
+void Adam::zero_grad() { zero_grads(params_); }
 
 void Adam::step() {
   ++steps_;

@@ -21,6 +21,9 @@ struct AdamOptions {
   double weight_decay = 0.0;
 };
 
+// Sets every gradient of `params` to 0 (what each optimiser's zero_grad does).
+void zero_grads(std::span<Parameter* const> params);
+
 class Adam {
  public:
   Adam(std::vector<Parameter*> params, AdamOptions options);

@@ -1,5 +1,6 @@
 #include "nn/sgd.h"
 
+#include "nn/adam.h"
 #include "nn/threads.h"
 
 namespace dn::nn {
@@ -11,14 +12,7 @@ Sgd::Sgd(std::vector<Parameter*> params, SgdOptions options) : params_(std::move
   }
 }
 
-void Sgd::zero_grad() {
-  for (Parameter* p : params_) {
-    float* g = p->grad.data();
-    const int64_t n = p->grad.numel();
-#pragma omp parallel for schedule(static) if (n >= kParallelGrain)
-    for (int64_t i = 0; i < n; ++i) g[i] = 0.0f;
-  }
-}
+void Sgd::zero_grad() { zero_grads(params_); }
 
 void Sgd::step() {
   const float lr = static_cast<float>(options_.lr), mu = static_cast<float>(options_.momentum);
