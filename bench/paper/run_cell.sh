@@ -79,6 +79,13 @@ for steps in $steps_list; do
   # No --learner: the model's own (backprop for the world models; CURL and DBC are their learners).
   step train ${DENOISE_TRAIN_LAUNCH:-} "$denoise" train --env "$env_id" --model "$model" ${learner:+--learner "$learner"} --preset "$preset" \
     --steps "$steps" --seed "$seed" --threads "$threads" --out "$run" $sets
+  # A training stopped by a signal (SIGINT, SIGTERM, SIGUSR1) exits 0 with its checkpoint: not finished, so
+  # not measured; a re-run resumes it.
+  reached=$(cat "$run/ckpt/latest" 2> /dev/null || echo 0)
+  if [ "$reached" -lt "$steps" ]; then
+    echo "$run: training stopped at $reached of $steps env steps; run the cell again to resume" >&2
+    exit 3
+  fi
   # Measure the checkpoint of this target (the run may have been extended past it since).
   at=$run
   [ -d "$run/ckpt/$steps" ] && at=$run/ckpt/$steps
