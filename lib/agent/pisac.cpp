@@ -65,12 +65,7 @@ FilterResponseNorm::FilterResponseNorm(int64_t channels, float eps)
 
 Var FilterResponseNorm::operator()(Var x) const {
   nn::Tape& t = *x.tape;
-  const int64_t C = x.shape()[1];
-  const nn::Shape per_channel{1, C, 1, 1};
-  const Var nu2 = nn::mean(nn::mean(nn::square(x), 3, true), 2, true);  // [N, C, 1, 1]
-  const Var normed = x / nn::sqrt(nu2 + eps_);
-  const Var y = normed * nn::reshape(t.param(gamma_), per_channel) + nn::reshape(t.param(beta_), per_channel);
-  return nn::maximum(y, nn::reshape(t.param(tau_), per_channel));
+  return nn::filter_response_norm(x, t.param(gamma_), t.param(beta_), t.param(tau_), eps_);
 }
 
 Var ceb_loss(Var z, Var loc_e, Var loc_b, Var loc_b1, double beta, double smoothing) {

@@ -104,11 +104,7 @@ BatchNormTrain::BatchNormTrain(int64_t features, float eps)
 
 Var BatchNormTrain::operator()(Var x) const {
   Tape& t = *x.tape;
-  const int64_t C = x.shape()[1];
-  const Var mean = nn::mean(x, 0, true);
-  const Var centred = x - mean;
-  const Var var = nn::mean(square(centred), 0, true);
-  return centred / nn::sqrt(var + eps_) * reshape(t.param(gamma_), Shape{1, C}) + reshape(t.param(beta_), Shape{1, C});
+  return batch_norm(x, t.param(gamma_), t.param(beta_), eps_);
 }
 
 ChannelNorm::ChannelNorm(int64_t channels, float eps_)

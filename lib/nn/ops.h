@@ -82,6 +82,15 @@ Var conv_transpose2d(Var x, Var w, Var b, int stride, Activation act = Activatio
 // then gain [C] and bias [C]: torch.nn.functional.layer_norm over channels, as DreamerV3's ChLayerNorm.
 Var channel_norm(Var x, Var gain, Var bias, float eps = 1e-3f);
 
+// Filter response normalisation with a thresholded linear unit (Singh & Krishnan 2020), per plane of
+// x [N, C, H, W]: max(gamma x / sqrt(mean_{H,W} x^2 + eps) + beta, tau), gamma, beta, tau [C]. One node that
+// stores its output and one float per plane (it reads x, which its producer stores, in the backward).
+Var filter_response_norm(Var x, Var gamma, Var beta, Var tau, float eps = 1e-6f);
+
+// BatchNorm in training mode over the rows of x [N, C]: (x - mean) / sqrt(var + eps) gamma + beta with the
+// batch's mean and biased variance per column; one node.
+Var batch_norm(Var x, Var gamma, Var beta, float eps = 1e-3f);
+
 // torch.nn.GRUCell: x [N, I], h [N, H], w_ih [3H, I], w_hh [3H, H], b_ih, b_hh [3H]; gates in order r, z, n,
 // with the reset gate applied after the hidden matmul: n = tanh(W_in x + b_in + r * (W_hn h + b_hn)).
 Var gru_cell(Var x, Var h, Var w_ih, Var w_hh, Var b_ih, Var b_hh);

@@ -2,6 +2,7 @@
 #include <cmath>
 
 #include "gradcheck.h"
+#include "nn/threads.h"
 
 using namespace dn;
 using namespace dn::nn;
@@ -315,4 +316,125 @@ TEST_CASE("channel_norm: LayerNorm over axis 1 by its definition, and gradients"
   auto b6 = random_param(Shape{6}, rng, -0.5, 0.5, "b6");
   check_gradients({h.get(), g6.get(), b6.get()}, [&](Tape& t) { return channel_norm(t.param(*h), t.param(*g6), t.param(*b6)); });
   CHECK_THROWS_AS(channel_norm(t.param(*x), t.param(*g6), t.param(*b6)), dn::Error);
+}
+
+namespace {
+
+// FRN + TLU as the chain of elementwise ops it replaces (PI-SAC's first form).
+Var frn_composite(Var x, Var gamma, Var beta, Var tau, float eps) {
+  const Shape per_channel{1, x.shape()[1], 1, 1};
+  const Var nu2 = mean(mean(square(x), 3, true), 2, true);
+  const Var y = x / sqrt(nu2 + eps) * reshape(gamma, per_channel) + reshape(beta, per_channel);
+  return maximum(y, reshape(tau, per_channel));
+}
+
+Var batch_norm_composite(Var x, Var gamma, Var beta, float eps) {
+  const int64_t C = x.shape()[1];
+  const Var centred = x - mean(x, 0, true);
+  return centred / sqrt(mean(square(centred), 0, true) + eps) * reshape(gamma, Shape{1, C}) + reshape(beta, Shape{1, C});
+}
+
+// Analytic gradients of sum(f * R) for each parameter, R fixed.
+std::vector<Tensor> weighted_grads(const std::vector<Parameter*>& ps, const std::function<Var(Tape&)>& f) {
+  Tape t;
+  const Var y = f(t);
+  Rng rng(5);
+  const Tensor w = dn::nn::test::random_tensor(y.shape(), rng);
+  for (Parameter* p : ps) p->grad.fill(0.0f);
+  t.backward(sum(y * t.constant(w)));
+  std::vector<Tensor> out;
+  for (Parameter* p : ps) out.push_back(p->grad);
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("filter_response_norm: FRN + TLU by its definition, the composite's values and gradients, finite differences") {
+  Rng rng(31);
+  // |x| >= 0.3 and beta, tau near 0: gamma x_hat + beta stays away from tau under the finite differences
+  auto x = random_param(Shape{2, 3, 4, 5}, rng, -2, 2, "x");
+  for (float& v : x->value.span())
+    if (std::abs(v) < 0.3f) v = v < 0 ? -0.3f : 0.3f;
+  auto gamma = random_param(Shape{3}, rng, 0.8, 1.2, "gamma");
+  auto beta = random_param(Shape{3}, rng, -0.02, 0.02, "beta");
+  auto tau = random_param(Shape{3}, rng, -0.02, 0.02, "tau");
+  const float eps = 1e-6f;
+  Tape t;
+  const Var y = filter_response_norm(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*tau), eps);
+  REQUIRE(y.shape() == x->value.shape());
+  double worst = 0;
+  int cut = 0;
+  for (int64_t plane = 0; plane < 6; ++plane) {
+    const int64_t c = plane % 3;
+    double nu2 = 0;
+    for (int64_t i = 0; i < 20; ++i) nu2 += std::pow(x->value[plane * 20 + i], 2) / 20.0;
+    for (int64_t i = 0; i < 20; ++i) {
+      const double v = gamma->value[c] * x->value[plane * 20 + i] / std::sqrt(nu2 + eps) + beta->value[c];
+      cut += v < tau->value[c];
+      worst = std::max(worst, std::abs(std::max(v, static_cast<double>(tau->value[c])) - y.data()[plane * 20 + i]));
+    }
+  }
+  CHECK(worst < 1e-6);
+  CHECK(cut > 10);  // the TLU cuts about half
+  const Var composite = frn_composite(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*tau), eps);
+  for (int64_t i = 0; i < y.numel(); ++i) CHECK(y.data()[i] == doctest::Approx(composite.data()[i]).epsilon(1e-6));
+  const std::vector<Parameter*> ps{x.get(), gamma.get(), beta.get(), tau.get()};
+  const auto fused = weighted_grads(ps, [&](Tape& t) { return filter_response_norm(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*tau), eps); });
+  const auto chain = weighted_grads(ps, [&](Tape& t) { return frn_composite(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*tau), eps); });
+  for (size_t k = 0; k < ps.size(); ++k)
+    for (int64_t i = 0; i < ps[k]->value.numel(); ++i)
+      CHECK(fused[k][i] == doctest::Approx(chain[k][i]).epsilon(1e-5).scale(1.0));
+  check_gradients(ps, [&](Tape& t) { return filter_response_norm(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*tau), eps); });
+  // A gradient added to one already there (x feeds two consumers) and inputs that need none.
+  check_gradients({x.get()}, [&](Tape& t) {
+    const Var px = t.param(*x);
+    return filter_response_norm(px, t.constant(gamma->value), t.constant(beta->value), t.constant(tau->value), eps) + px * 0.5f;
+  });
+  CHECK_THROWS_AS(filter_response_norm(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*x), eps), dn::Error);
+}
+
+TEST_CASE("filter_response_norm: the same bits on 1 and 2 threads (planes split over threads)") {
+  Rng rng(37);
+  auto x = random_param(Shape{4, 8, 96, 96}, rng, -2, 2, "x");  // above the parallel grain
+  auto gamma = random_param(Shape{8}, rng, 0.5, 1.5, "gamma");
+  auto beta = random_param(Shape{8}, rng, -0.5, 0.5, "beta");
+  auto tau = random_param(Shape{8}, rng, -0.5, 0.5, "tau");
+  std::vector<std::vector<float>> runs;
+  for (int threads : {1, 2}) {
+    set_num_threads(threads);
+    const std::vector<Parameter*> ps{x.get(), gamma.get(), beta.get(), tau.get()};
+    Tape t;
+    const Var y = filter_response_norm(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*tau));
+    std::vector<float> r(y.data(), y.data() + y.numel());
+    for (const Tensor& g : weighted_grads(ps, [&](Tape& t) { return filter_response_norm(t.param(*x), t.param(*gamma), t.param(*beta), t.param(*tau)); }))
+      r.insert(r.end(), g.data(), g.data() + g.numel());
+    runs.push_back(std::move(r));
+  }
+  set_num_threads(1);
+  CHECK(runs[0] == runs[1]);
+}
+
+TEST_CASE("batch_norm: the composite's values and gradients, finite differences") {
+  Rng rng(41);
+  auto x = random_param(Shape{6, 4}, rng, -2, 2, "x");
+  auto gamma = random_param(Shape{4}, rng, 0.5, 1.5, "gamma");
+  auto beta = random_param(Shape{4}, rng, -0.5, 0.5, "beta");
+  const float eps = 1e-3f;
+  Tape t;
+  const Var y = batch_norm(t.param(*x), t.param(*gamma), t.param(*beta), eps);
+  const Var composite = batch_norm_composite(t.param(*x), t.param(*gamma), t.param(*beta), eps);
+  REQUIRE(y.shape() == x->value.shape());
+  for (int64_t i = 0; i < y.numel(); ++i) CHECK(y.data()[i] == doctest::Approx(composite.data()[i]).epsilon(1e-5));
+  const std::vector<Parameter*> ps{x.get(), gamma.get(), beta.get()};
+  const auto fused = weighted_grads(ps, [&](Tape& t) { return batch_norm(t.param(*x), t.param(*gamma), t.param(*beta), eps); });
+  const auto chain = weighted_grads(ps, [&](Tape& t) { return batch_norm_composite(t.param(*x), t.param(*gamma), t.param(*beta), eps); });
+  for (size_t k = 0; k < ps.size(); ++k)
+    for (int64_t i = 0; i < ps[k]->value.numel(); ++i)
+      CHECK(fused[k][i] == doctest::Approx(chain[k][i]).epsilon(1e-4).scale(1e-3));
+  check_gradients(ps, [&](Tape& t) { return batch_norm(t.param(*x), t.param(*gamma), t.param(*beta), eps); });
+  check_gradients({x.get()}, [&](Tape& t) {
+    const Var px = t.param(*x);
+    return batch_norm(px, t.constant(gamma->value), t.constant(beta->value), eps) * px;
+  });
+  CHECK_THROWS_AS(batch_norm(t.param(*x), t.param(*beta), t.param(*x), eps), dn::Error);
 }
