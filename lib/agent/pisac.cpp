@@ -110,8 +110,8 @@ class Pisac::Encoder : public nn::Module {
     register_module("ln", *ln_);
   }
   Var operator()(Var pixels) const {
-    Var x = pixels * (1.0f / 255.0f);
-    for (size_t l = 0; l < convs_.size(); ++l) x = (*norms_[l])((*convs_[l])(x));
+    Var x = pixels;  // x / 255 inside the first conv's im2col
+    for (size_t l = 0; l < convs_.size(); ++l) x = (*norms_[l])((*convs_[l])(x, nn::Activation::none, l == 0 ? 1.0f / 255.0f : 1.0f));
     return (*ln_)((*fc_)(nn::reshape(x, nn::Shape{x.shape()[0], x.numel() / x.shape()[0]})));
   }
 

@@ -57,8 +57,9 @@ int64_t PixelConvTrunk::output_side(int64_t side, int64_t layers) {
 }
 
 Var PixelConvTrunk::operator()(Var pixels) const {
-  Var x = pixels * (1.0f / 255.0f);
-  for (const auto& conv : convs_) x = (*conv)(x, nn::Activation::relu);
+  // x / 255 inside the first conv's im2col: the scaled stacks are never stored
+  Var x = pixels;
+  for (size_t l = 0; l < convs_.size(); ++l) x = (*convs_[l])(x, nn::Activation::relu, l == 0 ? 1.0f / 255.0f : 1.0f);
   return nn::reshape(x, nn::Shape{x.shape()[0], x.numel() / x.shape()[0]});
 }
 

@@ -63,9 +63,9 @@ Conv2d::Conv2d(int64_t in_channels, int64_t out_channels, int64_t kernel, int st
   uniform_fill(bias.value, bound, rng);
 }
 
-Var Conv2d::operator()(Var x, Activation act) const {
+Var Conv2d::operator()(Var x, Activation act, float input_scale) const {
   Tape& t = *x.tape;
-  return conv2d(x, t.param(weight), t.param(bias), stride, act);
+  return conv2d(x, t.param(weight), t.param(bias), stride, act, input_scale);
 }
 
 // PyTorch takes fan_in of a transposed conv from weight dim 1: out_channels * k * k.

@@ -48,7 +48,7 @@ class Linear : public Module {
 class Conv2d : public Module {
  public:
   Conv2d(int64_t in_channels, int64_t out_channels, int64_t kernel, int stride, Rng& rng);
-  Var operator()(Var x, Activation act = Activation::none) const;
+  Var operator()(Var x, Activation act = Activation::none, float input_scale = 1.0f) const;  // see nn::conv2d
   Parameter& weight;  // [out, in, k, k]
   Parameter& bias;
   int stride;

@@ -72,8 +72,10 @@ enum class Activation { none, relu, elu };
 Var matmul(Var a, Var b);
 Var linear(Var x, Var w, Var b, Activation act = Activation::none);
 
-// x [N, C, H, W], w [O, C, kh, kw], b [O] or Var{}: VALID padding, output (H - kh) / stride + 1.
-Var conv2d(Var x, Var w, Var b, int stride, Activation act = Activation::none);
+// x [N, C, H, W], w [O, C, kh, kw], b [O] or Var{}: VALID padding, output (H - kh) / stride + 1. The input is
+// read as x * input_scale (pixels / 255 without storing the scaled frames; the same float products, so
+// the same output as conv2d(x * input_scale, ...)).
+Var conv2d(Var x, Var w, Var b, int stride, Activation act = Activation::none, float input_scale = 1.0f);
 // x [N, Cin, H, W], w [Cin, Cout, kh, kw] (PyTorch layout), b [Cout] or Var{}: padding 0, output_padding 0,
 // output (H - 1) * stride + kh.
 Var conv_transpose2d(Var x, Var w, Var b, int stride, Activation act = Activation::none);

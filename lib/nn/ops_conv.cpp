@@ -98,8 +98,10 @@ float* thread_scratch(int slot, int64_t count) {
   return b.data.get();
 }
 
-// Writes frame columns into cols[:, 0:patches] of a matrix with leading dimension ld.
-void im2col(const Geometry& g, const float* image, float* cols, int64_t ld) {
+// Writes frame columns into cols[:, 0:patches] of a matrix with leading dimension ld, of the image's
+// values times `scale` (conv2d's input_scale: the same float product a scaling node would store; times 1
+// is exact).
+void im2col(const Geometry& g, const float* image, float* cols, int64_t ld, float scale = 1.0f) {
   const Phases ph(g);
   const float* phases = image;
   if (g.stride > 1) {
@@ -108,9 +110,14 @@ void im2col(const Geometry& g, const float* image, float* cols, int64_t ld) {
       for (int64_t r = 0; r < g.stride; ++r) {
         const float* src = image + row * g.iw + r;
         float* dst = split + ph.offset[r] + row * ph.width[r];
-        for (int64_t j = 0; j < ph.width[r]; ++j) dst[j] = src[j * g.stride];
+        for (int64_t j = 0; j < ph.width[r]; ++j) dst[j] = src[j * g.stride] * scale;
       }
     phases = split;
+    scale = 1.0f;
+  } else if (scale != 1.0f) {
+    float* scaled = thread_scratch(3, g.image_size());
+    for (int64_t i = 0; i < g.image_size(); ++i) scaled[i] = image[i] * scale;
+    phases = scaled;
   }
   for (int64_t c = 0; c < g.channels; ++c)
     for (int64_t ki = 0; ki < g.kh; ++ki)
@@ -160,7 +167,7 @@ int64_t chunk_frames(const Geometry& g) {
 
 float activate(float v, bool relu) { return relu && v < 0.0f ? 0.0f : v; }
 
-// Node layout shared by both ops: inputs x, w[, b]; ints = {stride, relu}.
+// Node layout shared by both ops: inputs x, w[, b]; ints = {stride, relu}; floats[0] = conv2d's input scale.
 struct ConvNode {
   const float *x, *w, *b, *y, *gy;
   float *gx, *gw, *gb;
@@ -189,14 +196,16 @@ Geometry conv_geometry(const Shape& x, const Shape& w, int64_t stride) {
 }
 
 void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
-                    float* y) {
+                    float scale, float* y) {
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
 #pragma omp parallel for schedule(static)
   for (int64_t c = 0; c < chunks; ++c) {
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* cols = thread_scratch(0, K * ld);
-    float* res = thread_scratch(1, out_ch * ld);
-    for (int64_t f = 0; f < nf; ++f) im2col(g, x + (f0 + f) * g.image_size(), cols + f * P, ld);
+    // one frame (the 3x3 convs of 84-pixel stacks): [O, P] is the output's own layout, so the GEMM writes
+    // it in place and the bias and activation follow there
+    float* res = nf == 1 ? y + f0 * out_ch * P : thread_scratch(1, out_ch * ld);
+    for (int64_t f = 0; f < nf; ++f) im2col(g, x + (f0 + f) * g.image_size(), cols + f * P, ld, scale);
     gemm(false, false, out_ch, ld, K, 1.0f, w, K, cols, ld, 0.0f, res, ld);
     for (int64_t f = 0; f < nf; ++f)
       for (int64_t o = 0; o < out_ch; ++o) {
@@ -214,6 +223,7 @@ void conv2d_backward(Tape& t, int32_t id) {
   const Geometry g = conv_geometry(t.node(t.input(n, 0)).shape, t.node(t.input(n, 1)).shape, n.ints[0]);
   const int64_t O = n.shape[1], P = g.patches(), K = g.rows();
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk;
+  const float scale = n.floats[0];
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * O * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(threads * O) : nullptr;
@@ -221,24 +231,37 @@ void conv2d_backward(Tape& t, int32_t id) {
   for (int64_t ci = 0; ci < chunks; ++ci) {
     const int tid = thread_id();
     const int64_t f0 = ci * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
-    float* gres = thread_scratch(1, O * ld);
-    for (int64_t f = 0; f < nf; ++f)
-      for (int64_t o = 0; o < O; ++o) {
-        const int64_t at = ((f0 + f) * O + o) * P;
-        float* dst = gres + o * ld + f * P;
-        for (int64_t p = 0; p < P; ++p) dst[p] = !c.relu || c.y[at + p] > 0.0f ? c.gy[at + p] : 0.0f;
-      }
+    // one frame without a ReLU: the output gradient [O, P] is the GEMMs' operand as it stands
+    const float* gres = c.gy + f0 * O * P;
+    if (nf > 1 || c.relu) {
+      float* masked = thread_scratch(1, O * ld);
+      for (int64_t f = 0; f < nf; ++f)
+        for (int64_t o = 0; o < O; ++o) {
+          const int64_t at = ((f0 + f) * O + o) * P;
+          float* dst = masked + o * ld + f * P;
+          for (int64_t p = 0; p < P; ++p) dst[p] = !c.relu || c.y[at + p] > 0.0f ? c.gy[at + p] : 0.0f;
+        }
+      gres = masked;
+    }
     const CMap G(gres, O, ld);
     if (gb_part) Eigen::Map<Eigen::VectorXf>(gb_part + tid * O, O) += G.rowwise().sum();
     float* cols = thread_scratch(0, K * ld);
     if (gw_part) {
-      for (int64_t f = 0; f < nf; ++f) im2col(g, c.x + (f0 + f) * g.image_size(), cols + f * P, ld);
+      for (int64_t f = 0; f < nf; ++f) im2col(g, c.x + (f0 + f) * g.image_size(), cols + f * P, ld, scale);
       gemm(false, true, O, K, ld, 1.0f, gres, ld, cols, ld, 1.0f, gw_part + tid * O * K, K);
     }
     if (c.gx) {
       gemm(true, false, K, ld, O, 1.0f, c.w, K, gres, ld, 0.0f, cols, ld);
       for (int64_t f = 0; f < nf; ++f) {
         float* gx = c.gx + (f0 + f) * g.image_size();
+        if (scale != 1.0f) {
+          // the gradient of the scaled image, then times the scale into x's (as a scaling node's backward)
+          float* gi = thread_scratch(2, g.image_size());
+          std::memset(gi, 0, static_cast<size_t>(g.image_size()) * sizeof(float));
+          col2im(g, cols + f * P, ld, gi);
+          for (int64_t i = 0; i < g.image_size(); ++i) gx[i] = (c.gx_fresh ? 0.0f : gx[i]) + gi[i] * scale;
+          continue;
+        }
         if (c.gx_fresh) std::memset(gx, 0, static_cast<size_t>(g.image_size()) * sizeof(float));  // in cache, per thread
         col2im(g, cols + f * P, ld, gx);
       }
@@ -362,14 +385,15 @@ void check_conv_args(Var x, Var w, Var b, int stride, int64_t bias_size, const c
 
 }  // namespace
 
-Var conv2d(Var x, Var w, Var b, int stride, Activation act) {
+Var conv2d(Var x, Var w, Var b, int stride, Activation act, float input_scale) {
   check_conv_args(x, w, b, stride, w.shape()[0], "conv2d");
   const Shape &xs = x.shape(), &ws = w.shape();
   if (xs[1] != ws[1] || xs[2] < ws[2] || xs[3] < ws[3])
     fail(DN_EINVAL, "conv2d: input " + xs.str() + " does not fit weight " + ws.str());
   const Geometry g = conv_geometry(xs, ws, stride);
   const Var y = record_conv(x, w, b, Shape{xs[0], ws[0], g.ph, g.pw}, &conv2d_backward, stride, act);
-  conv2d_forward(g, ws[0], x.data(), w.data(), b.valid() ? b.data() : nullptr, act == Activation::relu,
+  x.tape->node(y.id).floats[0] = input_scale;
+  conv2d_forward(g, ws[0], x.data(), w.data(), b.valid() ? b.data() : nullptr, act == Activation::relu, input_scale,
                  x.tape->node(y.id).value);
   return y;
 }

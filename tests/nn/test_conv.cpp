@@ -198,6 +198,46 @@ TEST_CASE("conv2d on 1 and 2 threads at two output sizes: values, gradients, acc
   }
 }
 
+// input_scale (pixels / 255 read inside im2col) gives the bits of a conv of the scaled input: values and
+// every gradient, strides 1 and 2, with and without ReLU, chunks of one frame (the GEMM writes the output
+// in place; without ReLU its gradient is the backward GEMMs' operand) and of several; finite differences.
+TEST_CASE("conv2d input_scale: the same bits as a conv of the scaled input, and gradients") {
+  Rng rng(35);
+  for (const int threads : {1, 2})
+    for (const int64_t size : {7, 60})  // 60: one frame per chunk at stride 1 and 2; 7: all frames in one
+      for (const int stride : {1, 2})
+        for (const Activation act : {Activation::none, Activation::relu}) {
+          set_num_threads(threads);
+          CAPTURE(threads);
+          CAPTURE(size);
+          CAPTURE(stride);
+          auto x = random_param(Shape{3, 9, size, size}, rng, 0, 255, "x");
+          auto w = random_param(Shape{8, 9, 3, 3}, rng, -0.5, 0.5, "w");
+          auto b = random_param(Shape{8}, rng, -0.5, 0.5, "b");
+          const std::vector<Parameter*> all{x.get(), w.get(), b.get()};
+          const float scale = 1.0f / 255.0f;
+          const auto fused = gradients(all, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), t.param(*b), stride, act, scale); });
+          const auto plain = gradients(all, [&](Tape& t) { return conv2d(t.param(*x) * scale, t.param(*w), t.param(*b), stride, act); });
+          CHECK(fused == plain);
+          Tape t;
+          const Var a = conv2d(t.param(*x), t.param(*w), t.param(*b), stride, act, scale);
+          const Var c = conv2d(t.param(*x) * scale, t.param(*w), t.param(*b), stride, act);
+          CHECK(std::memcmp(a.data(), c.data(), static_cast<size_t>(a.numel()) * sizeof(float)) == 0);
+        }
+  set_num_threads(1);
+  auto x = random_param(Shape{2, 2, 7, 7}, rng, -1, 1, "x");
+  auto w = random_param(Shape{3, 2, 3, 3}, rng, -0.5, 0.5, "w");
+  auto b = random_param(Shape{3}, rng, -0.5, 0.5, "b");
+  for (const int stride : {1, 2}) {
+    check_gradients({x.get(), w.get(), b.get()}, [&](Tape& t) { return conv2d(t.param(*x), t.param(*w), t.param(*b), stride, Activation::none, 0.5f); });
+    // the input's gradient added to one already there
+    check_gradients({x.get()}, [&](Tape& t) {
+      const Var px = t.param(*x);
+      return sum(conv2d(px, t.param(*w), t.param(*b), stride, Activation::none, 3.0f)) + sum(px * px);
+    });
+  }
+}
+
 // A batch of several frame chunks (36x36 inputs: 11 frames per im2col chunk, 7 chunks) gets the gradients
 // of its two halves together, on 1 and 2 threads (per-thread weight-gradient partials summed in order).
 TEST_CASE("conv2d gradients of a long batch equal the sums over its parts") {
