@@ -101,6 +101,8 @@ void frn_backward(Tape& t, int32_t id) {
     const float* gp = g + plane * P;
     const float dp = d[plane], ga = gamma[c], be = beta[c], ta = tau[c];
     double s = 0.0, sb = 0.0, st = 0.0;
+    // vectorised sums: their order depends on the build only, never on the threads
+#pragma omp simd reduction(+ : s, sb, st)
     for (int64_t i = 0; i < P; ++i) {
       const float xh = xp[i] / dp;
       const float y = xh * ga + be;
@@ -244,6 +246,7 @@ Var filter_response_norm(Var x, Var gamma, Var beta, Var tau, float eps) {
     const int64_t c = plane % C;
     const float* xp = xv + plane * P;
     double s = 0.0;
+#pragma omp simd reduction(+ : s)
     for (int64_t i = 0; i < P; ++i) s += static_cast<double>(xp[i]) * xp[i];
     const float nu2 = static_cast<float>(s / static_cast<double>(P));
     const float dp = std::sqrt(nu2 + eps);
