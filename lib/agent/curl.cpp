@@ -43,13 +43,18 @@ model::Metrics Curl::update(nn::Tape& tape, const PolicyBatch& batch, Rng& rng) 
   tape.clear();
   critic_step(tape, crops(tape, 0), crops(tape, 2), batch, a, rng, m);
   tape.clear();
-  actor_step(actor_step_due(k), tape, crops(tape, 0), a, rng, m);
+  // The actor step's conv forward of the anchors also serves the contrastive loss below (on the same
+  // tape): the encoder has not stepped since.
+  Var anchors;
+  actor_step(actor_step_due(k), tape, crops(tape, 0), a, rng, m, &anchors);
   m.push_back({"policy/alpha", a});
   if (target_step_due(k)) update_targets();
 
   // Contrastive: anchors through the critic encoder, positives through the key (target) encoder.
-  tape.clear();
-  const Var anchors = critic_features(crops(tape, 0), false);
+  if (!anchors.valid()) {
+    tape.clear();
+    anchors = critic_features(crops(tape, 0), false);
+  }
   const Var keys = tape.detach(target_features(crops(tape, 1)));
   const Var loss = bilinear_info_nce(anchors, tape.param(*w_), keys);
   encoder_opt_->zero_grad();

@@ -232,18 +232,27 @@ void PixelSac::critic_step(nn::Tape& tape, Var obs, Var next_obs, const PolicyBa
   m.push_back({"grad_norm/critic", std::sqrt(sq)});
 }
 
-void PixelSac::actor_step(bool due, nn::Tape& tape, Var obs, float alpha, Rng& rng, model::Metrics& m) {
+void PixelSac::actor_step(bool due, nn::Tape& tape, Var obs, float alpha, Rng& rng, model::Metrics& m,
+                          Var* critic_features) {
   if (!due) {
     for (const char* name : {"policy/actor_loss", "policy/alpha_loss", "policy/log_prob", "grad_norm/actor"}) m.push_back({name, 0.0});
     return;
   }
-  // One forward of the (just-updated) conv serves both heads: the actor's and, detached, the critic's.
-  const Var conv = tape.detach((*conv_)(obs));
+  // One forward of the (just-updated) conv serves both heads: the actor's and, detached, the critic's
+  // (and the caller's later loss through critic_features).
+  const Var conv_live = (*conv_)(obs);
+  const Var conv = tape.detach(conv_live);
   const model::Gaussian pi = actor_->distribution((*actor_head_)(conv));
   const Var u = nn::normal_rsample(pi.mean, pi.std, rng);
   const Var log_pi = nn::tanh_normal_log_prob_sum(u, pi.mean, pi.std);
   const Var a = nn::tanh(u);
-  const Var f = tape.detach((*critic_head_)(conv));
+  Var f;
+  if (critic_features) {
+    *critic_features = (*critic_head_)(conv_live);
+    f = tape.detach(*critic_features);
+  } else {
+    f = tape.detach((*critic_head_)(conv));
+  }
   Var loss;
   {
     const std::vector<nn::Parameter*> q = parameters_of({q1_.get(), q2_.get()});

@@ -101,8 +101,13 @@ class PixelSac : public PolicyLearner {
   // update, before any step.
   void critic_step(nn::Tape& tape, nn::Var obs, nn::Var next_obs, const PolicyBatch& batch, float alpha, Rng& rng,
                    model::Metrics& metrics);
-  // Without `due` only its metrics, zero (every update reports the same names in the same order).
-  void actor_step(bool due, nn::Tape& tape, nn::Var obs, float alpha, Rng& rng, model::Metrics& metrics);
+  // Without `due` only its metrics, zero (every update reports the same names in the same order). With
+  // `critic_features` (and `due`) it is set to the critic features of obs on this step's conv forward,
+  // with their gradient path (the actor's losses reach neither), for a later loss on the same tape: the
+  // same values as critic_features(obs, false) until the encoder's next optimiser step, one conv forward
+  // fewer (CURL's contrastive step).
+  void actor_step(bool due, nn::Tape& tape, nn::Var obs, float alpha, Rng& rng, model::Metrics& metrics,
+                  nn::Var* critic_features = nullptr);
   void update_targets();
   float alpha() const;
   void check_batch(const PolicyBatch& batch, const char* method) const;
