@@ -100,14 +100,15 @@ void frn_backward(Tape& t, int32_t id) {
     const float* xp = x + plane * P;
     const float* gp = g + plane * P;
     const float dp = d[plane], ga = gamma[c], be = beta[c], ta = tau[c];
-    double s = 0.0, sb = 0.0, st = 0.0;
-    // vectorised sums: their order depends on the build only, never on the threads
+    // vectorised float sums (lane partials of P / 8 terms); their order depends on the build only, never
+    // on the threads
+    float s = 0.0f, sb = 0.0f, st = 0.0f;
 #pragma omp simd reduction(+ : s, sb, st)
     for (int64_t i = 0; i < P; ++i) {
       const float xh = xp[i] / dp;
       const float y = xh * ga + be;
       const float gy = y >= ta ? gp[i] : 0.0f;
-      s += static_cast<double>(gy * xh);
+      s += gy * xh;
       sb += gy;
       st += gp[i] - gy;
     }
@@ -117,7 +118,7 @@ void frn_backward(Tape& t, int32_t id) {
       part[plane * 3 + 2] = st;
     }
     if (!gx) continue;
-    const float k = ga * static_cast<float>(s / static_cast<double>(P));
+    const float k = ga * (s / static_cast<float>(P));
     float* dx = gx + plane * P;
     for (int64_t i = 0; i < P; ++i) {
       const float xh = xp[i] / dp;
