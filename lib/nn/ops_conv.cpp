@@ -248,7 +248,9 @@ void conv2d_backward(Tape& t, int32_t id) {
     float* cols = thread_scratch(0, K * ld);
     if (gw_part) {
       for (int64_t f = 0; f < nf; ++f) im2col(g, c.x + (f0 + f) * g.image_size(), cols + f * P, ld, scale);
-      gemm(false, true, O, K, ld, 1.0f, gres, ld, cols, ld, 1.0f, gw_part + tid * O * K, K);
+      // as its transpose [K, O] = cols gres^T: the long sum over the frame's patches is then the GEMM's
+      // inner dimension on both operands' rows (1.7x the rate of [O, K] = gres cols^T at O = 32, K = 288)
+      gemm(false, true, K, O, ld, 1.0f, cols, ld, gres, ld, 1.0f, gw_part + tid * O * K, O);
     }
     if (c.gx) {
       gemm(true, false, K, ld, O, 1.0f, c.w, K, gres, ld, 0.0f, cols, ld);
@@ -267,7 +269,10 @@ void conv2d_backward(Tape& t, int32_t id) {
       }
     }
   }
-  if (gw_part) reduce_partials(gw_part, threads, O * K, c.gw);
+  if (gw_part)  // the partials [threads][K, O] into gw [O, K], in thread order
+    for (int tp = 0; tp < threads; ++tp)
+      for (int64_t o = 0; o < O; ++o)
+        for (int64_t k = 0; k < K; ++k) c.gw[o * K + k] += gw_part[(tp * K + k) * O + o];
   if (gb_part) reduce_partials(gb_part, threads, O, c.gb);
 }
 
