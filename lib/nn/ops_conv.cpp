@@ -185,8 +185,8 @@ ConvNode unpack(Tape& t, int32_t id) {
 }
 
 // Sums per-thread partials [threads][count] into dst in thread order.
-void reduce_partials(const float* partials, int threads, int64_t count, float* dst) {
-  for (int t = 0; t < threads; ++t)
+void reduce_partials(const float* partials, int64_t threads, int64_t count, float* dst) {
+  for (int64_t t = 0; t < threads; ++t)
     for (int64_t i = 0; i < count; ++i) dst[i] += partials[t * count + i];
 }
 
@@ -198,7 +198,9 @@ Geometry conv_geometry(const Shape& x, const Shape& w, int64_t stride) {
 void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const float* w, const float* b, bool relu,
                     float scale, float* y) {
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
-#pragma omp parallel for schedule(static)
+  // chunks handed out dynamically: each frame's output is its own, whichever thread computes it, and a
+  // thread the machine's other work preempts holds up only its current chunk
+#pragma omp parallel for schedule(dynamic, 1)
   for (int64_t c = 0; c < chunks; ++c) {
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     float* cols = thread_scratch(0, K * ld);
@@ -224,12 +226,17 @@ void conv2d_backward(Tape& t, int32_t id) {
   const int64_t O = n.shape[1], P = g.patches(), K = g.rows();
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk;
   const float scale = n.floats[0];
-  const int threads = max_threads();
-  float* gw_part = c.gw ? t.scratch(threads * O * K) : nullptr;
-  float* gb_part = c.gb ? t.scratch(threads * O) : nullptr;
-#pragma omp parallel for schedule(static)
-  for (int64_t ci = 0; ci < chunks; ++ci) {
-    const int tid = thread_id();
+  // Weight and bias gradients summed per slot: slot s owns the chunks [s * chunks / S, (s + 1) * chunks / S)
+  // and sums them in order; the slots (4 per thread) go to the threads dynamically (a thread the machine's
+  // other work preempts holds up only its current slot) and are combined in slot order afterwards, so the
+  // bits depend on the thread count alone, not on which thread ran which slot.
+  const int64_t slots = std::min<int64_t>(chunks, 4 * max_threads());
+  float* gw_part = c.gw ? t.scratch(slots * O * K) : nullptr;
+  float* gb_part = c.gb ? t.scratch(slots * O) : nullptr;
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int64_t slot = 0; slot < slots; ++slot)
+  for (int64_t ci = slot * chunks / slots; ci < (slot + 1) * chunks / slots; ++ci) {
+    const int64_t tid = slot;
     const int64_t f0 = ci * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
     // one frame without a ReLU: the output gradient [O, P] is the GEMMs' operand as it stands
     const float* gres = c.gy + f0 * O * P;
@@ -269,11 +276,11 @@ void conv2d_backward(Tape& t, int32_t id) {
       }
     }
   }
-  if (gw_part)  // the partials [threads][K, O] into gw [O, K], in thread order
-    for (int tp = 0; tp < threads; ++tp)
+  if (gw_part)  // the partials [slots][K, O] into gw [O, K], in slot order
+    for (int64_t tp = 0; tp < slots; ++tp)
       for (int64_t o = 0; o < O; ++o)
         for (int64_t k = 0; k < K; ++k) c.gw[o * K + k] += gw_part[(tp * K + k) * O + o];
-  if (gb_part) reduce_partials(gb_part, threads, O, c.gb);
+  if (gb_part) reduce_partials(gb_part, slots, O, c.gb);
 }
 
 // ---- conv_transpose2d: image = output y [Cout, OH, OW]; columns [Cout*k*k, H*W]; weights [Cin, Cout*k*k] ----
