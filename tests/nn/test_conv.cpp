@@ -273,6 +273,36 @@ TEST_CASE("conv2d gradients of a long batch equal the sums over its parts") {
   }
 }
 
+// The chunks go to the threads dynamically and the weight gradients are summed per slot (fixed chunk
+// ranges) and combined in slot order: repeated runs on 2 threads give the same bits, with one-frame chunks
+// (40x40 inputs, 3x3 kernels, 16 channels: 40 chunks, several per slot).
+TEST_CASE("conv2d on 2 threads: the same bits on every run with many chunks per slot") {
+  set_num_threads(2);
+  Rng rng(33);
+  auto x = random_param(Shape{40, 16, 40, 40}, rng, -1, 1, "x");
+  auto w = random_param(Shape{16, 16, 3, 3}, rng, -0.5, 0.5, "w");
+  auto b = random_param(Shape{16}, rng, -0.5, 0.5, "b");
+  const Tensor weights = random_tensor(Shape{40, 16, 38, 38}, rng);
+  const auto run = [&] {
+    w->grad.fill(0.0f);
+    b->grad.fill(0.0f);
+    x->grad.fill(0.0f);
+    Tape t;
+    const Var y = conv2d(t.param(*x), t.param(*w), t.param(*b), 1, Activation::relu);
+    t.backward(sum(y * t.constant(weights)));
+    std::vector<float> out(y.data(), y.data() + y.numel());
+    for (const Parameter* p : {w.get(), b.get(), x.get()}) out.insert(out.end(), p->grad.span().begin(), p->grad.span().end());
+    return out;
+  };
+  const std::vector<float> first = run();
+  for (int r = 0; r < 4; ++r) {
+    const std::vector<float> again = run();
+    REQUIRE(again.size() == first.size());
+    CHECK(std::memcmp(again.data(), first.data(), first.size() * sizeof(float)) == 0);
+  }
+  set_num_threads(1);
+}
+
 TEST_CASE("conv_transpose2d gradients with stride, bias and fused ReLU") {
   Rng rng(4);
   auto x = random_param(Shape{2, 3, 3, 3}, rng, -1, 1, "x");
