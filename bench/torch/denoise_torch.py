@@ -206,11 +206,11 @@ class Decoder(nn.Module):
         return self.deconvs[-1](h)
 
 
-def mlp(inp, hidden, out):
-    """denoise's nn::MLP: Linear layers named 0, 2, 4, ... with ELU between them."""
+def mlp(inp, hidden, out, activation='elu'):
+    """denoise's nn::MLP: Linear layers named 0, 2, 4, ... with the activation ('elu' or 'relu') between them."""
     layers, width = [], inp
     for h in hidden:
-        layers += [nn.Linear(width, h), nn.ELU()]
+        layers += [nn.Linear(width, h), nn.ReLU() if activation == 'relu' else nn.ELU()]
         width = h
     layers.append(nn.Linear(width, out))
     return nn.Sequential(*layers)

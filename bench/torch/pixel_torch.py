@@ -97,12 +97,7 @@ class FastNoise(dt.FastNoise):
 
 def mlp(inp, hidden, out):
     """denoise's nn::MLP with ReLU: Linear layers named 0, 2, 4, ..."""
-    layers, width = [], inp
-    for h in hidden:
-        layers += [nn.Linear(width, h), nn.ReLU()]
-        width = h
-    layers.append(nn.Linear(width, out))
-    return nn.Sequential(*layers)
+    return dt.mlp(inp, hidden, out, 'relu')
 
 
 def q_value(q, features, action):

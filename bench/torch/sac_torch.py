@@ -51,14 +51,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import denoise_torch as dt  # noqa: E402  (Rng, safetensors, WorldModel, tanh_normal_log_prob_sum)
 
 
-def mlp(inp, hidden, out, activation):
-    """denoise's nn::MLP: Linear layers named 0, 2, 4, ... with the activation between them."""
-    layers, width = [], inp
-    for h in hidden:
-        layers += [nn.Linear(width, h), nn.ReLU() if activation == 'relu' else nn.ELU()]
-        width = h
-    layers.append(nn.Linear(width, out))
-    return nn.Sequential(*layers)
+mlp = dt.mlp  # denoise's nn::MLP
 
 
 class Actor(nn.Module):
