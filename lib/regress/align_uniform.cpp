@@ -179,32 +179,24 @@ PretrainResult run_pretrain(const PretrainOptions& o, const PretrainProgressFn& 
   nn::Tape tape;
   tape.set_release_grads(true);
   Rng batch_rng(derive_seed(o.seed, kBatchStream));
-  std::vector<int64_t> order(static_cast<size_t>(frames.count));
-  for (int64_t i = 0; i < frames.count; ++i) order[static_cast<size_t>(i)] = i;
-  size_t position = order.size();  // reshuffle before the first batch
+  EpochBatches batches(frames.count);
   const int S = frames.height, B = o.batch;
   const int64_t view_floats = int64_t{3} * S * S, frame_bytes = view_floats;
   std::vector<float> views[2] = {std::vector<float>(static_cast<size_t>(B * view_floats)),
                                  std::vector<float>(static_cast<size_t>(B * view_floats))};
-  std::vector<int64_t> rows(static_cast<size_t>(B));
   const std::vector<int64_t> log_steps = pretrain_log_steps(o.steps, o.log_every);
   size_t next_log = 0;
   double sums[3] = {0, 0, 0};
   int64_t summed = 0;
   for (int64_t step = 1; step <= o.steps; ++step) {
-    if (position + static_cast<size_t>(B) > order.size()) {
-      for (size_t i = order.size() - 1; i > 0; --i) std::swap(order[i], order[batch_rng.below(i + 1)]);
-      position = 0;
-    }
-    for (int b = 0; b < B; ++b) rows[static_cast<size_t>(b)] = order[position + static_cast<size_t>(b)];
-    position += static_cast<size_t>(B);
+    const int64_t* rows = batches.next(B, batch_rng);
     const uint64_t step_seed = batch_rng.next_u64();
     // Every view draws from its own stream, so the split over threads changes no value.
 #pragma omp parallel for schedule(static) num_threads(o.threads) if (o.threads > 1)
     for (int k = 0; k < 2 * B; ++k) {
       Rng view_rng(derive_seed(step_seed, static_cast<uint64_t>(k)));
       const int b = k / 2, v = k % 2;
-      augment_view(frames.frames.data() + rows[static_cast<size_t>(b)] * frame_bytes, S, o.augmentation, view_rng,
+      augment_view(frames.frames.data() + rows[b] * frame_bytes, S, o.augmentation, view_rng,
                    views[v].data() + b * view_floats);
     }
     const double lr = lr_at(r.lr, step, o.steps);

@@ -191,6 +191,20 @@ void copy_encoder_weights(const train::LoadedAgent& agent, RegressionNet& net) {
   }
 }
 
+EpochBatches::EpochBatches(int64_t rows) : order_(static_cast<size_t>(rows)), position_(order_.size()) {
+  for (int64_t i = 0; i < rows; ++i) order_[static_cast<size_t>(i)] = i;
+}
+
+const int64_t* EpochBatches::next(int64_t batch, Rng& rng) {
+  if (position_ + static_cast<size_t>(batch) > order_.size()) {
+    for (size_t i = order_.size() - 1; i > 0; --i) std::swap(order_[i], order_[rng.below(i + 1)]);
+    position_ = 0;
+  }
+  const int64_t* rows = order_.data() + position_;
+  position_ += static_cast<size_t>(batch);
+  return rows;
+}
+
 std::vector<int64_t> regression_eval_steps(int64_t steps, int64_t eval_every) {
   std::vector<int64_t> out{0};
   if (eval_every < 1) return out;
@@ -474,9 +488,7 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
   nn::Tape tape, eval_tape;
   tape.set_release_grads(true);
   Rng batch_rng(derive_seed(o.seed, kBatchStream));
-  std::vector<int64_t> order(static_cast<size_t>(train_set.count));
-  for (int64_t i = 0; i < train_set.count; ++i) order[i] = i;
-  size_t position = order.size();  // reshuffle before the first batch
+  EpochBatches batches(train_set.count);
   const int64_t B = o.batch, sample_bytes = net->input_size();
   std::vector<float> images(static_cast<size_t>(B * sample_bytes)), batch_targets(static_cast<size_t>(B * K));
   const std::vector<int64_t> eval_steps = regression_eval_steps(o.steps, o.eval_every);
@@ -505,16 +517,12 @@ RegressResult run_regression(const RegressOptions& o, const RegressProgressFn& p
   record(0);
   ++next_eval;
   for (int64_t step = 1; step <= o.steps; ++step) {
-    if (position + static_cast<size_t>(B) > order.size()) {
-      for (size_t i = order.size() - 1; i > 0; --i) std::swap(order[i], order[batch_rng.below(i + 1)]);
-      position = 0;
-    }
+    const int64_t* rows = batches.next(B, batch_rng);
     for (int64_t b = 0; b < B; ++b) {
-      const int64_t idx = order[position + static_cast<size_t>(b)];
+      const int64_t idx = rows[b];
       net->to_input(train_set.frames.data() + idx * sample_bytes, 1, images.data() + b * sample_bytes);
       std::copy_n(targets.data() + idx * K, K, batch_targets.data() + b * K);
     }
-    position += static_cast<size_t>(B);
     tape.clear();
     const Var pred = (*net)(tape.constant(net->input_shape(B), images));
     const Var loss = nn::mean(nn::square(pred - tape.constant(nn::Shape{B, K}, batch_targets)));

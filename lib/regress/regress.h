@@ -168,6 +168,19 @@ void copy_encoder_weights(const EncoderRun& run, RegressionNet& net);
 std::unique_ptr<RegressionNet> make_regression_net(const RegressOptions& options, const train::LoadedAgent* agent,
                                                    int image_size, const EncoderRun* encoder_run = nullptr);
 
+// Minibatches of row indices drawn without replacement from a reshuffle (Fisher-Yates from the end, rng.below)
+// of [0, rows) at every epoch: the order of the regression and of the contrastive pretraining.
+class EpochBatches {
+ public:
+  explicit EpochBatches(int64_t rows);
+  // The next `batch` indices (batch <= rows), valid until the next call.
+  const int64_t* next(int64_t batch, Rng& rng);
+
+ private:
+  std::vector<int64_t> order_;
+  size_t position_;
+};
+
 // The conv encoder's sizes of a preset's world model for env_id's frames of image_size (64 or 96).
 // Throws DN_EINVAL (an unknown preset, another image size).
 EncoderArchitecture preset_encoder_architecture(const std::string& preset, const std::string& env_id, int image_size);
