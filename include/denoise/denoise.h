@@ -15,6 +15,12 @@
  * - Buffers on hot paths are caller-owned; their sizes are passed and checked (DN_EBUFSIZE).
  * - No C++ exception, abort or exit ever leaves the library.
  * - An object is used by one thread at a time unless its call says otherwise.
+ * - Signals: while a call runs its matrix products (oneDNN's kernels), the calling thread holds the
+ *   asynchronous signals (SIGINT, SIGTERM, SIGUSR1, SIGALRM, SIGPROF, ...; never SIGSEGV, SIGBUS, SIGFPE,
+ *   SIGILL, SIGTRAP, SIGABRT, SIGSYS) and the library's OpenMP worker threads hold them for good, so a
+ *   handler of yours runs between products, on a normal stack, at most one product late. (oneDNN 2.6's
+ *   kernels point the stack pointer into the heap; a handler run inside one corrupted it.) A progress
+ *   callback that returns nonzero is the way to stop a long call from a signal handler.
  */
 #ifndef DENOISE_DENOISE_H
 #define DENOISE_DENOISE_H

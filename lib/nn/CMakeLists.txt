@@ -17,6 +17,7 @@ add_library(dn_nn STATIC
   ops_shape.cpp
   safetensors.cpp
   sgd.cpp
+  signal_hold.cpp
   tape.cpp
   tensor.cpp
   threads.cpp)

@@ -47,10 +47,19 @@ void gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alp
     return;
   }
 #ifdef DENOISE_HAVE_ONEDNN
+  const ProductSignalHold hold;
   const dnnl_status_t s = dnnl_sgemm(trans_a ? 'T' : 'N', trans_b ? 'T' : 'N', m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
   if (s != dnnl_success) fail(DN_ENOMEM, "gemm: oneDNN sgemm failed with status " + std::to_string(static_cast<int>(s)));
 #else
   eigen_gemm(trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
+#endif
+}
+
+ProductSignalHold::ProductSignalHold() noexcept {
+#ifdef DENOISE_HAVE_ONEDNN
+  // No signal handler may run inside oneDNN's kernels (nn/signal_hold.h says why).
+  hold_in_workers();
+  hold_.emplace();
 #endif
 }
 

@@ -7,11 +7,26 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
+
+#include "nn/signal_hold.h"
 
 namespace dn::nn {
 
 void gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda,
           const float* b, int64_t ldb, float beta, float* c, int64_t ldc);
+
+// Where gemm runs oneDNN, holds the asynchronous signals in the calling thread and its OpenMP workers
+// for the scope (nn/signal_hold.h says why); else nothing. gemm holds them itself; a loop of many
+// products (a parallel region of conv chunks) opens one of these around the region so that its
+// products hold for free.
+class ProductSignalHold {
+ public:
+  ProductSignalHold() noexcept;
+
+ private:
+  std::optional<SignalHold> hold_;
+};
 
 // "onednn" or "eigen": what gemm runs on (for benchmarks and reports).
 const char* gemm_backend();

@@ -200,6 +200,7 @@ void conv2d_forward(const Geometry& g, int64_t out_ch, const float* x, const flo
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
   // chunks handed out dynamically: each frame's output is its own, whichever thread computes it, and a
   // thread the machine's other work preempts holds up only its current chunk
+  const ProductSignalHold hold;  // once for the region's products (nn/gemm.h)
 #pragma omp parallel for schedule(dynamic, 1)
   for (int64_t c = 0; c < chunks; ++c) {
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
@@ -233,6 +234,7 @@ void conv2d_backward(Tape& t, int32_t id) {
   const int64_t slots = std::min<int64_t>(chunks, 4 * max_threads());
   float* gw_part = c.gw ? t.scratch(slots * O * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(slots * O) : nullptr;
+  const ProductSignalHold hold;  // once for the region's products (nn/gemm.h)
 #pragma omp parallel for schedule(dynamic, 1)
   for (int64_t slot = 0; slot < slots; ++slot)
   for (int64_t ci = slot * chunks / slots; ci < (slot + 1) * chunks / slots; ++ci) {
@@ -300,6 +302,7 @@ void deconv_forward(const Geometry& g, int64_t cin, const float* x, const float*
                     float* y) {
   const int64_t chunk = chunk_frames(g), chunks = (g.frames + chunk - 1) / chunk, P = g.patches(), K = g.rows();
   const int64_t plane = g.ih * g.iw;
+  const ProductSignalHold hold;  // once for the region's products (nn/gemm.h)
 #pragma omp parallel for schedule(static)
   for (int64_t c = 0; c < chunks; ++c) {
     const int64_t f0 = c * chunk, nf = std::min(chunk, g.frames - f0), ld = nf * P;
@@ -330,6 +333,7 @@ void deconv_backward(Tape& t, int32_t id) {
   const int threads = max_threads();
   float* gw_part = c.gw ? t.scratch(threads * cin * K) : nullptr;
   float* gb_part = c.gb ? t.scratch(threads * g.channels) : nullptr;
+  const ProductSignalHold hold;  // once for the region's products (nn/gemm.h)
 #pragma omp parallel for schedule(static)
   for (int64_t ci = 0; ci < chunks; ++ci) {
     const int tid = thread_id();

@@ -7,4 +7,5 @@ dn_add_test(nn_tests
     ${CMAKE_CURRENT_SOURCE_DIR}/test_gru_distributions.cpp
     ${CMAKE_CURRENT_SOURCE_DIR}/test_modules_adam.cpp
     ${CMAKE_CURRENT_SOURCE_DIR}/test_safetensors.cpp
+    ${CMAKE_CURRENT_SOURCE_DIR}/test_signal_hold.cpp
   LIBS dn_nn)
