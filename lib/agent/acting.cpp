@@ -7,6 +7,7 @@
 #include "agent/actor_critic.h"
 #include "agent/frame_stack.h"
 #include "core/error.h"
+#include "nn/gemm.h"
 
 namespace dn::agent {
 
@@ -37,6 +38,7 @@ void choose_action(const float* mean, const float* std, int64_t A, ActionMode mo
 
 void act(const model::WorldModelFamily& model, const PolicyLearner& policy, ActingState& state, const uint8_t* frame,
          ActionMode mode, double exploration_noise, nn::Tape& tape, Rng& rng, float* action) {
+  const nn::ProductSignalHold hold;  // once for the step's products, not once per product (nn/gemm.h)
   model.filter(*state.filter, frame, state.action.data(), 1, false, tape, rng, state.features.data());
   const nn::Var signal = tape.constant(nn::Shape{1, model.signal_size()},
                                        std::vector<float>(state.features.begin(), state.features.begin() + model.signal_size()));
@@ -48,6 +50,7 @@ void act(const model::WorldModelFamily& model, const PolicyLearner& policy, Acti
 
 void act_on_state(const PolicyLearner& policy, ActingState& state, const float* env_state, int64_t n, ActionMode mode,
                   double exploration_noise, nn::Tape& tape, Rng& rng, float* action) {
+  const nn::ProductSignalHold hold;  // once for the step's products (nn/gemm.h)
   state.features.assign(env_state, env_state + n);
   tape.clear();
   const model::Gaussian dist = policy.action_distribution(tape.constant(nn::Shape{1, n}, state.features));
