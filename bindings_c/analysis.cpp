@@ -24,7 +24,8 @@ namespace {
 const dn::model::WorldModelFamily& world_model(const dn_agent* agent) {
   require(agent, "agent");
   if (!agent->impl->nets->model)
-    dn::fail(DN_EINVAL, "this agent has no world model (model.kind = state): nothing to encode or decode");
+    dn::fail(DN_EINVAL, "this agent has no world model (model.kind = " + agent->impl->config.get_string("model.kind") +
+                            ", a model-free learner): nothing to encode or decode");
   return *agent->impl->nets->model;
 }
 

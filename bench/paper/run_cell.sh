@@ -92,8 +92,13 @@ for steps in $steps_list; do
   measure eval "$cell/eval.json" "$denoise" eval --run "$at" --episodes "$eval_episodes" --seed 1 --json \
     --threads "$threads"
   measure probe "$cell/probe.json" "$denoise" probe --run "$at" --episodes "$probe_episodes" --seed 2718 --json
-  step visualize "$denoise" visualize --run "$at" --episodes 1 --seed 5 --scale 2 --strip-rows 4 \
-    --out "$cell/visualize"
+  # The model-free learners (state SAC, CURL, DBC, PI-SAC) have no decoder: nothing to visualize.
+  if grep -Eq '^model\.kind = "(state|curl|dbc|pisac)"' "$run/config.toml"; then
+    echo "no world model: no visualize strip" > "$cell/visualize.none"
+  else
+    step visualize "$denoise" visualize --run "$at" --episodes 1 --seed 5 --scale 2 --strip-rows 4 \
+      --out "$cell/visualize"
+  fi
   cp "$run/config.toml" "$cell/config.toml"
   date -u +%Y-%m-%dT%H:%M:%SZ > "$cell/done"
   echo "$run: $steps env steps done"

@@ -309,6 +309,8 @@ def cmd_archive(args):
             (dest / f"cell-{s}" / "failed").unlink(missing_ok=True)
             for name in ARCHIVED_CELL_FILES:
                 src = r.cell_dir(s) / name
+                if name.startswith("visualize/") and not src.exists():
+                    src = r.cell_dir(s) / "visualize.none"  # a model-free run: run_cell.sh made no strip
                 if not src.exists():
                     raise GridError(f"{r.cell_dir(s)} is done but has no {name}")
                 (dest / src.relative_to(r.path)).parent.mkdir(parents=True, exist_ok=True)
@@ -465,7 +467,8 @@ def cmd_report(args):
     for v in variants:
         for lab in labels:
             done = [(r, s) for r in runs for s in r.steps
-                    if r.label == lab and split_env(r.env)[1] == v and (r.path, s) in results]
+                    if r.label == lab and split_env(r.env)[1] == v and (r.path, s) in results
+                    and (r.cell_dir(s) / "visualize" / "episode-000.png").exists()]  # model-free: none
             if not done:
                 continue
             r, s = done[0]

@@ -15,7 +15,7 @@ set_tests_properties(cli_paper_sweep PROPERTIES SKIP_RETURN_CODE 77)
 
 # The model-free pixel baselines (CURL, DBC, PI-SAC) through the CLI: train, resume, eval, probe (debug sizes).
 add_test(NAME cli_pixel_baselines COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/baselines_test.sh $<TARGET_FILE:denoise_cli>
-                                          ${CMAKE_CURRENT_BINARY_DIR})
+                                          ${CMAKE_CURRENT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 
 # The contrastive encoder through the CLI: pretrain, regress --encoder on it, refusals (debug sizes).
 add_test(NAME cli_pretrain COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/pretrain_test.sh $<TARGET_FILE:denoise_cli>
