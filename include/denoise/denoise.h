@@ -20,8 +20,7 @@
  *   SIGILL, SIGTRAP, SIGABRT, SIGSYS) and the library's OpenMP worker threads hold them for good, so a
  *   handler of yours runs between them, on a normal stack, at most one conv layer or one acting step
  *   late. (oneDNN 2.6's kernels point the stack pointer into the heap; a handler run inside one corrupted
- *   it.) A progress
- *   callback that returns nonzero is the way to stop a long call from a signal handler.
+ *   it.) A progress callback that returns nonzero is the way to stop a long call from a signal handler.
  */
 #ifndef DENOISE_DENOISE_H
 #define DENOISE_DENOISE_H
