@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.20)
-project(denoise VERSION 0.9.0 LANGUAGES C CXX
+project(denoise VERSION 0.9.1 LANGUAGES C CXX
         DESCRIPTION "Denoised MDPs: world models that separate signal from noise, with a C ABI")
 
 include(GNUInstallDirs)

@@ -200,6 +200,15 @@ struct TorchRef {
     auto with = [](const std::string& dir, const std::string& e) {
       return access(dir.c_str(), R_OK) == 0 ? e + " LD_LIBRARY_PATH=" + shell_quote(dir) + " " : e + " ";
     };
+    // Without OpenBLAS, Debian's torch runs its products on the reference BLAS (libblas3), many times slower:
+    // the ratio would flatter us, so say so (once) rather than print it silently.
+    static bool warned = false;
+    if (!warned && access(blas_dir.c_str(), R_OK) != 0) {
+      warned = true;
+      std::fprintf(stderr, "denoise bench: warning: %s not found: PyTorch will run on the reference BLAS and its "
+                   "times are not a fair yardstick (install libopenblas0-pthread and libopenblas0-openmp)\n",
+                   blas_dir.c_str());
+    }
     std::vector<std::string> out{with(blas_dir, omp + " OPENBLAS_NUM_THREADS=1")};
     if (threads > 1 && access(openmp_blas_dir.c_str(), R_OK) == 0)
       out.push_back(with(openmp_blas_dir, omp + " OPENBLAS_NUM_THREADS=" + std::to_string(threads)));

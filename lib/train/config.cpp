@@ -438,7 +438,10 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     // (resolved per env: 4, 2 on walker); one update per agent step (train.iterations 0) after 1000 random
     // agent steps; SAC's own exploration; a test round of 10 mean-action episodes every 10k env steps (paper
     // CURL: every 10k agent steps). paper: the official sizes (batch CURL 512, DBC 128 as its run_local,
-    // PI-SAC 256; hidden 1024, PI-SAC 256); quick: batch 64, hidden 256; debug: 24-pixel renders, tiny nets.
+    // PI-SAC 256; hidden 1024, PI-SAC 256, 32 conv filters); quick: 16 conv filters (Denoised MDP's quick conv
+    // width for video backgrounds), hidden 256, batch 64, DBC 32 (an eighth of CURL's official batch, a
+    // quarter of DBC's and PI-SAC's), so that a 100k-step run fits in one sitting on one core (about 1.2-1.8 h
+    // where 32 filters took 3.3-3.7 h, and DBC, with twice the updates, 10 h); debug: 24-pixel renders, tiny nets.
     const bool paper = preset == "paper", tiny = preset == "debug";
     const bool curl = variant == "curl", dbc = variant == "dbc", pisac = variant == "pisac";
     const std::string source = "--model " + variant;
@@ -449,6 +452,7 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     set("env.action_repeat", int64_t{dbc ? 2 : 0});
     set("policy.pixel.crop_size", int64_t{curl ? (tiny ? 20 : 84) : tiny ? 24 : 84});
     set("policy.pixel.hidden", int64_t{paper && !pisac ? 1024 : tiny ? 16 : 256});
+    if (!paper && !tiny) set("policy.pixel.conv_filters", int64_t{16});
     if (tiny) {
       set("policy.pixel.conv_filters", int64_t{4});
       set("policy.pixel.conv_layers", int64_t{2});
@@ -456,7 +460,7 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
       set("policy.dbc.transition_hidden", int64_t{16});
     }
     if (pisac && !paper) set("policy.pisac.initial_feature_steps", int64_t{tiny ? 10 : 1000});
-    set("train.batch_size", int64_t{paper ? (curl ? 512 : dbc ? 128 : 256) : tiny ? 4 : 64});
+    set("train.batch_size", int64_t{paper ? (curl ? 512 : dbc ? 128 : 256) : tiny ? 4 : dbc ? 32 : 64});
     set("train.chunk_length", int64_t{pisac ? 5 : 2});  // a window of 5 agent steps (PI-SAC) or a transition
     set("train.prefill_steps", int64_t{tiny ? 200 : dbc ? 2000 : 4000});
     set("train.interval", int64_t{tiny ? 100 : 200});

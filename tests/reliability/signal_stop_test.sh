@@ -12,11 +12,12 @@ trap 'rm -rf "$work"' EXIT
 fail() { echo "signal_stop_test: $*"; cat "$work/train.log" 2> /dev/null | tail -20; exit 1; }
 
 # Episodes of 400 env steps with a round of 10 updates every 100: the storm starts when the first round of
-# an episode has logged, so the episode's other three rounds (30 updates) run under it. The quick sizes:
-# the debug sizes' products are too small (the old build survived 4 of 4 storms at debug sizes, and
+# an episode has logged, so the episode's other three rounds (30 updates) run under it. The quick sizes
+# with the official 32 conv filters (quick's before 0.9.1, under which the crash was seen): the debug sizes'
+# products are too small (the old build survived 4 of 4 storms at debug sizes, and
 # aborted in 2 of 2 at quick sizes within ~100 signals; the fixed one took ~1200-1800 and stopped cleanly).
 "$denoise" train --env reacher_easy --model curl --preset "${PRESET:-quick}" --steps 100000 --seed 4 \
-  --threads "${THREADS:-2}" --set train.episode_length=400 --set train.prefill_steps=400 --set train.interval=100 \
+  --threads "${THREADS:-2}" --set policy.pixel.conv_filters=32 --set train.episode_length=400 --set train.prefill_steps=400 --set train.interval=100 \
   --set train.iterations="${UPDATES:-10}" --set test.interval=100000 --set test.episodes=1 \
   --out "$work/run" > "$work/train.log" 2>&1 &
 pid=$!

@@ -196,6 +196,32 @@ TEST_CASE("config: tia variant: the paper's TIA widths, no z; its loss weights r
   CHECK(status_of([&] { q.validate(); }) == DN_EINVAL);
 }
 
+TEST_CASE("config: pixel baselines: paper keeps the official encoders and batches, quick halves the conv width") {
+  auto resolved = [](const char* model, const char* preset) {
+    Config c = Config::preset(preset);
+    c.set("env.id", "reacher_easy");
+    c.apply_model_variant(model, preset);
+    c.resolve_env_defaults();
+    c.validate();
+    c.require_resolved();
+    return c;
+  };
+  for (const std::string model : {"curl", "dbc", "pisac"}) {
+    CAPTURE(model);
+    const char* m = model.c_str();
+    CHECK(resolved(m, "quick").get_int("env.action_repeat") == (model == "dbc" ? 2 : 4));
+    CHECK(resolved(m, "paper").get_int("policy.pixel.conv_filters") == 32);
+    CHECK(resolved(m, "quick").get_int("policy.pixel.conv_filters") == 16);
+    CHECK(resolved(m, "quick").get_int("policy.pixel.hidden") == 256);
+  }
+  CHECK(resolved("curl", "paper").get_int("train.batch_size") == 512);
+  CHECK(resolved("dbc", "paper").get_int("train.batch_size") == 128);
+  CHECK(resolved("pisac", "paper").get_int("train.batch_size") == 256);
+  CHECK(resolved("curl", "quick").get_int("train.batch_size") == 64);
+  CHECK(resolved("dbc", "quick").get_int("train.batch_size") == 32);
+  CHECK(resolved("pisac", "quick").get_int("train.batch_size") == 64);
+}
+
 TEST_CASE("config: key=value settings are typed and checked, errors name the key") {
   Config c = Config::preset("paper");
   c.set("model.kl.beta_y=0.125");
