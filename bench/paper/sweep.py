@@ -36,6 +36,9 @@ BLOCK_KEYS = {"name", "methods", "envs", "seeds", "steps", "preset", "learner", 
               "probe_episodes", "set", "tag", "enabled"}
 DEFAULT_KEYS = BLOCK_KEYS - {"name", "methods", "envs", "seeds", "enabled"}
 # The distractor variants of the DMC ids, longest first (an id is <task>[_<variant>]; bare means noiseless).
+# The model-free methods are their own policy learners: a block's `learner` does not apply to them (their runs
+# are named by the method alone and train without --learner), and they have no noise latent and no decoder.
+MODEL_FREE = {"state", "curl", "dbc", "pisac"}
 VARIANTS = ["video_background_noisy_sensor", "video_background_camera_jitter", "video_background", "noiseless"]
 VARIANT_TITLES = {"noiseless": "Noiseless", "video_background": "Video background",
                   "video_background_noisy_sensor": "Video + noisy sensor",
@@ -72,7 +75,7 @@ class Run:
 
     @property
     def label(self):
-        return self.method + ("" if self.learner == "backprop" else "-" + self.learner) + \
+        return self.method + ("" if self.learner in ("backprop", "") else "-" + self.learner) + \
             ("-" + self.tag if self.tag else "")
 
     def cell_dir(self, steps):
@@ -88,7 +91,8 @@ class Run:
         return "started" if (self.path / "ckpt").is_dir() else "not started"
 
     def command(self, denoise, threads=None):
-        cmd = [str(RUN_CELL), str(self.path), "--env", self.env, "--model", self.method, "--learner", self.learner,
+        cmd = [str(RUN_CELL), str(self.path), "--env", self.env, "--model", self.method] + \
+            (["--learner", self.learner] if self.learner else []) + [
                "--seed", str(self.seed), "--preset", self.preset, "--threads", str(threads or self.threads),
                "--eval-episodes", str(self.eval_episodes), "--probe-episodes", str(self.probe_episodes)]
         for s in self.steps:
@@ -154,7 +158,7 @@ def load_grid(path, root=None, only=(), include_disabled=False):
                 for seed in _as_list(v["seeds"], "seeds", name):
                     if not isinstance(seed, int) or seed < 0:
                         raise GridError(f"{path}: block '{name}': seed {seed!r} is not a non-negative integer")
-                    r = Run(env=env, method=method, learner=v["learner"], seed=seed, preset=v["preset"],
+                    r = Run(env=env, method=method, learner="" if method in MODEL_FREE else v["learner"], seed=seed, preset=v["preset"],
                             threads=int(v["threads"]), eval_episodes=int(v["eval_episodes"]),
                             probe_episodes=int(v["probe_episodes"]), sets=sets, tag=v["tag"], path=Path())
                     r.path = root / env / r.label / f"seed{seed}"
@@ -430,7 +434,8 @@ def cmd_report(args):
     md += ["## Probe: what the signal and noise latents hold", "",
            f"Held-out R² of a ridge probe (`denoise probe --episodes {runs[0].probe_episodes} --seed 2718`) from the signal latent (x; "
            "TIA's task latent; Dreamer's only latent) and the noise latent (y; TIA's distractor latent) to the true "
-           "agent state and to the distractor's state (n/a on noiseless envs, and for Dreamer's absent y). kl_x and "
+           "agent state and to the distractor's state (n/a on noiseless envs, and for Dreamer's absent y). For the "
+           "model-free methods (CURL, DBC, PI-SAC) x is the critic encoder's features and there is no y. kl_x and "
            "kl_y are the mean of the last 5 logged KL terms of training.", "",
            "| env | method | seed | steps | return (random) | x: agent | x: noise | y: agent | y: noise | kl_x | kl_y |",
            "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -440,7 +445,7 @@ def cmd_report(args):
             if res is None:
                 continue
             ev, pr = res["eval"], res["probe"]
-            has_y = r.method != "dreamer"
+            has_y = r.method != "dreamer" and r.method not in MODEL_FREE
             rand = f" ({ev['random_mean']:.1f})" if "random_mean" in ev else ""
             kl = [("-" if k is None else f"{k:.2f}") for k in (res["kl_x"], res["kl_y"] if has_y else None)]
             md.append(f"| {r.env} | {r.label} | {r.seed} | {s} | {ev['return_mean']:.1f} ± {ev['return_std']:.1f}{rand} | "

@@ -440,8 +440,9 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     // CURL: every 10k agent steps). paper: the official sizes (batch CURL 512, DBC 128 as its run_local,
     // PI-SAC 256; hidden 1024, PI-SAC 256, 32 conv filters); quick: 16 conv filters (Denoised MDP's quick conv
     // width for video backgrounds), hidden 256, batch 64, DBC 32 (an eighth of CURL's official batch, a
-    // quarter of DBC's and PI-SAC's), so that a 100k-step run fits in one sitting on one core (about 1.2-1.8 h
-    // where 32 filters took 3.3-3.7 h, and DBC, with twice the updates, 10 h); debug: 24-pixel renders, tiny nets.
+    // quarter of DBC's and PI-SAC's), so that a 100k-step run fits in one sitting on one core: with 32 filters
+    // one took 3.3-3.7 h (DBC, twice the updates, about 10); one update on one thread beside other work went
+    // CURL 660 -> 214 ms, DBC 706 -> 136, PI-SAC 851 -> 319 (README); debug: 24-pixel renders, tiny nets.
     const bool paper = preset == "paper", tiny = preset == "debug";
     const bool curl = variant == "curl", dbc = variant == "dbc", pisac = variant == "pisac";
     const std::string source = "--model " + variant;

@@ -39,6 +39,12 @@ seeds = [1]
 set = ["model.no_such_key=1"]
 tag = "broken"
 [[block]]
+name = "model_free"
+methods = ["curl"]
+envs = ["reacher_easy_video_background"]
+seeds = [3]
+learner = "sac"
+[[block]]
 name = "off"
 methods = ["dreamer"]
 envs = ["cheetah_run"]
@@ -48,7 +54,10 @@ EOF
 
 list=$(python3 "$sweep" list "$work/grid.toml")
 echo "$list"
-echo "$list" | grep -q "^3 runs under" || fail "expected 3 runs (blocks merged by run, the disabled one left out)"
+echo "$list" | grep -q "^4 runs under" || fail "expected 4 runs (blocks merged by run, the disabled one left out)"
+# A model-free method is its own learner: the block's learner does not name or change its run.
+echo "$list" | grep -q "reacher_easy_video_background/curl/seed3  \[2000: not started\]" ||
+  fail "the CURL run should be named by its method alone"
 echo "$list" | grep -q "denoised/seed3  \[1000: not started, 2000: not started\]" ||
   fail "the denoised run should carry both step targets"
 
@@ -72,7 +81,7 @@ done
 set +e
 again=$(python3 "$sweep" run "$work/grid.toml" -j 2 --denoise "$denoise" 2>&1)
 set -e
-echo "$again" | grep -q "^3 runs, 2 done, 1 to run" || fail "the re-run did not skip the done runs: $again"
+echo "$again" | grep -q "^4 runs, 3 done, 1 to run" || fail "the re-run did not skip the done runs: $again"
 
 # The report: the table cell of each done run is its eval.json's return_mean.
 python3 "$sweep" report "$work/grid.toml" --out "$work/report" --denoise "$denoise"
@@ -86,6 +95,15 @@ grep -q "| reacher_easy_video_background | denoised | 3 | 2000 | .* | $(printf '
   fail "the probe table does not hold x's agent R^2 $xa"
 grep -q "| reacher_easy/dreamer-broken/seed1 | 2000 | failed: train exited with 1" "$md" ||
   fail "the report does not list the failed cell"
+# The model-free run: its encoder's R^2 in the x columns, no y, no KL terms, no strip (visualize.none).
+crun=$work/runs/reacher_easy_video_background/curl/seed3
+[ -e "$crun/cell-2000/visualize.none" ] || fail "the CURL cell should have no visualize strip"
+grep -q '^model.kind = "curl"' "$crun/config.toml" && grep -q '^policy.kind = "curl"' "$crun/config.toml" ||
+  fail "the CURL run did not train CURL's own learner"
+cxa=$(sed -n 's/.*"x": {"agent_state": {"mean": \([-0-9.]*\).*/\1/p' "$crun/cell-2000/probe.json")
+grep -q "| reacher_easy_video_background | curl | 3 | 2000 | .* | $(printf '%.2f' "$cxa") | [-0-9.]* | n/a | n/a | - | - |" "$md" ||
+  fail "the probe table does not hold CURL's encoder R^2 $cxa with no y and no KL"
+[ ! -e "$work/report/results/visualize-video_background-curl.png" ] || fail "a strip for the model-free run"
 for f in curves-reacher_easy_video_background.png visualize-video_background-denoised.png visualize-video_background-tia.png; do
   [ -s "$work/report/results/$f" ] || fail "the report has no $f"
 done
@@ -93,7 +111,7 @@ done
 # The archive holds the done cells' small files and no checkpoint or replay; the report made from it equals
 # the report made from the runs (but for the line that names the root).
 python3 "$sweep" archive "$work/grid.toml" --to "$work/archive" | tee "$work/archive.out"
-grep -q "^3 done cell(s) archived" "$work/archive.out" || fail "the archive should hold the 3 done cells"
+grep -q "^4 done cell(s) archived" "$work/archive.out" || fail "the archive should hold the 4 done cells"
 arun=$work/archive/reacher_easy_video_background/denoised/seed3
 cmp "$run/cell-2000/eval.json" "$arun/cell-2000/eval.json" || fail "the archived eval.json differs"
 cmp "$run/metrics.jsonl" "$arun/metrics.jsonl" || fail "the archived metrics.jsonl differs"
@@ -106,7 +124,7 @@ diff <(sed 1,3d "$md") <(sed 1,3d "$work/report2/RESULTS.md") || fail "the repor
 
 # Slurm: one array task per run; a task's body resumes its run (here: everything is done, so it skips).
 python3 "$sweep" slurm "$work/grid.toml" --out "$work/grid.sbatch" --denoise "$denoise" --max-parallel 2
-grep -q "^#SBATCH --array=0-2%2$" "$work/grid.sbatch" || fail "the array is not 0-2%2"
+grep -q "^#SBATCH --array=0-3%2$" "$work/grid.sbatch" || fail "the array is not 0-3%2"
 bash -n "$work/grid.sbatch"
 task=$(SLURM_ARRAY_TASK_ID=0 bash "$work/grid.sbatch")
 echo "$task" | grep -q "1000 env steps already done" || fail "array task 0 did not skip its done cells: $task"
