@@ -439,10 +439,10 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
     // agent steps; SAC's own exploration; a test round of 10 mean-action episodes every 10k env steps (paper
     // CURL: every 10k agent steps). paper: the official sizes (batch CURL 512, DBC 128 as its run_local,
     // PI-SAC 256; hidden 1024, PI-SAC 256, 32 conv filters); quick: 16 conv filters (Denoised MDP's quick conv
-    // width for video backgrounds), hidden 256, batch 64, DBC 32 (an eighth of CURL's official batch, a
-    // quarter of DBC's and PI-SAC's), so that a 100k-step run fits in one sitting on one core: with 32 filters
+    // width for video backgrounds), hidden 256, an eighth of the official batch but at least 32 (CURL 64, DBC
+    // and PI-SAC 32), so that a 100k-step run fits in one sitting on one core: with 32 filters and batch 64
     // one took 3.3-3.7 h (DBC, twice the updates, about 10); one update on one thread beside other work went
-    // CURL 660 -> 214 ms, DBC 706 -> 136, PI-SAC 851 -> 319 (README); debug: 24-pixel renders, tiny nets.
+    // CURL 660 -> 214 ms, DBC 706 -> 136, PI-SAC 851 -> 188 (README); debug: 24-pixel renders, tiny nets.
     const bool paper = preset == "paper", tiny = preset == "debug";
     const bool curl = variant == "curl", dbc = variant == "dbc", pisac = variant == "pisac";
     const std::string source = "--model " + variant;
@@ -461,7 +461,7 @@ void Config::apply_model_variant(const std::string& variant, const std::string& 
       set("policy.dbc.transition_hidden", int64_t{16});
     }
     if (pisac && !paper) set("policy.pisac.initial_feature_steps", int64_t{tiny ? 10 : 1000});
-    set("train.batch_size", int64_t{paper ? (curl ? 512 : dbc ? 128 : 256) : tiny ? 4 : dbc ? 32 : 64});
+    set("train.batch_size", int64_t{paper ? (curl ? 512 : dbc ? 128 : 256) : tiny ? 4 : curl ? 64 : 32});
     set("train.chunk_length", int64_t{pisac ? 5 : 2});  // a window of 5 agent steps (PI-SAC) or a transition
     set("train.prefill_steps", int64_t{tiny ? 200 : dbc ? 2000 : 4000});
     set("train.interval", int64_t{tiny ? 100 : 200});

@@ -196,7 +196,7 @@ TEST_CASE("config: tia variant: the paper's TIA widths, no z; its loss weights r
   CHECK(status_of([&] { q.validate(); }) == DN_EINVAL);
 }
 
-TEST_CASE("config: pixel baselines: paper keeps the official encoders and batches, quick halves the conv width") {
+TEST_CASE("config: pixel baselines: paper keeps the official encoders and batches; quick halves the conv width, an eighth of the batch (>= 32)") {
   auto resolved = [](const char* model, const char* preset) {
     Config c = Config::preset(preset);
     c.set("env.id", "reacher_easy");
@@ -219,7 +219,7 @@ TEST_CASE("config: pixel baselines: paper keeps the official encoders and batche
   CHECK(resolved("pisac", "paper").get_int("train.batch_size") == 256);
   CHECK(resolved("curl", "quick").get_int("train.batch_size") == 64);
   CHECK(resolved("dbc", "quick").get_int("train.batch_size") == 32);
-  CHECK(resolved("pisac", "quick").get_int("train.batch_size") == 64);
+  CHECK(resolved("pisac", "quick").get_int("train.batch_size") == 32);
 }
 
 TEST_CASE("config: key=value settings are typed and checked, errors name the key") {
