@@ -366,6 +366,15 @@ def last_kl(metrics_path, steps, count=5):
     return tuple(statistics.fmean(v[-count:]) if v else None for v in seen.values())
 
 
+def action_repeat(cell):
+    """The resolved env.action_repeat of a measured cell (its config.toml), or None."""
+    try:
+        with open(cell / "config.toml", "rb") as f:
+            return tomllib.load(f).get("env", {}).get("action_repeat")
+    except (OSError, tomllib.TOMLDecodeError):
+        return None
+
+
 def probe_r2(probe, latent, target):
     cell = (probe.get("r2", {}).get(latent) or {}).get(target)
     return cell["mean"] if cell else None
@@ -386,7 +395,7 @@ def cmd_report(args):
             ev = json.loads((cell / "eval.json").read_text())
             pr = json.loads((cell / "probe.json").read_text())
             kl_x, kl_y = last_kl(r.path / "metrics.jsonl", s)
-            results[(r.path, s)] = {"eval": ev, "probe": pr, "kl_x": kl_x, "kl_y": kl_y}
+            results[(r.path, s)] = {"eval": ev, "probe": pr, "kl_x": kl_x, "kl_y": kl_y, "ar": action_repeat(cell)}
     labels = list(dict.fromkeys(r.label for r in runs))
     envs = list(dict.fromkeys(r.env for r in runs))
     variants = [v for v in reversed(VARIANTS) if any(split_env(e)[1] == v for e in envs)]
@@ -404,7 +413,7 @@ def cmd_report(args):
         md += [f"## Final return at {steps} env steps", "",
                "| env | " + " | ".join(labels) + " | random policy |", "|---" * (len(labels) + 2) + "|"]
         for env in envs:
-            row, rand = [], []
+            row, rand = [], {}
             for lab in labels:
                 vals = []
                 for r in runs:
@@ -412,10 +421,15 @@ def cmd_report(args):
                         ev = results[(r.path, steps)]["eval"]
                         vals.append(ev["return_mean"])
                         if "random_mean" in ev:
-                            rand.append(ev["random_mean"])
+                            rand.setdefault(results[(r.path, steps)]["ar"], []).append(ev["random_mean"])
                 row.append(fmt_mean_se(mean_se(vals)))
-            # Every run of an env plays the same test episodes, so their random-policy returns agree.
-            random_cell = f"{statistics.fmean(rand):.1f}" if rand else "-"
+            # Runs of an env with one action repeat play the same test episodes, so their random-policy returns
+            # agree; the random policy repeats its actions as the run does (CURL and PI-SAC 4, the others 2).
+            if len(rand) > 1:
+                random_cell = ", ".join(f"{statistics.fmean(v):.1f} (action repeat {ar})"
+                                        for ar, v in sorted(rand.items(), key=lambda kv: kv[0] or 0))
+            else:
+                random_cell = f"{statistics.fmean(next(iter(rand.values()))):.1f}" if rand else "-"
             md.append(f"| {env} | " + " | ".join(row) + f" | {random_cell} |")
         md += ["", "| variant (mean over its tasks) | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
         for v in variants:

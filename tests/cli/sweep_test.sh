@@ -104,6 +104,11 @@ cxa=$(sed -n 's/.*"x": {"agent_state": {"mean": \([-0-9.]*\).*/\1/p' "$crun/cell
 grep -q "| reacher_easy_video_background | curl | 3 | 2000 | .* | $(printf '%.2f' "$cxa") | [-0-9.]* | n/a | n/a | - | - |" "$md" ||
   fail "the probe table does not hold CURL's encoder R^2 $cxa with no y and no KL"
 [ ! -e "$work/report/results/visualize-video_background-curl.png" ] || fail "a strip for the model-free run"
+# Its random policy repeats actions 4 times, the world models' 2: the random column gives both.
+r2=$(printf '%.1f' "$(sed -n 's/.*"random_mean": \([-0-9.]*\).*/\1/p' "$run/cell-2000/eval.json")")
+r4=$(printf '%.1f' "$(sed -n 's/.*"random_mean": \([-0-9.]*\).*/\1/p' "$crun/cell-2000/eval.json")")
+grep -q "^| reacher_easy_video_background | .* | $r2 (action repeat 2), $r4 (action repeat 4) |$" "$md" ||
+  fail "the random column does not give $r2 at action repeat 2 and $r4 at 4"
 for f in curves-reacher_easy_video_background.png visualize-video_background-denoised.png visualize-video_background-tia.png; do
   [ -s "$work/report/results/$f" ] || fail "the report has no $f"
 done
