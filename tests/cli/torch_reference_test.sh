@@ -77,7 +77,7 @@ check_sac 1 --preset debug --rows state_sac_update --set policy.sac.actor=scaled
   --set policy.sac.q_loss=half --set policy.sac.alpha_loss=log_alpha --set policy.sac.official_target_logprob=true \
   --set policy.sac.init_alpha=2 --set policy.sac.target_update_interval=3
 # CURL, DBC and PI-SAC (one whole update each: crops, critic, actor, alpha, targets, then the method's own step):
-# debug; the quick networks (CURL 100 -> 84 crops, DBC and PI-SAC 84, 4 convs of 32, hidden 256) on 4 windows;
+# debug; the quick networks (CURL 100 -> 84 crops, DBC and PI-SAC 84, 4 convs of 16, hidden 256) on 4 windows;
 # CURL with the critic's learning rate 0 and DBC with the critic's and its encoder's 0 (their later steps then
 # do not follow an Adam step of the encoder, and are compared as tightly as the critic's: PixelSac.chained in
 # pixel_torch.py);
