@@ -20,12 +20,26 @@ namespace {
 // Round shapes come in levels of detail because llvmpipe pays per triangle: a geom a few pixels
 // wide gets 8 slices, a close one up to MuJoCo's default 28. Stacks (pole to pole) = slices / 2.
 constexpr std::array<int, 4> kSlicesPerLevel = {8, 12, 20, 28};
-constexpr int kCylinderRings = 4;  // rings along a cylinder: per-vertex spot lighting needs them
-constexpr int kBoxQuads = 4;
-// Lighting is per vertex, so a plane is a grid fine enough for a spot light's falloff to show. The
-// grid is drawn in chunks, and chunks outside the view frustum are skipped: a 200 m floor strip
-// seen from the side shows only a few metres of itself.
-constexpr double kPlaneCell = 0.1;
+// Lighting is per vertex, so box faces, cylinder sides and planes are grids fine enough for a spot
+// or point light's falloff to show. Under directional lights alone (the headlight and the scene's
+// lights) the diffuse light is constant over a flat face and along a cylinder, so one quad per face,
+// one ring and metre cells suffice: only the local viewer's specular term varies across them, and
+// smoothly (on the desk, whose lights are all directional, the frames change by at most 1 of 255 in
+// 0.5% of the values, and llvmpipe, which pays per triangle, draws 25k triangles a frame instead of
+// 4k). A plane's grid is drawn in chunks, and chunks outside the view frustum are skipped: a 200 m
+// floor strip seen from the side shows only a few metres of itself.
+struct Tessellation {
+  int cylinder_rings;
+  int box_quads;  // per face and axis
+  double plane_cell;
+};
+constexpr std::array<Tessellation, 2> kTessellations = {Tessellation{4, 4, 0.1}, Tessellation{1, 1, 1.0}};
+constexpr size_t kPositionalLights = 0, kDirectionalLightsOnly = 1;  // indices into kTessellations
+// Under directional lights alone a box's grid shapes only its specular highlight, and a box whose
+// largest extent spans fewer framebuffer pixels than this shows none of it (the desk's legs, handles
+// and bin walls: its frames stay within 1 of 255 of the fully gridded ones); bigger ones keep the grid.
+constexpr double kBoxGridPixels = 100;
+constexpr int kImageBoxQuads = 4;  // an image box keeps its grid: the TV's sharp highlight needs it
 constexpr int kMaxPlaneCells = 1000;   // per axis; bigger planes get bigger cells
 constexpr int kMinChunkCells = 8;      // per axis
 constexpr int kMaxPlaneChunks = 64;    // per axis; bounds the culling work per frame
@@ -177,10 +191,10 @@ Mesh unit_sphere_band(double lat0, double lat1, int stacks, int slices) {
 }
 
 // Radius 1, z in [-1, 1]; with_caps adds the two end disks.
-Mesh unit_cylinder(bool with_caps, int slices) {
+Mesh unit_cylinder(bool with_caps, int slices, int rings) {
   MeshBuilder mesh;
-  mesh.grid(kCylinderRings, slices, [&](int r, int c) {
-    const double lon = 2 * std::numbers::pi * c / slices, z = -1 + 2.0 * r / kCylinderRings;
+  mesh.grid(rings, slices, [&](int r, int c) {
+    const double lon = 2 * std::numbers::pi * c / slices, z = -1 + 2.0 * r / rings;
     mesh.vertex(std::cos(lon), std::sin(lon), z, std::cos(lon), std::sin(lon), 0);
   });
   if (with_caps) {
@@ -202,8 +216,8 @@ Mesh unit_cylinder(bool with_caps, int slices) {
   return mesh.upload();
 }
 
-// The cube [-1, 1]^3; each face is a grid so that spot lights can vary across it.
-Mesh unit_box() {
+// The cube [-1, 1]^3; each face a grid of quads x quads, so that spot lights can vary across it.
+Mesh unit_box(int quads) {
   MeshBuilder mesh;
   for (int axis = 0; axis < 3; ++axis) {
     for (double side : {1.0, -1.0}) {
@@ -212,8 +226,8 @@ Mesh unit_box() {
       n[axis] = side;
       u[(axis + 1) % 3] = side;
       v[(axis + 2) % 3] = 1;
-      mesh.grid(kBoxQuads, kBoxQuads, [&](int r, int c) {
-        const double a = -1 + 2.0 * c / kBoxQuads, b = -1 + 2.0 * r / kBoxQuads;
+      mesh.grid(quads, quads, [&](int r, int c) {
+        const double a = -1 + 2.0 * c / quads, b = -1 + 2.0 * r / quads;
         mesh.vertex(n[0] + a * u[0] + b * v[0], n[1] + a * u[1] + b * v[1], n[2] + a * u[2] + b * v[2], n[0],
                     n[1], n[2]);
       });
@@ -236,8 +250,8 @@ Mesh unit_box_image_faces(int face, bool the_image_face) {
     up[axis == 2 ? 1 : 2] = 1;
     // right = up x n, so that right x up = n: the grid's quads face outwards.
     const double right[3] = {up[1] * n[2] - up[2] * n[1], up[2] * n[0] - up[0] * n[2], up[0] * n[1] - up[1] * n[0]};
-    mesh.grid(kBoxQuads, kBoxQuads, [&](int r, int c) {
-      const double a = -1 + 2.0 * c / kBoxQuads, b = -1 + 2.0 * r / kBoxQuads;
+    mesh.grid(kImageBoxQuads, kImageBoxQuads, [&](int r, int c) {
+      const double a = -1 + 2.0 * c / kImageBoxQuads, b = -1 + 2.0 * r / kImageBoxQuads;
       mesh.vertex(n[0] + a * right[0] + b * up[0], n[1] + a * right[1] + b * up[1], n[2] + a * right[2] + b * up[2],
                   n[0], n[1], n[2], (a + 1) / 2, (1 - b) / 2);
     });
@@ -311,10 +325,12 @@ struct Renderer::Impl {
   std::vector<uint8_t> framebuffer;  // RGBA, bottom row first (OSMesa's default)
 
   struct RoundMeshes {
-    Mesh sphere, hemisphere_top, hemisphere_bottom, tube, cylinder;  // tube = cylinder without caps
+    Mesh sphere, hemisphere_top, hemisphere_bottom;
+    std::array<Mesh, kTessellations.size()> tube, cylinder;  // tube = cylinder without caps
   };
   std::array<RoundMeshes, kSlicesPerLevel.size()> round_meshes;  // by level of detail
-  Mesh box;
+  std::array<Mesh, kTessellations.size()> box;
+  size_t tessellation = kPositionalLights;  // of the frame being drawn, from its lights
   std::map<std::pair<int, int>, Mesh> plane_chunks;  // by cells per axis
   std::vector<std::pair<Checker, GLuint>> checker_textures;
   std::map<int, std::pair<Mesh, Mesh>> image_boxes;     // by image face: (that face, the other five)
@@ -336,6 +352,7 @@ struct Renderer::Impl {
   void set_lights(const Scene& scene, const std::array<double, 16>& world_to_eye);
   void draw_reflection(const Scene& scene, const Camera& camera, const Geom& mirror,
                        const std::array<double, 16>& view);
+  double radius_pixels(const Camera& camera, const Vec3& centre, double radius) const;
   size_t detail_level(const Camera& camera, const Vec3& centre, double radius) const;
   void draw_geom(const Scene& scene, const Camera& camera, const Geom& geom);
   void draw_plane(const Scene& scene, const Camera& camera, const Geom& geom);
@@ -400,11 +417,16 @@ void Renderer::Impl::init_gl_state() {
   for (size_t level = 0; level < kSlicesPerLevel.size(); ++level) {
     const int slices = kSlicesPerLevel[level], stacks = slices / 2;
     constexpr double pole = std::numbers::pi / 2;
-    round_meshes[level] = {unit_sphere_band(-pole, pole, stacks, slices), unit_sphere_band(0, pole, stacks / 2, slices),
-                           unit_sphere_band(-pole, 0, stacks / 2, slices), unit_cylinder(false, slices),
-                           unit_cylinder(true, slices)};
+    RoundMeshes& round = round_meshes[level];
+    round.sphere = unit_sphere_band(-pole, pole, stacks, slices);
+    round.hemisphere_top = unit_sphere_band(0, pole, stacks / 2, slices);
+    round.hemisphere_bottom = unit_sphere_band(-pole, 0, stacks / 2, slices);
+    for (size_t t = 0; t < kTessellations.size(); ++t) {
+      round.tube[t] = unit_cylinder(false, slices, kTessellations[t].cylinder_rings);
+      round.cylinder[t] = unit_cylinder(true, slices, kTessellations[t].cylinder_rings);
+    }
   }
-  box = unit_box();
+  for (size_t t = 0; t < kTessellations.size(); ++t) box[t] = unit_box(kTessellations[t].box_quads);
 }
 
 const Mesh& Renderer::Impl::plane_chunk(int nx, int ny) {
@@ -421,7 +443,7 @@ void Renderer::Impl::draw_plane_grid(double half_x, double half_y, const Checker
   glGetDoublev(GL_PROJECTION_MATRIX, projection.data());
   const auto clip = multiply(projection, modelview);
 
-  const double cell = std::max(kPlaneCell, 2 * std::max(half_x, half_y) / kMaxPlaneCells);
+  const double cell = std::max(kTessellations[tessellation].plane_cell, 2 * std::max(half_x, half_y) / kMaxPlaneCells);
   const int nx = std::max(1, static_cast<int>(std::ceil(2 * half_x / cell)));
   const int ny = std::max(1, static_cast<int>(std::ceil(2 * half_y / cell)));
   const int chunk_x = std::max(kMinChunkCells, (nx + kMaxPlaneChunks - 1) / kMaxPlaneChunks);
@@ -593,14 +615,18 @@ void Renderer::Impl::set_lights(const Scene& scene, const std::array<double, 16>
   }
 }
 
-// The coarsest level whose polygonal silhouette stays within about half a framebuffer pixel of the
-// true circle: a circle of radius R pixels drawn as an n-gon is off by R (1 - cos(pi / n)) ~ R pi^2 / 2n^2.
-size_t Renderer::Impl::detail_level(const Camera& camera, const Vec3& centre, double radius) const {
+// The radius in framebuffer pixels of a sphere of `radius` at `centre`, seen from its nearest point.
+double Renderer::Impl::radius_pixels(const Camera& camera, const Vec3& centre, double radius) const {
   const double distance = std::max(std::hypot(centre[0] - camera.pos[0], centre[1] - camera.pos[1],
                                               centre[2] - camera.pos[2]) - radius, camera.znear);
   const double pixels_per_unit = fb_height / (2 * std::tan(camera.fovy_deg * std::numbers::pi / 360));
-  const double radius_pixels = radius / distance * pixels_per_unit;
-  const double slices_needed = std::numbers::pi * std::sqrt(radius_pixels);
+  return radius / distance * pixels_per_unit;
+}
+
+// The coarsest level whose polygonal silhouette stays within about half a framebuffer pixel of the
+// true circle: a circle of radius R pixels drawn as an n-gon is off by R (1 - cos(pi / n)) ~ R pi^2 / 2n^2.
+size_t Renderer::Impl::detail_level(const Camera& camera, const Vec3& centre, double radius) const {
+  const double slices_needed = std::numbers::pi * std::sqrt(radius_pixels(camera, centre, radius));
   for (size_t level = 0; level + 1 < kSlicesPerLevel.size(); ++level)
     if (kSlicesPerLevel[level] >= slices_needed) return level;
   return kSlicesPerLevel.size() - 1;
@@ -630,7 +656,7 @@ void Renderer::Impl::draw_geom(const Scene& scene, const Camera& camera, const G
     case Shape::Capsule:
       glPushMatrix();
       glScaled(r, r, half_length);
-      draw_mesh(round.tube);
+      draw_mesh(round.tube[tessellation]);
       glPopMatrix();
       glPushMatrix();
       glTranslated(0, 0, half_length);
@@ -643,13 +669,17 @@ void Renderer::Impl::draw_geom(const Scene& scene, const Camera& camera, const G
       break;
     case Shape::Cylinder:
       glScaled(r, r, half_length);
-      draw_mesh(round.cylinder);
+      draw_mesh(round.cylinder[tessellation]);
       break;
-    case Shape::Box:
+    case Shape::Box: {
       glScaled(geom.size[0], geom.size[1], geom.size[2]);
+      const double half_extent = std::max({geom.size[0], geom.size[1], geom.size[2]});
+      const bool gridded =
+          tessellation == kPositionalLights || 2 * radius_pixels(camera, geom.pos, half_extent) >= kBoxGridPixels;
       if (mat.image) draw_image_box(mat);
-      else draw_mesh(box);
+      else draw_mesh(box[gridded ? kPositionalLights : tessellation]);
       break;
+    }
   }
   glPopMatrix();
 }
@@ -828,6 +858,10 @@ void Renderer::render(const Scene& scene, const Camera& camera, uint8_t* out_rgb
   const double right = top * r.fb_width / r.fb_height;
   glFrustum(-right, right, -top, top, camera.znear, camera.zfar);
 
+  const size_t lights = std::min<size_t>(scene.lights.size(), kMaxSceneLights);
+  const bool directional_only =
+      std::all_of(scene.lights.begin(), scene.lights.begin() + lights, [](const Light& l) { return l.directional; });
+  r.tessellation = directional_only ? kDirectionalLightsOnly : kPositionalLights;
   const auto view = view_matrix(camera, true);
   const Geom* mirror = reflecting_plane(scene, camera);
   if (mirror) r.draw_reflection(scene, camera, *mirror, view);
@@ -844,7 +878,11 @@ void Renderer::render(const Scene& scene, const Camera& camera, uint8_t* out_rgb
   }
   for (const Geom& geom : scene.geoms)
     if (geom.material.rgba[3] >= 1 && &geom != mirror) r.draw_geom(scene, camera, geom);
-  r.draw_sky(scene, camera);
+  // A sky that is black everywhere shows the clear colour: skipping it changes no byte.
+  const Skybox& sky = scene.skybox;
+  constexpr std::array<float, 3> black{0, 0, 0};
+  if (!(sky.rgb1 == black && sky.rgb2 == black && (sky.mark_rgb == black || sky.mark_probability <= 0)))
+    r.draw_sky(scene, camera);
   // Translucent geoms last, blended over everything without hiding each other.
   glLoadMatrixd(view.data());
   glEnable(GL_BLEND);

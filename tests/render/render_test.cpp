@@ -1,6 +1,8 @@
 // Tests of the OSMesa renderer against the MuJoCo look it imitates (envs.md §1.4, §4.7, §7).
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdlib>
 #include <thread>
@@ -209,6 +211,60 @@ TEST_CASE("row 0 is the top of the image") {
   // From 3 m up the view spans +-1.24 m: y = 0.5 is row 32 - 0.5 / 1.24 * 32 = 19; the nadir sky is black.
   CHECK(pixel(image, 64, 32, 19).r > 100);
   CHECK(pixel(image, 64, 32, 45).r < 10);
+}
+
+TEST_CASE("under directional lights alone the coarse meshes draw what the gridded ones draw, within 1 of 255") {
+  // Solid shapes, each tessellated for per-vertex spot lighting when a positional light is on: a floor
+  // and a big box (more than 100 framebuffer pixels across: it keeps its grid), a small box, a
+  // cylinder and a capsule (one quad per face, one ring: the coarse meshes), with a specular highlight.
+  Scene scene = sky_without_dots();
+  Geom floor;
+  floor.shape = Shape::Plane;
+  floor.size = {3, 3, 0.1};
+  floor.material.rgba = {0.6f, 0.6f, 0.6f, 1};
+  scene.geoms.push_back(floor);
+  const std::array<std::pair<Shape, Vec3>, 4> shapes = {std::pair{Shape::Box, Vec3{0.6, 0.3, 0.4}},
+                                                        {Shape::Box, Vec3{0.08, 0.05, 0.1}},
+                                                        {Shape::Cylinder, Vec3{0.1, 0.25, 0}},
+                                                        {Shape::Capsule, Vec3{0.06, 0.2, 0}}};
+  const std::array<Vec3, 4> places = {Vec3{-0.2, 0.6, 0.4}, {0.5, -0.5, 0.1}, {-0.7, -0.4, 0.25}, {0.7, 0.3, 0.4}};
+  for (size_t i = 0; i < shapes.size(); ++i) {
+    Geom geom;
+    geom.shape = shapes[i].first;
+    geom.size = shapes[i].second;
+    geom.pos = places[i];
+    geom.rot = {0.8, -0.6, 0, 0.6, 0.8, 0, 0, 0, 1};  // turned 37 degrees about z
+    geom.material.rgba = {0.7f, 0.5f, 0.3f, 1};
+    geom.material.specular = 0.8f;
+    scene.geoms.push_back(geom);
+  }
+  Light sun;
+  sun.directional = true;
+  sun.dir = {0.3, 0.4, -0.866};
+  scene.lights.push_back(sun);
+
+  // A spot light of zero colour adds no light, but it makes the renderer grid every shape.
+  Scene gridded = scene;
+  Light dark;
+  dark.ambient = dark.diffuse = dark.specular = {0, 0, 0};
+  gridded.lights.push_back(dark);
+
+  Renderer renderer(96, 96);
+  const auto coarse = render(renderer, scene, kBusyCamera);
+  const auto reference = render(renderer, gridded, kBusyCamera);
+  int largest = 0;
+  double total = 0;
+  for (size_t i = 0; i < coarse.size(); ++i) {
+    const int d = std::abs(coarse[i] - reference[i]);
+    largest = std::max(largest, d);
+    total += d;
+  }
+  CHECK(largest <= 1);
+  CHECK(total / static_cast<double>(coarse.size()) < 0.05);
+  // The shapes are in view and lit: the picture is not the floor alone.
+  Scene floor_only = scene;
+  floor_only.geoms.resize(1);
+  CHECK(render(renderer, floor_only, kBusyCamera) != coarse);
 }
 
 TEST_CASE("rendering is deterministic: same bytes every time, in every Renderer, interleaved or not") {
