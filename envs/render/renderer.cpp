@@ -24,10 +24,10 @@ constexpr std::array<int, 4> kSlicesPerLevel = {8, 12, 20, 28};
 // or point light's falloff to show. Under directional lights alone (the headlight and the scene's
 // lights) the diffuse light is constant over a flat face and along a cylinder, so one quad per face,
 // one ring and metre cells suffice: only the local viewer's specular term varies across them, and
-// smoothly (on the desk, whose lights are all directional, the frames change by at most 1 of 255 in
-// 0.5% of the values, and llvmpipe, which pays per triangle, draws 25k triangles a frame instead of
-// 4k). A plane's grid is drawn in chunks, and chunks outside the view frustum are skipped: a 200 m
-// floor strip seen from the side shows only a few metres of itself.
+// smoothly (big boxes keep their grid, kBoxGridPixels). llvmpipe pays per triangle: the desk, whose
+// lights are all directional, draws 6.4k triangles a frame instead of 25k, its frames within 1 of 255
+// but at a few edge pixels. A plane's grid is drawn in chunks, and chunks outside the view frustum are
+// skipped: a 200 m floor strip seen from the side shows only a few metres of itself.
 struct Tessellation {
   int cylinder_rings;
   int box_quads;  // per face and axis
