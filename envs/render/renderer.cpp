@@ -673,11 +673,14 @@ void Renderer::Impl::draw_geom(const Scene& scene, const Camera& camera, const G
       break;
     case Shape::Box: {
       glScaled(geom.size[0], geom.size[1], geom.size[2]);
+      if (mat.image) {
+        draw_image_box(mat);
+        break;
+      }
       const double half_extent = std::max({geom.size[0], geom.size[1], geom.size[2]});
       const bool gridded =
           tessellation == kPositionalLights || 2 * radius_pixels(camera, geom.pos, half_extent) >= kBoxGridPixels;
-      if (mat.image) draw_image_box(mat);
-      else draw_mesh(box[gridded ? kPositionalLights : tessellation]);
+      draw_mesh(box[gridded ? kPositionalLights : tessellation]);
       break;
     }
   }
